@@ -1,0 +1,50 @@
+# cardiotone: make demo (the main job), make test, make bench, make analyses.
+# Finds a Python >= 3.12 (pyenv versions included), builds .venv from it once,
+# and reinstalls only when pyproject.toml changes.
+
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+PYTHON_FOR_VENV := $(shell for c in python3.13 python3.12 \
+	$$HOME/.pyenv/versions/3.13*/bin/python3 $$HOME/.pyenv/versions/3.12*/bin/python3 \
+	/root/.pyenv/versions/3.13*/bin/python3 /root/.pyenv/versions/3.12*/bin/python3 \
+	/usr/local/bin/python3.13 /usr/local/bin/python3.12 python3; do \
+	  p=$$(command -v $$c 2>/dev/null) || continue; \
+	  $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/dev/null && { echo $$p; break; }; \
+	done)
+
+.PHONY: demo test test-all bench analyses lint clean venv
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@if [ -z "$(PYTHON_FOR_VENV)" ]; then \
+	  echo "error: no Python >= 3.12 found (tried python3.13, python3.12, pyenv versions). Install one, e.g. 'pyenv install 3.12'." >&2; exit 2; fi
+	@if [ ! -x $(PY) ]; then echo "creating $(VENV) from $(PYTHON_FOR_VENV)"; $(PYTHON_FOR_VENV) -m venv $(VENV); fi
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/cardiotone info nsr001
+
+test: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/run.py
+
+analyses: $(STAMP)
+	$(PY) analyses/run_all.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests analyses benchmarks
+	$(VENV)/bin/ruff format --check src tests analyses benchmarks
+
+clean:
+	rm -rf $(VENV) build src/*.egg-info .pytest_cache

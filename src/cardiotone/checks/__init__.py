@@ -1,0 +1,1 @@
+"""Model checks: fractal and HRV measures, goodness of fit, posterior-predictive checks, SBC."""
