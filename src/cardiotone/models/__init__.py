@@ -1,5 +1,6 @@
 """RR-interval models: Case I (constant rates), Case II (modulated), Case III (feedback)."""
 
 from .base import Model
+from .constant import ConstantRates
 
-__all__ = ["Model"]
+__all__ = ["ConstantRates", "Model"]

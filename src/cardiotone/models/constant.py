@@ -1,0 +1,419 @@
+"""Case I of the paper: constant tones, RR intervals iid with law [16].
+
+After every beat three channels race (sympathetic, intrinsic, vagal); the first spike wins and
+the beat follows after that channel's threshold time. With fixed thresholds the RR law is Eq. 16
+(kernels in :mod:`._eq16`); with inverse-Gaussian or Pareto threshold times it is the mixture in
+:mod:`.thresholds`.
+
+Likelihoods (see MODELS.md, "Measurement resolution"):
+
+- ``density``: each RR an exact point, log L = sum_k log p(RR_k)                       [16]
+- ``censored``: each RR known only to its sampling bin,
+  log L = sum_k log(F(RR_k + d/2) - F(RR_k - d/2)), d = ``data.resolution``.
+
+Fast paths (chosen by ``method="auto"``) are vectorised over theta rows: Eq. 16 through the
+sufficient statistics of [26] (one sort, then a binary search per theta); every other case on
+the distinct RR values with their counts. ``method="direct"`` evaluates per interval.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validate import as_rng
+from ..errors import BadInput
+from . import _eq16
+from .base import Model
+
+__all__ = ["ConstantRates", "LikelihoodChoice"]
+
+CHANNELS = ("sym", "int", "vag")
+THRESHOLDS = ("fixed", "inverse_gaussian", "pareto")
+LIKELIHOODS = ("censored", "density")
+_SHAPE_NAME = {"inverse_gaussian": "kappa", "pareto": "alpha"}
+
+
+@dataclass(frozen=True)
+class LikelihoodChoice:
+    """The likelihood actually used for a data set, and why (for provenance)."""
+
+    likelihood: str
+    reason: str
+
+
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """Per-data precomputation shared by every theta row (cached per RRSeries object)."""
+
+    rr: np.ndarray  # as given, shape (N,)
+    rr_sorted: np.ndarray
+    total: float  # sum RR
+    rmin: float
+    values: np.ndarray  # distinct RR values, ascending
+    counts: np.ndarray  # their multiplicities (float64, for matmul)
+    inverse: np.ndarray  # rr == values[inverse]
+    resolution: float | None
+
+
+_PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _prepare(data) -> _Prepared:
+    """Sort, sum and count the distinct values of ``data.rr`` once per data object.
+
+    RRSeries is immutable (its arrays are read-only), so the cache keyed by the object is safe.
+    """
+    prep = _PREPARED.get(data)
+    if prep is None:
+        rr = data.rr
+        values, inverse, counts = np.unique(rr, return_inverse=True, return_counts=True)
+        prep = _Prepared(
+            rr=rr,
+            rr_sorted=np.sort(rr),
+            total=float(rr.sum()),
+            rmin=float(rr.min()),
+            values=values,
+            counts=counts.astype(np.float64),
+            inverse=inverse,
+            resolution=data.resolution,
+        )
+        _PREPARED[data] = prep
+    return prep
+
+
+class ConstantRates(Model):
+    """Case I: constant rates lambda_i, iid RR intervals [4]-[16].
+
+    Parameters
+    ----------
+    thresholds : {"fixed", "inverse_gaussian", "pareto"}
+        Threshold times T_i: fixed [10-12]; inverse Gaussian with means ``T_*`` and shapes
+        ``kappa_*``; Pareto with scales ``T_*`` and shapes ``alpha_*`` (MODELS.md, "Random
+        threshold times").
+    likelihood : {"censored", "density"}
+        ``censored`` uses each RR's sampling bin of width ``data.resolution`` and falls back
+        to ``density`` (Eq. 16) when the resolution is unknown; :meth:`likelihood_for` says
+        which one is used for a data set and why.
+
+    Notes
+    -----
+    Parameters, in ``param_names`` order: ``lam_sym, lam_int, lam_vag`` (1/s), ``T_sym, T_int,
+    T_vag`` (s), then ``kappa_*`` (s) or ``alpha_*`` (dimensionless) for random thresholds.
+    Support: every rate >= 0 with Lam = sum > 0 (a rate of exactly 0 is denervation),
+    0 < T_sym < T_int < T_vag, shapes > 0, all finite; with fixed thresholds under ``density``
+    also T_sym <= min RR (below that the likelihood is 0). Off the support the log-likelihood
+    is -inf.
+    """
+
+    def __init__(self, thresholds: str = "fixed", likelihood: str = "censored"):
+        if thresholds not in THRESHOLDS:
+            raise BadInput(f"thresholds={thresholds!r}; choose one of {THRESHOLDS}")
+        if likelihood not in LIKELIHOODS:
+            raise BadInput(f"likelihood={likelihood!r}; choose one of {LIKELIHOODS}")
+        self.thresholds = thresholds
+        self.likelihood = likelihood
+        self.name = f"constant_{thresholds}_{likelihood}"
+        names = [f"lam_{c}" for c in CHANNELS] + [f"T_{c}" for c in CHANNELS]
+        if thresholds != "fixed":
+            names += [f"{_SHAPE_NAME[thresholds]}_{c}" for c in CHANNELS]
+        self.param_names = tuple(names)
+
+    def config(self) -> dict[str, Any]:
+        return {"name": self.name, "thresholds": self.thresholds, "likelihood": self.likelihood}
+
+    # ----------------------------------------------------------------- parameters
+    def _split(self, arr: np.ndarray):
+        """(lam, T, shape) each (..., 3); shape is None for fixed thresholds."""
+        shape = arr[..., 6:9] if self.thresholds != "fixed" else None
+        return arr[..., 0:3], arr[..., 3:6], shape
+
+    def _admissible(self, arr: np.ndarray) -> np.ndarray:
+        lam, T, shape = self._split(arr)
+        with np.errstate(invalid="ignore"):
+            ok = np.all(np.isfinite(arr), axis=-1)
+            ok &= np.all(lam >= 0, axis=-1) & (lam.sum(axis=-1) > 0)
+            ok &= (T[..., 0] > 0) & (T[..., 1] > T[..., 0]) & (T[..., 2] > T[..., 1])
+            if shape is not None:
+                ok &= np.all(shape > 0, axis=-1)
+        return ok
+
+    def _first_threshold_ok(self, T1: np.ndarray, prep: _Prepared, likelihood: str) -> np.ndarray:
+        """Where the smallest RR (or its bin) can be reached: T_sym <= min RR for Eq. 16;
+        strict for Pareto (its density vanishes at T_sym); T_sym < min RR + d/2 if censored.
+        Inverse-Gaussian thresholds reach every r > 0."""
+        if self.thresholds == "inverse_gaussian":
+            return np.ones(T1.shape, dtype=bool)
+        if likelihood == "censored":
+            return prep.rmin + 0.5 * prep.resolution > T1
+        if self.thresholds == "pareto":
+            return prep.rmin > T1
+        return prep.rmin >= T1
+
+    def support(self, theta, data=None) -> np.ndarray:
+        """True for theta rows inside the support (with ``data``, also the first-threshold
+        condition of the likelihood used for it)."""
+        arr = self.as_theta(theta)
+        ok = self._admissible(arr)
+        if data is not None:
+            self.check_data(data)
+            prep = _prepare(data)
+            ok &= self._first_threshold_ok(arr[..., 3], prep, self.likelihood_for(data).likelihood)
+        return ok
+
+    # ----------------------------------------------------------------- the RR law
+    def _kernels(self):
+        if self.thresholds == "fixed":
+            return _eq16
+        from . import thresholds
+
+        return thresholds.kernels(self.thresholds)
+
+    def _batch(self, arr):
+        lam, T, shape = self._split(arr)
+        return (lam, T) if shape is None else (lam, T, shape)
+
+    def _eval(self, fn_name: str, r, theta):
+        """Evaluate kernel ``fn_name`` at ``r`` for every theta row; off-support rows NaN."""
+        arr = self.as_theta(theta)
+        ok = self._admissible(arr)
+        r = np.asarray(r, dtype=np.float64)
+        safe = np.where(ok[..., None], arr, self._reference_theta())
+        batch = self._batch(safe[(..., *([None] * r.ndim), slice(None))])
+        out = getattr(self._kernels(), fn_name)(r, *batch)
+        mask = ok.reshape(ok.shape + (1,) * (out.ndim - ok.ndim))
+        return np.where(mask, out, np.nan)
+
+    def _reference_theta(self) -> np.ndarray:
+        """An admissible placeholder row substituted for off-support rows before evaluation."""
+        ref = [1.0, 1.0, 1.0, 0.1, 0.2, 0.3]
+        if self.thresholds != "fixed":
+            ref += [3.0, 3.0, 3.0]
+        return np.asarray(ref)
+
+    def pdf(self, r, theta) -> np.ndarray:
+        """RR density p(r) [16] (or its random-threshold mixture); shape theta.shape[:-1] +
+        r.shape; NaN for theta rows off the support."""
+        with np.errstate(over="ignore"):
+            return np.exp(self._eval("logpdf", r, theta))
+
+    def cdf(self, r, theta) -> np.ndarray:
+        """RR distribution function F(r); shape theta.shape[:-1] + r.shape."""
+        return self._eval("cdf", r, theta)
+
+    def logpdf(self, r, theta) -> np.ndarray:
+        """log p(r); shape theta.shape[:-1] + r.shape."""
+        return self._eval("logpdf", r, theta)
+
+    # ----------------------------------------------------------------- likelihood
+    def likelihood_for(self, data) -> LikelihoodChoice:
+        """Which likelihood is used for ``data`` and why (``censored`` needs a resolution)."""
+        if self.likelihood == "density":
+            return LikelihoodChoice("density", "Eq. 16 density, as configured")
+        if data.resolution is None:
+            return LikelihoodChoice(
+                "density",
+                "data.resolution is unknown, so the censored likelihood falls back to the "
+                "Eq. 16 density (give RRSeries.from_rr(..., resolution=) to censor)",
+            )
+        return LikelihoodChoice(
+            "censored", f"each RR censored to its bin of width {data.resolution:g} s"
+        )
+
+    def log_likelihood(
+        self, theta, data, *, pointwise: bool = False, method: str = "auto"
+    ) -> np.ndarray:
+        """Log-likelihood of the RR intervals of ``data`` for every theta row.
+
+        Parameters
+        ----------
+        theta : array_like (..., ndim) or dict
+            Parameters in ``param_names`` order (any leading axes are vectorised over).
+        data : RRSeries
+        pointwise : bool
+            If True, return the per-interval terms, shape (..., N) (for LOO).
+        method : {"auto", "fast", "direct"}
+            ``auto``/``fast``: Eq. 16 by the sufficient statistics of [26] (O(log N) per theta
+            after one sort), otherwise on the distinct values with counts; ``direct``: one
+            kernel evaluation per interval (for tests and benchmarks).
+
+        Returns
+        -------
+        ndarray, shape theta.shape[:-1] (or (..., N) pointwise); -inf off the support.
+        """
+        if method not in ("auto", "fast", "direct"):
+            raise BadInput(f"method={method!r}; choose 'auto', 'fast' or 'direct'")
+        self.check_data(data)
+        arr = self.as_theta(theta)
+        prep = _prepare(data)
+        lik = self.likelihood_for(data).likelihood
+        batch_shape = arr.shape[:-1]
+        flat = arr.reshape(-1, self.ndim)
+        ok = self._admissible(flat)
+        ok &= self._first_threshold_ok(flat[:, 3], prep, lik)
+        rows = flat[ok]
+        n = prep.rr.size
+        out = np.full((flat.shape[0], n) if pointwise else flat.shape[0], -np.inf)
+        if rows.shape[0]:
+            if method == "direct":
+                terms = self._terms(prep.rr, rows, prep, lik)
+                out[ok] = terms if pointwise else terms.sum(axis=-1)
+            elif pointwise:
+                out[ok] = self._terms(prep.values, rows, prep, lik)[:, prep.inverse]
+            elif lik == "density" and self.thresholds == "fixed":
+                out[ok] = _eq16_sufficient(rows, prep)
+            else:
+                out[ok] = self._terms(prep.values, rows, prep, lik) @ prep.counts
+        return out.reshape(batch_shape + out.shape[1:])
+
+    def _terms(self, r, rows, prep: _Prepared, lik: str) -> np.ndarray:
+        """Per-value log-likelihood terms, shape (m, r.size), for admissible rows (m, ndim)."""
+        kern = self._kernels()
+        batch = self._batch(rows[:, None, :])
+        if lik == "density":
+            return kern.logpdf(r, *batch)
+        half = 0.5 * prep.resolution
+        return kern.log_bin_prob(np.maximum(r - half, 0.0), r + half, *batch)
+
+    def origin_probabilities(self, theta, data) -> np.ndarray:
+        """Posterior probability that the beat ending each interval came from channel
+        sym/int/vag given its RR (MODELS.md after [21]), shape theta.shape[:-1] + (N, 3);
+        NaN where p(RR) = 0 or theta is off the support."""
+        self.check_data(data)
+        return self._eval("origin_weights", data.rr, theta)
+
+    # ----------------------------------------------------------------- moments
+    def _moments(self, theta):
+        arr = self.as_theta(theta)
+        lam, T, shape = self._split(arr)
+        Lam = lam.sum(axis=-1)
+        P = lam / Lam[..., None]
+        m1, m2 = _threshold_moments(self.thresholds, T, shape)
+        ok = self._admissible(arr)
+        mean = np.sum(P * m1, axis=-1) + 1.0 / Lam
+        second = np.sum(P * (m2 + 2.0 * m1 / Lam[..., None]), axis=-1) + 2.0 / Lam**2
+        return ok, P, np.where(ok, mean, np.nan), np.where(ok, second, np.nan)
+
+    def mean_rr(self, theta) -> np.ndarray:
+        """<RR> = 1/Lam + sum_i P_i E[T_i]; for fixed T_i this is (1 + sum lam_i T_i)/Lam [30].
+        Infinite for Pareto shape <= 1; NaN off the support."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self._moments(theta)[2]
+
+    def var_rr(self, theta) -> np.ndarray:
+        """Var RR from E[RR^2] = sum_i P_i (E T_i^2 + 2 E T_i / Lam + 2 / Lam^2) (MODELS.md).
+        Infinite for Pareto shape <= 2; NaN off the support."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            _, _, mean, second = self._moments(theta)
+            return np.where(np.isfinite(second), second - mean**2, second)
+
+    def derived(self, theta) -> dict[str, np.ndarray]:
+        """P_sym, P_int, P_vag = lambda_i / Lam [21], mean_rr (s) and mean_hr (beats/min)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ok, P, mean, _ = self._moments(theta)
+            out = {f"P_{c}": np.where(ok, P[..., j], np.nan) for j, c in enumerate(CHANNELS)}
+            out["mean_rr"] = mean
+            out["mean_hr"] = 60.0 / mean
+        return out
+
+    # ----------------------------------------------------------------- simulation, PIT
+    def simulate(
+        self,
+        theta,
+        n: int,
+        *,
+        rng=None,
+        generator: str = "depooled",
+        resolution: float | None = None,
+        history=None,
+    ):
+        """Simulate ``n`` RR intervals (Appendix I generators; see :mod:`cardiotone.simulate`).
+
+        Parameters
+        ----------
+        theta : array_like (ndim,) or (m, ndim), or dict
+        n : int
+        rng : None, int or Generator
+        generator : {"depooled", "pooled"}
+        resolution : float, optional
+            If given, the beat times are rounded to multiples of it (as sample-index
+            annotations are), so every RR is a multiple of ``resolution``.
+        history : ignored
+            Present for the model contract; Case I intervals are iid.
+
+        Returns
+        -------
+        RRSeries for one theta row; a list of RRSeries (one per row) for a 2-D theta. For many
+        series as one (m, n) array use :func:`cardiotone.simulate.simulate_constant`.
+        """
+        from ..records import RRSeries
+        from ..simulate import simulate_constant
+
+        arr = self.as_theta(theta)
+        if arr.ndim > 2:
+            raise BadInput(f"simulate takes theta of shape (ndim,) or (m, ndim), got {arr.shape}")
+        bad = ~self._admissible(arr)
+        if np.any(bad):
+            raise BadInput(f"cannot simulate {self.name} off the support: theta rows {arr[bad]}")
+        lam, T, shape = self._split(arr)
+        rr = simulate_constant(
+            lam,
+            T,
+            n,
+            thresholds=self.thresholds,
+            shape=shape,
+            generator=generator,
+            resolution=resolution,
+            rng=as_rng(rng),
+        )
+        meta = {"simulated": self.config() | {"generator": generator}}
+        if rr.ndim == 1:
+            return RRSeries.from_rr(rr, resolution=resolution, meta=meta)
+        return [RRSeries.from_rr(x, resolution=resolution, meta=meta) for x in rr]
+
+    def pit(self, theta, data, *, rng=None) -> np.ndarray:
+        """Probability-integral transform u_k = F(RR_k), Uniform(0, 1) under the model; for
+        quantised data (known resolution d) the randomised PIT u = F(r - d/2) + V (F(r + d/2)
+        - F(r - d/2)), V ~ U(0, 1). Shape theta.shape[:-1] + (N,)."""
+        self.check_data(data)
+        r = data.rr
+        d = data.resolution
+        if d is None:
+            return self.cdf(r, theta)
+        lo = self.cdf(np.maximum(r - 0.5 * d, 0.0), theta)
+        hi = self.cdf(r + 0.5 * d, theta)
+        v = as_rng(rng).uniform(size=np.broadcast_shapes(lo.shape, hi.shape))
+        return lo + v * (hi - lo)
+
+
+def _eq16_sufficient(rows: np.ndarray, prep: _Prepared) -> np.ndarray:
+    """log L of Eq. 16 from the sufficient statistics [26], for admissible rows (m, 6):
+    log L = -Lam sum RR + n log f1 + l log(f1 + f2) + m log(f1 + f2 + f3), f_i = lam_i e^{Lam T_i},
+    with n, l, m the numbers of RR in [T1, T2), [T2, T3), [T3, inf) (T1 <= min RR is checked by
+    the caller). Zero rates are allowed: a zero count times log 0 contributes 0."""
+    lam = rows[:, 0:3]
+    T = rows[:, 3:6]
+    Lam = lam.sum(axis=1)
+    below = np.searchsorted(prep.rr_sorted, T, side="left")  # counts of RR < T_i
+    n_tot = prep.rr_sorted.size
+    cnt = np.diff(np.concatenate([below, np.full((rows.shape[0], 1), n_tot)], axis=1), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logf = np.log(lam) + Lam[:, None] * T
+        cum = np.logaddexp.accumulate(logf, axis=1)
+        terms = np.where(cnt > 0, cnt * cum, 0.0)
+    return terms.sum(axis=1) - Lam * prep.total
+
+
+def _threshold_moments(kind: str, T: np.ndarray, shape):
+    """E[T_i] and E[T_i^2] of the threshold times (fixed, inverse Gaussian, Pareto)."""
+    if kind == "fixed":
+        return T, T**2
+    if kind == "inverse_gaussian":
+        return T, T**2 + T**3 / shape
+    a = shape
+    m1 = np.where(a > 1, a * T / (a - 1), np.inf)
+    m2 = np.where(a > 2, a * T**2 / (a - 2), np.inf)
+    return m1, m2
