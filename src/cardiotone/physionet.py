@@ -1,0 +1,611 @@
+"""PhysioNet records: the database registry, record lookup, download and beat-annotation cleaning.
+
+This is the only module that imports :mod:`wfdb` (lazily). A record is looked up, in order, in
+
+1. an explicit ``data_dir`` (either the folder of the record's files or a folder holding
+   ``<db>/`` sub-folders),
+2. ``$CARDIOTONE_DATA`` (a folder holding ``<db>/`` sub-folders, e.g. a PhysioNet mirror),
+3. the user cache ``$CARDIOTONE_CACHE/physionet/<db>/`` (default
+   ``$XDG_CACHE_HOME/cardiotone`` or ``~/.cache/cardiotone``),
+4. a download from PhysioNet into that cache (base URL ``$CARDIOTONE_PHYSIONET_URL`` or
+   ``https://physionet.org/files``), each file verified against the registry's sha256 before it is
+   written (to a temporary file, then renamed): a mismatch is refused and nothing is kept.
+
+Files found locally (1-3) are hashed too; the result is in ``meta["sha256"]`` and whether each
+hash equals the registry's in ``meta["sha256_ok"]``. A cached file whose hash differs is refused
+(the cache only ever holds verified downloads); a file in a user folder (1, 2) that differs is
+read, and reported there.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import os
+import re
+import tempfile
+import urllib.error
+import urllib.request
+from dataclasses import dataclass
+from functools import cache, lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .errors import (
+    BadInput,
+    BadRecord,
+    ChecksumMismatch,
+    DownloadError,
+    RecordNotFound,
+    TooFewIntervals,
+)
+from .records import CleaningReport, RRSeries
+
+__all__ = [
+    "BEAT_SYMBOLS",
+    "cache_dir",
+    "clean_intervals",
+    "databases",
+    "download_record",
+    "find_db",
+    "list_records",
+    "load_record",
+    "read_annotations",
+    "read_header",
+]
+
+DEFAULT_BASE_URL = "https://physionet.org/files"
+
+#: Annotation symbols that mark a beat: WFDB's ``isqrs`` set as tabulated by wfdb-python
+#: (``wfdb.io.annotation.is_qrs``), fixed here so that importing cardiotone needs no wfdb.
+BEAT_SYMBOLS = frozenset("NLRaVFJASEj/Q?B!enfr")
+
+
+# --------------------------------------------------------------------------------------------
+# registry
+# --------------------------------------------------------------------------------------------
+
+
+@cache
+def _registry() -> dict:
+    with open(Path(__file__).with_name("data") / "registry.json", encoding="utf-8") as fh:
+        return json.load(fh)["databases"]
+
+
+@dataclass(frozen=True)
+class Database:
+    """One PhysioNet database of the registry.
+
+    Attributes
+    ----------
+    name, title, version : str
+        Short name (``"nsr2db"``), full title and PhysioNet version (``"1.0.0"``).
+    fs : float
+        Sampling frequency of the annotations (Hz).
+    annotator : str
+        Extension of the beat-annotation files (``"ecg"`` or ``"atr"``).
+    has_header : bool
+        Whether the record's ``.hea`` header is read (age, sex, comments).
+    records : tuple of str
+        Record names.
+    doi, license, notes : str
+        Provenance as recorded in the registry.
+    """
+
+    name: str
+    title: str
+    version: str
+    fs: float
+    annotator: str
+    has_header: bool
+    records: tuple[str, ...]
+    doi: str
+    license: str
+    notes: str
+
+    @property
+    def n_records(self) -> int:
+        return len(self.records)
+
+
+def _db_entry(db: str) -> dict:
+    reg = _registry()
+    if db not in reg:
+        close = difflib.get_close_matches(str(db), reg, n=3, cutoff=0.3)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise RecordNotFound(f"unknown database {db!r}{hint} (known: {', '.join(sorted(reg))})")
+    return reg[db]
+
+
+def databases() -> tuple[Database, ...]:
+    """The databases of the registry (name, title, version, fs, annotator, records, ...)."""
+    return tuple(_database(name) for name in _registry())
+
+
+@cache
+def _database(db: str) -> Database:
+    e = _db_entry(db)
+    return Database(
+        name=db,
+        title=e["title"],
+        version=e["version"],
+        fs=float(e["fs"]),
+        annotator=e["annotator"],
+        has_header=bool(e["header"]),
+        records=tuple(e["records"]),
+        doi=e.get("doi", ""),
+        license=e.get("license", ""),
+        notes=e.get("notes", ""),
+    )
+
+
+def list_records(db: str) -> tuple[str, ...]:
+    """Record names of database ``db`` (e.g. ``list_records("nsr2db")[0] == "nsr001"``)."""
+    return _database(db).records
+
+
+def record_stats(db: str) -> dict[str, dict]:
+    """Per-record figures stored in the registry (beats, hours, age, sex); empty if unknown."""
+    return dict(_db_entry(db).get("stats", {}))
+
+
+def find_db(name: str, db: str | None = None) -> tuple[str, str]:
+    """Return ``(db, record)`` for a record name such as ``"nsr001"`` or ``"nsr2db/nsr001"``.
+
+    Raises
+    ------
+    RecordNotFound
+        Unknown database, or a record name no database lists (the message suggests the
+        closest names).
+    """
+    name = str(name).strip()
+    if "/" in name and db is None:
+        db, name = name.split("/", 1)
+    if db is not None:
+        if name in _database(db).records:
+            return db, name
+        candidates = _database(db).records
+        where = f"database {db!r}"
+    else:
+        for d in _registry():
+            if name in _database(d).records:
+                return d, name
+        candidates = tuple(r for d in _registry() for r in _database(d).records)
+        where = "any known database"
+    close = difflib.get_close_matches(name, candidates, n=4, cutoff=0.5)
+    hint = f"; closest: {', '.join(close)}" if close else ""
+    raise RecordNotFound(
+        f"record {name!r} is not in {where}{hint} (list them with `cardiotone records`)"
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# files: lookup, hashing, download
+# --------------------------------------------------------------------------------------------
+
+
+def cache_dir() -> Path:
+    """Root of the PhysioNet download cache: ``$CARDIOTONE_CACHE/physionet`` or
+    ``$XDG_CACHE_HOME/cardiotone/physionet`` (default ``~/.cache/cardiotone/physionet``)."""
+    root = os.environ.get("CARDIOTONE_CACHE")
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        root = str(Path(xdg) / "cardiotone")
+    return Path(root).expanduser() / "physionet"
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _record_files(db: str, record: str) -> list[str]:
+    d = _database(db)
+    files = [f"{record}.{d.annotator}"]
+    if d.has_header:
+        files.append(f"{record}.hea")
+    return files
+
+
+def _candidate_dirs(db: str, data_dir) -> list[tuple[str, Path]]:
+    out = []
+    if data_dir is not None:
+        p = Path(data_dir).expanduser()
+        out += [("data_dir", p / db), ("data_dir", p)]
+    env = os.environ.get("CARDIOTONE_DATA")
+    if env:
+        out.append(("CARDIOTONE_DATA", Path(env).expanduser() / db))
+    out.append(("cache", cache_dir() / db))
+    return out
+
+
+def _http_get(url: str, timeout: float = 60.0) -> bytes:
+    try:
+        with urllib.request.urlopen(url, timeout=timeout) as resp:
+            return resp.read()
+    except (urllib.error.URLError, OSError) as exc:
+        raise DownloadError(f"download of {url} failed: {exc}") from None
+
+
+def download_record(
+    name: str,
+    *,
+    db: str | None = None,
+    cache: str | os.PathLike | None = None,
+    base_url: str | None = None,
+    fetch=None,
+) -> Path:
+    """Download a record's files from PhysioNet into the cache and return their folder.
+
+    Each file is verified against the registry's sha256 before it is written; it is written to a
+    temporary file in the cache folder and renamed into place, so an interrupted or refused
+    download leaves nothing behind. Files already cached with the right hash are kept.
+
+    Parameters
+    ----------
+    name : str
+        Record name (``"nsr001"``).
+    db : str, optional
+        Database; inferred from ``name`` when omitted.
+    cache : path, optional
+        Folder to download into (default ``cache_dir() / db``).
+    base_url : str, optional
+        Server root (default ``$CARDIOTONE_PHYSIONET_URL`` or ``https://physionet.org/files``);
+        files are fetched from ``{base_url}/{db}/{version}/{file}``.
+    fetch : callable, optional
+        ``fetch(url) -> bytes`` (default: urllib with a 60 s timeout).
+
+    Raises
+    ------
+    DownloadError
+        The server could not be reached or answered with an error.
+    ChecksumMismatch
+        A downloaded file's sha256 differs from the registry's (nothing is written).
+    """
+    db, record = find_db(name, db)
+    d = _database(db)
+    target = Path(cache) if cache is not None else cache_dir() / db
+    base = (base_url or os.environ.get("CARDIOTONE_PHYSIONET_URL") or DEFAULT_BASE_URL).rstrip("/")
+    fetch = fetch or _http_get
+    hashes = _db_entry(db)["files"]
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DownloadError(f"cannot create the cache folder {target}: {exc}") from None
+    for fname in _record_files(db, record):
+        dest = target / fname
+        want = hashes.get(fname)
+        if want is None:
+            raise ChecksumMismatch(f"the registry has no sha256 for {db}/{fname}; not downloading")
+        if dest.is_file() and _sha256_file(dest) == want:
+            continue
+        url = f"{base}/{db}/{d.version}/{fname}"
+        data = fetch(url)
+        got = hashlib.sha256(data).hexdigest()
+        if got != want:
+            raise ChecksumMismatch(
+                f"{url}: sha256 {got[:16]}... differs from the registry's {want[:16]}...; "
+                "download refused, nothing written"
+            )
+        fd, tmp = tempfile.mkstemp(dir=target, prefix=f".{fname}.", suffix=".part")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.replace(tmp, dest)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    return target
+
+
+def _locate(db: str, record: str, data_dir, download: bool) -> tuple[str, Path]:
+    files = _record_files(db, record)
+    searched = []
+    for origin, folder in _candidate_dirs(db, data_dir):
+        if all((folder / f).is_file() for f in files):
+            return origin, folder
+        searched.append(str(folder))
+    if download:
+        return "download", download_record(record, db=db)
+    missing = files
+    raise RecordNotFound(
+        f"record {db}/{record}: file(s) {', '.join(missing)} not found in "
+        f"{'; '.join(dict.fromkeys(searched))} (set CARDIOTONE_DATA or allow download=True)"
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------------------------
+
+
+_AGE_SEX = (
+    re.compile(r"Age:\s*(?P<age>\d+|\?)\s+Sex:\s*(?P<sex>[MF?])", re.IGNORECASE),
+    re.compile(r"^\s*(?P<age>\d+)\s+(?P<sex>[MF])\s*$"),
+)
+_NYHA = re.compile(r"NYHA class:\s*(?P<nyha>[IV]+)", re.IGNORECASE)
+
+
+def parse_comments(comments) -> dict:
+    """Age, sex (``"M"``/``"F"`` or None) and NYHA class from header comments such as
+    ``"Age: 64 Sex: F"``, ``"Age: 55  Sex: M  NYHA class: III"`` or ``"32 M"``."""
+    out = {"age": None, "sex": None}
+    for line in comments:
+        for rx in _AGE_SEX:
+            m = rx.search(line)
+            if m and out["age"] is None and out["sex"] is None:
+                out["age"] = int(m["age"]) if m["age"].isdigit() else None
+                out["sex"] = m["sex"].upper() if m["sex"] in "MFmf" else None
+        m = _NYHA.search(line)
+        if m:
+            out["nyha"] = m["nyha"].upper()
+    return out
+
+
+def read_header(path: Path) -> tuple[float, tuple[str, ...]]:
+    """Sampling frequency and comment lines of a WFDB header ``path`` (``.hea``)."""
+    import wfdb
+
+    path = Path(path)
+    try:
+        h = wfdb.rdheader(str(path.with_suffix("")))
+    except Exception as exc:  # wfdb raises many types on a bad header
+        raise BadRecord(f"cannot read the header {path}: {exc}") from None
+    if not (h.fs and h.fs > 0):
+        raise BadRecord(f"header {path} gives no positive sampling frequency")
+    return float(h.fs), tuple(h.comments or ())
+
+
+@lru_cache(maxsize=4)
+def _read_annotations_cached(path: str, size: int, mtime_ns: int):
+    import wfdb
+
+    p = Path(path)
+    raw = p.read_bytes()
+    # A WFDB MIT-format annotation file is a sequence of 16-bit words ending with a 0 word.
+    if len(raw) < 2 or len(raw) % 2 or raw[-2:] != b"\x00\x00":
+        raise BadRecord(
+            f"annotation file {p} is truncated or corrupt (no end-of-file marker); "
+            "replace it with a fresh copy"
+        )
+    try:
+        ann = wfdb.rdann(str(p.with_suffix("")), p.suffix[1:])
+    except Exception as exc:  # wfdb raises many types on a bad file
+        raise BadRecord(f"cannot read the annotation file {p}: {exc}") from None
+    samples = np.asarray(ann.sample, dtype=np.int64)
+    symbols = np.asarray(ann.symbol, dtype="U1") if len(samples) else np.array([], "U1")
+    if samples.size and (samples[0] < 0 or np.any(np.diff(samples) < 0)):
+        raise BadRecord(f"annotation file {p} is corrupt: sample numbers are not increasing")
+    samples.setflags(write=False)
+    symbols.setflags(write=False)
+    return samples, symbols
+
+
+def read_annotations(path) -> tuple[np.ndarray, np.ndarray]:
+    """Sample numbers (int64) and symbols of every annotation in a WFDB annotation file.
+
+    Raises
+    ------
+    BadRecord
+        The file is truncated (no end-of-file marker) or cannot be parsed.
+    """
+    p = Path(path)
+    st = p.stat()
+    return _read_annotations_cached(str(p.resolve()), st.st_size, st.st_mtime_ns)
+
+
+# --------------------------------------------------------------------------------------------
+# cleaning
+# --------------------------------------------------------------------------------------------
+
+
+def _check_range(rr_range) -> tuple[float, float] | None:
+    if rr_range is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in rr_range)
+    except (TypeError, ValueError):
+        raise BadInput(
+            f"rr_range must be two numbers (lo, hi) in seconds, got {rr_range!r}"
+        ) from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
+        raise BadInput(f"rr_range must satisfy 0 <= lo < hi (seconds), got {rr_range!r}")
+    return lo, hi
+
+
+def clean_intervals(samples, symbols, fs: float, *, clean: str | None = "nn", rr_range=None):
+    """Beat-to-beat intervals of an annotation sequence, cleaned.
+
+    An interval joins two consecutive *beat* annotations (symbols in :data:`BEAT_SYMBOLS`).
+    Its length is the integer sample difference divided by ``fs``, so it is an exact multiple
+    of ``1/fs``.
+
+    Rule ``"nn"`` drops, in this order (each interval counted under the first reason only):
+
+    1. intervals with a non-beat annotation between their two beats (``~`` signal-quality
+       change/noise, ``|`` isolated artefact, ``+`` rhythm change, ...: any non-beat symbol);
+       the reason names the symbols spanned,
+    2. intervals whose starting or ending beat is not ``N``,
+    3. intervals of zero samples (two beats at one sample),
+    4. with ``rr_range=(lo, hi)``, intervals outside ``lo <= rr <= hi`` seconds.
+
+    Rule ``None`` / ``"none"`` keeps every beat-to-beat interval (non-beat annotations are
+    ignored, any beat type kept) except zero-sample ones, then applies ``rr_range`` if given.
+
+    Parameters
+    ----------
+    samples : array of int
+        Annotation sample numbers, non-decreasing.
+    symbols : array of str
+        Annotation symbols.
+    fs : float
+        Sampling frequency (Hz).
+
+    Returns
+    -------
+    end : ndarray of int
+        Annotation index of the beat ending each kept interval.
+    length : ndarray of int64
+        Kept interval lengths in samples.
+    report : CleaningReport
+    """
+    if clean is None:
+        clean = "none"
+    if clean not in ("nn", "none"):
+        raise BadInput(f"clean must be 'nn' or None, got {clean!r}")
+    lim = _check_range(rr_range)
+    samples = np.asarray(samples, dtype=np.int64)
+    symbols = np.asarray(symbols)
+    beat_idx = np.flatnonzero(np.isin(symbols, sorted(BEAT_SYMBOLS)))
+    start, end = beat_idx[:-1], beat_idx[1:]
+    length = samples[end] - samples[start]
+    keep = np.ones(length.shape, dtype=bool)
+    removed: dict[str, int] = {}
+
+    def drop(mask, reason):
+        mask = mask & keep
+        if mask.any():
+            removed[reason] = removed.get(reason, 0) + int(mask.sum())
+            keep[mask] = False
+
+    if clean == "nn":
+        spanning = np.flatnonzero(end - start > 1)
+        spanned = ["".join(sorted(set(symbols[start[k] + 1 : end[k]]))) for k in spanning]
+        for between in sorted(set(spanned)):
+            mask = np.zeros(keep.shape, dtype=bool)
+            mask[spanning[[s == between for s in spanned]]] = True
+            drop(mask, f"spans non-beat annotation {between!r}")
+        drop((symbols[start] != "N") | (symbols[end] != "N"), "non-N beat at either end")
+    drop(length <= 0, "zero length (two beats at one sample)")
+    rule = clean
+    if lim is not None:
+        lo, hi = lim
+        rule += f", rr_range [{lo:g}, {hi:g}] s"
+        rr = length / fs
+        drop((rr < lo) | (rr > hi), f"outside rr_range [{lo:g}, {hi:g}] s")
+    report = CleaningReport(
+        rule=rule,
+        n_annotations=int(samples.size),
+        n_beats=int(beat_idx.size),
+        n_raw=int(length.size),
+        n_kept=int(keep.sum()),
+        removed=removed,
+    )
+    return end[keep], length[keep], report
+
+
+# --------------------------------------------------------------------------------------------
+# the public loader
+# --------------------------------------------------------------------------------------------
+
+
+def load_record(
+    name: str,
+    *,
+    db: str | None = None,
+    data_dir: str | os.PathLike | None = None,
+    clean: str | None = "nn",
+    rr_range=None,
+    download: bool = True,
+) -> RRSeries:
+    """Load a PhysioNet record's RR intervals as an :class:`~cardiotone.RRSeries`.
+
+    The header (``.hea``: sampling frequency, age, sex, comments) and the beat annotations
+    (``.ecg`` for nsr2db, chf2db and chfdb; ``.atr`` for nsrdb) are read with wfdb.
+
+    Parameters
+    ----------
+    name : str
+        Record name, e.g. ``"nsr001"`` (nsr2db), ``"chf201"`` (chf2db), ``"16265"`` (nsrdb),
+        ``"chf01"`` (chfdb), or ``"db/record"``.
+    db : str, optional
+        Database; inferred from ``name`` when omitted.
+    data_dir : path, optional
+        Folder searched first: the record's own folder or one holding ``<db>/`` folders.
+        Then ``$CARDIOTONE_DATA``, the user cache and (``download=True``) PhysioNet.
+    clean : {"nn", None}
+        ``"nn"`` (default): intervals between consecutive ``N`` beats that span no non-beat
+        annotation; ``None`` (or ``"none"``): every beat-to-beat interval. See
+        :func:`clean_intervals` for the exact rules.
+    rr_range : (float, float), optional
+        Keep only intervals with ``lo <= rr <= hi`` seconds.
+    download : bool
+        Download a record found nowhere locally (verified against the registry's sha256).
+
+    Returns
+    -------
+    RRSeries
+        ``times`` (s from the start of the recording) of the beat ending each interval, ``rr``
+        (s; exact multiples of ``1/fs``), ``symbols``, ``fs``, ``resolution = 1/fs``, ``meta``
+        (age, sex, comments, source folder and origin, sha256 of each file and whether it
+        matches the registry) and ``cleaning`` (the :class:`~cardiotone.records.CleaningReport`).
+
+    Raises
+    ------
+    RecordNotFound
+        Unknown record or database (closest names suggested), or its files are missing.
+    BadRecord
+        A file is truncated or corrupt.
+    ChecksumMismatch
+        A cached or downloaded file's sha256 differs from the registry's.
+    TooFewIntervals
+        Fewer than 2 intervals remain after cleaning.
+
+    Examples
+    --------
+    >>> rr = load_record("nsr001")                                  # doctest: +SKIP
+    >>> rr.window(beats=1000).summary().min_rr                      # doctest: +SKIP
+    0.53125
+    """
+    db, record = find_db(name, db)
+    if clean is not None and clean not in ("nn", "none"):
+        raise BadInput(f"clean must be 'nn' or None, got {clean!r}")
+    d = _database(db)
+    origin, folder = _locate(db, record, data_dir, download)
+    registered = _db_entry(db)["files"]
+    sha, ok = {}, {}
+    for fname in _record_files(db, record):
+        sha[fname] = _sha256_file(folder / fname)
+        want = registered.get(fname)
+        ok[fname] = None if want is None else sha[fname] == want
+        if origin == "cache" and ok[fname] is False:
+            raise ChecksumMismatch(
+                f"cached file {folder / fname} has sha256 {sha[fname][:16]}..., not the "
+                f"registry's {want[:16]}...; delete it to download it again"
+            )
+    fs, comments = d.fs, ()
+    if d.has_header:
+        fs, comments = read_header(folder / f"{record}.hea")
+    samples, symbols = read_annotations(folder / f"{record}.{d.annotator}")
+    end, length, report = clean_intervals(samples, symbols, fs, clean=clean, rr_range=rr_range)
+    if report.n_kept < 2:
+        raise TooFewIntervals(
+            f"record {db}/{record}: {report.n_kept} interval(s) left after cleaning "
+            f"({report.rule}); at least 2 are needed"
+        )
+    meta = {
+        **parse_comments(comments),
+        "comments": comments,
+        "source": str(folder),
+        "origin": origin,
+        "files": tuple(str(folder / f) for f in sha),
+        "sha256": sha,
+        "sha256_ok": ok,
+        "physionet": f"{db} {d.version}",
+    }
+    return RRSeries(
+        times=samples[end] / fs,
+        rr=length / fs,
+        symbols=symbols[end],
+        fs=fs,
+        resolution=1.0 / fs,
+        db=db,
+        record=record,
+        meta=meta,
+        cleaning=report,
+    )
