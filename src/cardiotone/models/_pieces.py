@@ -1,0 +1,122 @@
+"""Piecewise-constant intensities within one RR interval: exact time-rescaling kernels.
+
+Within an interval starting at a beat (time since that beat ``w >= 0``), the three rates are
+constant on pieces ``[start_q, start_{q+1})``; the last real piece extends to infinity and
+padding pieces start at +inf. With Lam_q = sum_i lam_iq and the integrated intensity
+Lambda(w) = C_q + Lam_q (w - start_q) on piece q (C_q = Lambda(start_q)), the RR law of
+MODELS.md Case II/III is
+
+    p(r) = sum_i lam_i(r - T_i) exp(-Lambda(r - T_i)) H(r - T_i)
+    F(r) = sum_i sum_q (lam_iq / Lam_q) exp(-C_q) (1 - exp(-Lam_q len_q(r - T_i)))
+
+with len_q(w) = clip(w - start_q, 0, start_{q+1} - start_q): every integral is exact. Arrays:
+``starts`` (..., P) and ``lam`` (..., P, 3), broadcasting over leading (theta, interval) axes;
+``T`` (..., 3). With one piece these reduce to Eq. 16 (tested against ``_eq16``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["cumulative", "log_bin_prob", "logpdf", "cdf", "merge_breakpoints", "invert"]
+
+
+def _lengths(starts):
+    ends = np.concatenate([starts[..., 1:], np.full(starts.shape[:-1] + (1,), np.inf)], axis=-1)
+    with np.errstate(invalid="ignore"):
+        return ends, np.where(np.isfinite(starts), ends - starts, 0.0)
+
+
+def cumulative(starts, Lam):
+    """C_q = Lambda(start_q): the integrated intensity at each piece start (inf for padding)."""
+    _, length = _lengths(starts)
+    with np.errstate(invalid="ignore"):
+        seg = np.where(length > 0, Lam * length, 0.0)
+    C = np.zeros(np.broadcast_shapes(seg.shape, Lam.shape))
+    C[..., 1:] = np.cumsum(seg[..., :-1], axis=-1)
+    return np.where(np.isfinite(starts), C, np.inf)
+
+
+def _logsumexp(terms, axis):
+    m = np.max(terms, axis=axis, keepdims=True)
+    m_safe = np.where(np.isfinite(m), m, 0.0)
+    with np.errstate(divide="ignore"):
+        s = np.log(np.sum(np.exp(terms - m_safe), axis=axis, keepdims=True)) + m_safe
+    return np.squeeze(np.where(np.isfinite(m), s, -np.inf), axis=axis)
+
+
+def logpdf(r, starts, lam, T):
+    """log p(r) for intervals of length ``r`` (shape = batch shape)."""
+    Lam = lam.sum(axis=-1)
+    C = cumulative(starts, Lam)
+    w = r[..., None] - T  # (..., 3)
+    q = np.sum(starts[..., None, :] <= w[..., :, None], axis=-1) - 1  # (..., 3)
+    qc = np.maximum(q, 0)
+    take = np.take_along_axis
+    st = take(np.broadcast_to(starts, C.shape), qc, axis=-1)
+    Lq = take(np.broadcast_to(Lam, C.shape), qc, axis=-1)
+    Cq = take(C, qc, axis=-1)
+    lam_i = take(np.broadcast_to(lam, (*C.shape, 3)), qc[..., None, :], axis=-2)[..., 0, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.log(lam_i) - (Cq + Lq * (w - st))
+    return _logsumexp(np.where(w >= 0, terms, -np.inf), axis=-1)
+
+
+def _piece_terms(x_lo, x_hi, starts, lam, T):
+    """Per channel i and piece q: log[(lam_iq/Lam_q)(exp(-Lambda(a)) - exp(-Lambda(b)))] with
+    a, b the parts of [x_lo - T_i, x_hi - T_i] inside piece q; -inf where empty."""
+    Lam = lam.sum(axis=-1)
+    C = cumulative(starts, Lam)
+    ends, _ = _lengths(starts)
+    st = starts[..., None, :]  # (..., 1, P) against channels (..., 3, 1)
+    en = ends[..., None, :]
+    a = np.minimum(np.maximum((x_lo[..., None] - T)[..., :, None], st), en)
+    b = np.minimum(np.maximum((x_hi[..., None] - T)[..., :, None], st), en)
+    L = Lam[..., None, :]
+    lam_iq = np.swapaxes(lam, -1, -2)  # (..., 3, P)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lt = np.log(lam_iq / L) - (C[..., None, :] + L * (a - st)) + np.log(-np.expm1(-L * (b - a)))
+    return np.where(b > a, lt, -np.inf)
+
+
+def log_bin_prob(lo, hi, starts, lam, T):
+    """log(F(hi) - F(lo)) without cancellation (each piece's share computed directly)."""
+    lt = _piece_terms(lo, hi, starts, lam, T)
+    return _logsumexp(lt.reshape(*lt.shape[:-2], -1), axis=-1)
+
+
+def cdf(x, starts, lam, T):
+    """F(x) for intervals (x broadcast against the batch shape)."""
+    lt = _piece_terms(np.zeros(np.shape(x)), x, starts, lam, T)
+    return np.exp(lt).sum(axis=(-2, -1))
+
+
+def merge_breakpoints(bp_s, m0_s, bp_v, m0_v):
+    """Merge the sympathetic and vagal breakpoints of each row into pieces.
+
+    ``bp_*`` (R, K) are times since the interval start at which channel's sensed interval
+    advances by one (ascending, +inf padded); ``m0_*`` (R,) the sensed interval index at the
+    start. Returns ``starts`` (R, P) and the sensed indices ``idx_s``, ``idx_v`` (R, P) of each
+    piece (padding pieces repeat the last real index).
+    """
+    allbp = np.sort(np.concatenate([bp_s, bp_v], axis=1), axis=1)
+    starts = np.concatenate([np.zeros((allbp.shape[0], 1)), allbp], axis=1)
+    last = np.maximum.accumulate(np.where(np.isfinite(starts), starts, -np.inf), axis=1)
+    ref = np.where(np.isfinite(starts), starts, last)
+    idx_s = m0_s[:, None] + np.sum(bp_s[:, None, :] <= ref[:, :, None], axis=-1)
+    idx_v = m0_v[:, None] + np.sum(bp_v[:, None, :] <= ref[:, :, None], axis=-1)
+    return starts, idx_s, idx_v
+
+
+def invert(E, starts, lam):
+    """Time rescaling: the w with Lambda(w) = E (E ~ Exp(1)) and the piece it falls in.
+
+    Returns ``w`` and ``q``, shape = batch shape.
+    """
+    Lam = lam.sum(axis=-1)
+    C = cumulative(starts, Lam)
+    q = np.sum(C <= E[..., None], axis=-1) - 1
+    Cq = np.take_along_axis(C, q[..., None], axis=-1)[..., 0]
+    Lq = np.take_along_axis(Lam, q[..., None], axis=-1)[..., 0]
+    st = np.take_along_axis(starts, q[..., None], axis=-1)[..., 0]
+    return st + (E - Cq) / Lq, q

@@ -1,0 +1,478 @@
+"""Case III: baroreflex feedback with nerve-conduction delays (MODELS.md, "Case III").
+
+The sympathetic and vagal rates follow sigmoids of a delayed, sensed RR interval (the paper's
+RR form of Ottesen's pressure sigmoids):
+
+    S(x) = 1 / (1 + (x / RRref_S)^(-beta_S)),   V(x) = 1 / (1 + (x / RRref_V)^(+beta_V))
+    lambda_sym = SYM * S(sensed RR),  lambda_int constant,  lambda_vag = PARASYM * V(sensed RR)
+
+Two delay conventions:
+
+``beats``
+    interval k uses RR_{k - tau} (tau = 1 is the previous interval): the rates are constant
+    within each interval, which then has the law of Eq. 16 with its own rates (evaluated with
+    the ``_eq16`` kernels, per distinct (RR_k, RR_{k-tau_S}, RR_{k-tau_V}) triple).
+``seconds``
+    at time t the sensed RR is the last interval completed before t - tau: the rates are
+    piecewise constant within an interval, changing where t - tau crosses a past beat, and the
+    conditional law is integrated exactly piece by piece (time rescaling, ``_pieces``).
+
+The likelihood is the product of the conditional laws given the history. Intervals whose
+history is not in the data are conditioned on, not modelled: the first ``n_conditioning``
+(tau_max in ``beats``, 1 in ``seconds``) and any whose needed history reaches back before the
+start of the data or across a gap left by cleaning (``RRSeries.contiguous`` False): a gap means
+beats are missing, so the sensed interval would be wrong. They contribute 0 to the pointwise
+log-likelihood (see :meth:`FeedbackRates.modelled`) and are left out of :meth:`pit`.
+
+Delays are integers in ``beats`` and cannot be free parameters: fit one model per delay
+(:func:`delay_grid`) and compare or weight the fits by PSIS-LOO (``cardiotone.compare``). A
+discrete delay has no gradient and a random-walk move over integers mixes badly against the
+continuous parameters; a small grid is cheap, exact and makes the delay's evidence explicit.
+
+References
+----------
+B. Emmanuel, the paper's "Model with feedback" section; J. T. Ottesen, J. Math. Biol. 36 (1997)
+41-63; E. N. Brown et al., Neural Computation 14 (2002) 325-346.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import expit
+
+from .._validate import as_rng
+from ..errors import BadInput
+from . import _eq16, _pieces
+from ._partial import PartialModel
+
+__all__ = ["FeedbackRates", "delay_grid", "sigmoid_sym", "sigmoid_vag"]
+
+PARAMS = (
+    "sym",
+    "lam_int",
+    "parasym",
+    "T_sym",
+    "T_int",
+    "T_vag",
+    "tau_sym",
+    "tau_vag",
+    "beta_sym",
+    "beta_vag",
+    "rrref_sym",
+    "rrref_vag",
+)
+RRREF = 93.0 / 0.16 / 1000.0  # alpha / gamma = 93 mmHg / 0.16 mmHg/ms = 0.58125 s
+DEFAULTS = {
+    "tau_sym": 8.0,
+    "tau_vag": 2.0,
+    "beta_sym": 7.0,
+    "beta_vag": 7.0,
+    "rrref_sym": RRREF,
+    "rrref_vag": RRREF,
+}
+_SAFE = {  # stand-in values for rows outside the support (their result is -inf anyway)
+    "sym": 1.0,
+    "lam_int": 1.0,
+    "parasym": 1.0,
+    "T_sym": 0.3,
+    "T_int": 0.4,
+    "T_vag": 0.5,
+    "beta_sym": 7.0,
+    "beta_vag": 7.0,
+    "rrref_sym": RRREF,
+    "rrref_vag": RRREF,
+}
+_CHUNK = 2_000_000  # elements per (theta row x interval x piece) block in seconds mode
+
+
+def sigmoid_sym(x, rrref=RRREF, beta=7.0):
+    """S(x) = 1 / (1 + (x / RRref)^-beta): rises with the sensed RR (Ottesen's sigmoid)."""
+    return expit(beta * np.log(x / rrref))
+
+
+def sigmoid_vag(x, rrref=RRREF, beta=7.0):
+    """V(x) = 1 / (1 + (x / RRref)^beta): falls with the sensed RR."""
+    return expit(-beta * np.log(x / rrref))
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """Data-only structures of one RRSeries (cached: a fit evaluates the same data often)."""
+
+    kind: str  # "censored" | "density"
+    n_out: int  # len(data) - n_conditioning
+    cols: np.ndarray  # positions of the modelled intervals in the pointwise output
+    inverse: np.ndarray  # modelled interval -> row of the distinct (beats) / itself (seconds)
+    counts: np.ndarray  # multiplicity of each distinct row
+    r: np.ndarray  # RR of each distinct row
+    half: float  # half the resolution (censored)
+    sensed_s: np.ndarray  # beats: (K,) ; seconds: (M, P) sensed RR of each piece
+    sensed_v: np.ndarray
+    starts: np.ndarray | None  # seconds: (M, P) piece starts
+
+
+class FeedbackRates(PartialModel):
+    """Baroreflex feedback rates with delays (Case III).
+
+    Parameters
+    ----------
+    delay_unit : {"beats", "seconds"}
+        How ``tau_sym`` / ``tau_vag`` are counted (see the module docstring).
+    thresholds : {"fixed"}
+        Fixed threshold times T_i. (``"inverse_gaussian"`` is not implemented for feedback.)
+    likelihood : {"censored", "density"}
+        ``censored`` (default): each RR known to within its sampling bin (needs the data's
+        resolution; falls back to ``density`` with a warning when unknown); ``density``: Eq. 16.
+    free : sequence of str, optional
+        The fitted parameters (``param_names``), default the six of Case I:
+        ``sym, lam_int, parasym, T_sym, T_int, T_vag``. Delays cannot be free.
+    fixed : dict, optional
+        Values of parameters held fixed; unspecified ones take the paper's defaults
+        (beta = 7, RRref = 0.58125 s, (tau_vag, tau_sym) = (2, 8)).
+    """
+
+    name = "feedback"
+    all_params = PARAMS
+    defaults = DEFAULTS
+    default_free = ("sym", "lam_int", "parasym", "T_sym", "T_int", "T_vag")
+    never_free = frozenset({"tau_sym", "tau_vag"})
+
+    def __init__(
+        self,
+        delay_unit: str = "beats",
+        thresholds: str = "fixed",
+        likelihood: str = "censored",
+        free=None,
+        fixed=None,
+    ):
+        if delay_unit not in ("beats", "seconds"):
+            raise BadInput(f"delay_unit={delay_unit!r}; use 'beats' or 'seconds'")
+        if thresholds != "fixed":
+            raise BadInput(
+                f"thresholds={thresholds!r} is not implemented for FeedbackRates; use 'fixed'"
+            )
+        if likelihood not in ("censored", "density"):
+            raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
+        self.delay_unit = delay_unit
+        self.thresholds = thresholds
+        self.likelihood = likelihood
+        self._init_params(free, fixed)
+        taus = (self.fixed["tau_sym"], self.fixed["tau_vag"])
+        if delay_unit == "beats":
+            if any(t < 1 or t != int(t) for t in taus):
+                raise BadInput(f"delays in beats must be integers >= 1, got {taus}")
+            taus = tuple(int(t) for t in taus)
+        elif any(t <= 0 for t in taus):
+            raise BadInput(f"delays in seconds must be > 0, got {taus}")
+        self.tau_sym, self.tau_vag = taus
+        self._cache = None
+
+    @property
+    def n_conditioning(self) -> int:
+        return max(self.tau_sym, self.tau_vag) if self.delay_unit == "beats" else 1
+
+    def config(self) -> dict:
+        return {
+            **super().config(),
+            "delay_unit": self.delay_unit,
+            "thresholds": self.thresholds,
+            "likelihood": self.likelihood,
+        }
+
+    # ----------------------------------------------------------------- parameters
+    def support(self, theta, data=None) -> np.ndarray:
+        """True where SYM, PARASYM >= 0, lam_int > 0, 0 < T_sym < T_int < T_vag and the
+        sigmoid parameters are > 0 (under ``density`` also T_sym <= the smallest RR)."""
+        p = self.full(theta)
+        ok = (p["sym"] >= 0) & (p["parasym"] >= 0) & (p["lam_int"] > 0)
+        ok &= (p["T_sym"] > 0) & (p["T_sym"] < p["T_int"]) & (p["T_int"] < p["T_vag"])
+        for k in ("beta_sym", "beta_vag", "rrref_sym", "rrref_vag"):
+            ok &= p[k] > 0
+        ok &= np.all(np.isfinite(np.stack(list(p.values()), axis=-1)), axis=-1)
+        if data is not None and self._kind(data) == "density":
+            ok &= p["T_sym"] <= data.rr.min()
+        return ok
+
+    def _rows(self, theta):
+        """(batch shape, dict of (B,) arrays with off-support rows replaced, ok mask (B,))."""
+        arr = self.as_theta(theta)
+        batch = arr.shape[:-1]
+        flat = arr.reshape(-1, self.ndim)
+        ok = self.support(flat)
+        p = self.full(flat)
+        p = {k: np.where(ok, v, _SAFE.get(k, 0.0)) for k, v in p.items()}
+        return batch, p, ok
+
+    @staticmethod
+    def _lam(p, sensed_s, sensed_v, extra_dims: int):
+        """Rates (B, ..., 3) for sensed RR arrays (...) and parameter rows (B,)."""
+        col = {k: v.reshape(v.shape + (1,) * extra_dims) for k, v in p.items()}
+        ls = col["sym"] * sigmoid_sym(sensed_s, col["rrref_sym"], col["beta_sym"])
+        lv = col["parasym"] * sigmoid_vag(sensed_v, col["rrref_vag"], col["beta_vag"])
+        li = np.broadcast_to(col["lam_int"], ls.shape)
+        return np.stack([ls, li, lv], axis=-1)
+
+    @staticmethod
+    def _T(p, extra_dims: int):
+        T = np.stack([p["T_sym"], p["T_int"], p["T_vag"]], axis=-1)
+        return T.reshape(T.shape[:1] + (1,) * extra_dims + (3,))
+
+    # ----------------------------------------------------------------- data preparation
+    def _kind(self, data) -> str:
+        if self.likelihood == "censored" and data.resolution is None:
+            return "density"
+        return self.likelihood
+
+    def modelled(self, data) -> np.ndarray:
+        """Boolean mask over the ``len(data) - n_conditioning`` pointwise entries: True where
+        the interval's history is in the data (not cut by the start or a gap)."""
+        m = self._prepare(data)
+        mask = np.zeros(m.n_out, dtype=bool)
+        mask[m.cols] = True
+        return mask
+
+    def _history_ok(self, data, m0):
+        """Interval j is modelled when m0[j] >= 0 and intervals m0[j]+1 .. j are contiguous."""
+        gaps = np.cumsum(~data.contiguous)
+        j = np.arange(len(data))
+        return (m0 >= 0) & (gaps[j] - gaps[np.maximum(m0, 0)] == 0)
+
+    def _prepare(self, data) -> _Prepared:
+        self.check_data(data)
+        if self._cache is not None and self._cache[0] is data:
+            return self._cache[1]
+        kind = self._kind(data)
+        if kind != self.likelihood:
+            warnings.warn(
+                f"{data!r} has no known resolution: FeedbackRates uses the density likelihood "
+                "(set the resolution, e.g. RRSeries.from_rr(rr, fs=128), for 'censored')",
+                UserWarning,
+                stacklevel=3,
+            )
+        rr, times = data.rr, data.times
+        n0 = self.n_conditioning
+        half = 0.5 * data.resolution if kind == "censored" else 0.0
+        if self.delay_unit == "beats":
+            tmax = max(self.tau_sym, self.tau_vag)
+            j = np.arange(len(data))
+            ok = self._history_ok(data, j - tmax)
+            jm = j[ok]
+            trip = np.stack([rr[jm], rr[jm - self.tau_sym], rr[jm - self.tau_vag]], axis=1)
+            uniq, inverse, counts = np.unique(trip, axis=0, return_inverse=True, return_counts=True)
+            prep = _Prepared(
+                kind, len(data) - n0, jm - n0, inverse.ravel(), counts,
+                uniq[:, 0], half, uniq[:, 1], uniq[:, 2], None,
+            )  # fmt: skip
+        else:
+            start = times - rr
+            chans = []
+            for tau in (self.tau_sym, self.tau_vag):
+                m0 = np.searchsorted(times, start - tau, side="right") - 1
+                m1 = np.searchsorted(times, times - tau, side="left") - 1
+                chans.append((m0, m1, tau))
+            ok = self._history_ok(data, chans[0][0]) & self._history_ok(data, chans[1][0])
+            ok[:n0] = False
+            jm = np.flatnonzero(ok)
+            bps, m0s = [], []
+            for m0, m1, tau in chans:
+                m0, m1 = m0[jm], m1[jm]
+                k = np.arange(max(int(np.max(m1 - m0, initial=0)), 1))
+                idx = m0[:, None] + 1 + k
+                bp = times[np.minimum(idx, len(data) - 1)] + tau - start[jm, None]
+                bps.append(np.where(idx <= m1[:, None], bp, np.inf))
+                m0s.append(m0)
+            starts, idx_s, idx_v = _pieces.merge_breakpoints(bps[0], m0s[0], bps[1], m0s[1])
+            prep = _Prepared(
+                kind, len(data) - n0, jm - n0, np.arange(jm.size), np.ones(jm.size),
+                rr[jm], half, rr[idx_s], rr[idx_v], starts,
+            )  # fmt: skip
+        self._cache = (data, prep)
+        return prep
+
+    # ----------------------------------------------------------------- likelihood
+    def _distinct_logp(self, p, prep) -> np.ndarray:
+        """log-likelihood of each distinct modelled row, shape (B, K)."""
+        r, h = prep.r, prep.half
+        if self.delay_unit == "beats":
+            lam = self._lam(p, prep.sensed_s, prep.sensed_v, 1)
+            T = self._T(p, 1)
+            if prep.kind == "censored":
+                return _eq16.log_bin_prob(r - h, r + h, lam, T)
+            return _eq16.logpdf(r, lam, T)
+        B = p["sym"].shape[0]
+        out = np.empty((B, r.size))
+        step = max(1, _CHUNK // max(1, B * prep.starts.shape[1]))
+        T = self._T(p, 1)
+        for a in range(0, r.size, step):
+            sl = slice(a, a + step)
+            lam = self._lam(p, prep.sensed_s[sl], prep.sensed_v[sl], 2)
+            st = prep.starts[sl]
+            if prep.kind == "censored":
+                out[:, sl] = _pieces.log_bin_prob(r[sl] - h, r[sl] + h, st, lam, T)
+            else:
+                out[:, sl] = _pieces.logpdf(r[sl], st, lam, T)
+        return out
+
+    def log_likelihood(self, theta, data, *, pointwise: bool = False) -> np.ndarray:
+        """Conditional log-likelihood given the first intervals (see the module docstring).
+
+        Returns shape theta.shape[:-1], or with ``pointwise=True`` (..., len(data) -
+        n_conditioning) with 0 at intervals that are conditioned on (:meth:`modelled`).
+        -inf for rows outside the support.
+        """
+        prep = self._prepare(data)
+        batch, p, ok = self._rows(theta)
+        logp = self._distinct_logp(p, prep)
+        if pointwise:
+            out = np.zeros((logp.shape[0], prep.n_out))
+            out[:, prep.cols] = logp[:, prep.inverse]
+            out[~ok] = -np.inf
+            return out.reshape(*batch, prep.n_out)
+        total = np.sum(logp * prep.counts, axis=-1)
+        return np.where(ok, total, -np.inf).reshape(batch)
+
+    def pit(self, theta, data, *, rng=None) -> np.ndarray:
+        """Time-rescaled u_k = F(RR_k | history) of the modelled intervals, shape (..., M).
+
+        Under ``censored`` the randomised PIT u = F(r - d/2) + V (F(r + d/2) - F(r - d/2)),
+        V ~ U(0, 1), which is exactly Uniform(0, 1) under the model.
+        """
+        prep = self._prepare(data)
+        batch, p, ok = self._rows(theta)
+        if not ok.all():
+            raise BadInput(f"pit: theta row(s) {np.flatnonzero(~ok).tolist()} outside support")
+        r, h = prep.r, prep.half
+        if self.delay_unit == "beats":
+            lam = self._lam(p, prep.sensed_s, prep.sensed_v, 1)
+            T = self._T(p, 1)
+            lo = _eq16.cdf(r - h, lam, T)
+            mass = np.exp(_eq16.log_bin_prob(r - h, r + h, lam, T)) if h else 0.0
+        else:
+            lam = self._lam(p, prep.sensed_s, prep.sensed_v, 2)
+            T = self._T(p, 1)
+            lo = _pieces.cdf(r - h, prep.starts, lam, T)
+            mass = np.exp(_pieces.log_bin_prob(r - h, r + h, prep.starts, lam, T)) if h else 0.0
+        lo = lo[:, prep.inverse]
+        if h:
+            lo = lo + mass[:, prep.inverse] * as_rng(rng).random(lo.shape)
+        return lo.reshape(*batch, lo.shape[-1])
+
+    # ----------------------------------------------------------------- simulation
+    def _start_history(self, p, history):
+        """History RR (H,) to continue from: given, or intervals of the mean RR [30] of the
+        rates at sensed RR = RRref (S = V = 1/2) when ``history`` is None."""
+        need = self.tau_sym if self.delay_unit == "beats" else 0
+        need = max(need, self.tau_vag if self.delay_unit == "beats" else 0)
+        if history is not None:
+            h = getattr(history, "rr", history)
+            h = np.asarray(h, dtype=np.float64)
+            if h.ndim != 1 or not np.all(np.isfinite(h)) or np.any(h <= 0):
+                raise BadInput("history must be a 1-D array (or RRSeries) of positive RR")
+            if self.delay_unit == "beats":
+                if h.size < need:
+                    raise BadInput(f"history has {h.size} intervals; the delays need {need}")
+                return h[-need:]
+            span = max(self.tau_sym, self.tau_vag)
+            back = np.cumsum(h[::-1])
+            k = int(np.searchsorted(back, span, side="right")) + 2
+            if back[-1] - h[0] <= span:
+                raise BadInput(f"history lasts {back[-1]:.3f} s; the delays need > {span} s")
+            return h[-k:]
+        lam = np.array([np.mean(p["sym"]) / 2, np.mean(p["lam_int"]), np.mean(p["parasym"]) / 2])
+        T = np.array([np.mean(p[k]) for k in ("T_sym", "T_int", "T_vag")])
+        x0 = (1.0 + lam @ T) / lam.sum()
+        if self.delay_unit == "beats":
+            return np.full(need, x0)
+        return np.full(int(np.ceil(max(self.tau_sym, self.tau_vag) / x0)) + 2, x0)
+
+    def simulate(self, theta, n: int, *, rng=None, history=None):
+        """Simulate ``n`` intervals for every theta row at once (the loop runs over beats).
+
+        ``history`` (RR array or RRSeries) is continued from; without it the run starts from
+        constant intervals (see ``_start_history``) - discard a burn-in for stationarity.
+        Returns an RRSeries for a single theta row (1-D theta), else an array (..., n).
+        """
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise BadInput(f"n={n!r} must be a positive integer")
+        batch, p, ok = self._rows(theta)
+        if not ok.all():
+            raise BadInput(
+                f"simulate: theta row(s) {np.flatnonzero(~ok).tolist()} are outside the support"
+            )
+        rng = as_rng(rng)
+        hist = self._start_history(p, history)
+        B, H = ok.size, hist.size
+        buf = np.empty((B, H + n))
+        buf[:, :H] = hist
+        E = rng.standard_exponential((B, n))
+        U = rng.random((B, n))
+        T = self._T(p, 0)
+        rows = np.arange(B)
+        if self.delay_unit == "beats":
+            for k in range(n):
+                j = H + k
+                lam = self._lam(p, buf[:, j - self.tau_sym], buf[:, j - self.tau_vag], 0)
+                buf[:, j] = self._draw(lam, E[:, k], U[:, k], T, rows)
+        else:
+            times = np.zeros((B, H + n))
+            times[:, :H] = np.cumsum(hist)
+            m0 = [
+                np.full(B, np.searchsorted(times[0, :H], times[0, H - 1] - tau, "right") - 1)
+                for tau in (self.tau_sym, self.tau_vag)
+            ]
+            for k in range(n):
+                j = H + k
+                s = times[:, j - 1]
+                bps = []
+                for c, tau in enumerate((self.tau_sym, self.tau_vag)):
+                    while True:
+                        adv = times[rows, m0[c] + 1] <= s - tau
+                        if not adv.any():
+                            break
+                        m0[c] = m0[c] + adv
+                    kk = np.arange(int(np.max(j - 1 - m0[c])))
+                    idx = m0[c][:, None] + 1 + kk
+                    bp = times[rows[:, None], np.minimum(idx, j - 1)] + tau - s[:, None]
+                    bps.append(np.where(idx <= j - 1, bp, np.inf))
+                starts, idx_s, idx_v = _pieces.merge_breakpoints(bps[0], m0[0], bps[1], m0[1])
+                r2 = rows[:, None]
+                lam = self._lam(p, buf[r2, idx_s], buf[r2, idx_v], 1)
+                w, q = _pieces.invert(E[:, k], starts, lam)
+                lam_q = lam[rows, q]
+                ch = np.sum(
+                    U[:, k, None] * lam_q.sum(-1)[:, None] > np.cumsum(lam_q, -1)[:, :2], -1
+                )
+                buf[:, j] = w + T[rows, ch]
+                times[:, j] = s + buf[:, j]
+        out = buf[:, H:].reshape(*batch, n)
+        if len(batch) == 0:
+            from ..records import RRSeries
+
+            return RRSeries.from_rr(out)
+        return out
+
+    @staticmethod
+    def _draw(lam, E, U, T, rows):
+        """One Eq. 16 interval per row: first spike at Exp(Lam), origin i w.p. lam_i / Lam."""
+        Lam = lam.sum(-1)
+        ch = np.sum(U[:, None] * Lam[:, None] > np.cumsum(lam, -1)[:, :2], -1)
+        return E / Lam + T[rows, ch]
+
+
+def delay_grid(tau_sym, tau_vag, **model_kwargs) -> dict[str, FeedbackRates]:
+    """One FeedbackRates per (tau_sym, tau_vag) on the product grid, keyed
+    ``"tau_sym=a,tau_vag=b"``: fit each (``cardiotone.fit``) and compare or weight them by
+    PSIS-LOO (``cardiotone.compare``). All other options go to every model; a ``fixed`` dict is
+    shared (its delays are overridden by the grid)."""
+    fixed = dict(model_kwargs.pop("fixed", None) or {})
+    out = {}
+    for a, b in itertools.product(np.atleast_1d(tau_sym), np.atleast_1d(tau_vag)):
+        a, b = (int(x) if float(x).is_integer() else float(x) for x in (a, b))
+        out[f"tau_sym={a},tau_vag={b}"] = FeedbackRates(
+            **model_kwargs, fixed={**fixed, "tau_sym": a, "tau_vag": b}
+        )
+    return out
