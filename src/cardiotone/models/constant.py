@@ -18,6 +18,7 @@ the distinct RR values with their counts. ``method="direct"`` evaluates per inte
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 from typing import Any
@@ -132,13 +133,16 @@ class ConstantRates(Model):
         return arr[..., 0:3], arr[..., 3:6], shape
 
     def _admissible(self, arr: np.ndarray) -> np.ndarray:
-        lam, T, shape = self._split(arr)
-        with np.errstate(invalid="ignore"):
-            ok = np.all(np.isfinite(arr), axis=-1)
-            ok &= np.all(lam >= 0, axis=-1) & (lam.sum(axis=-1) > 0)
-            ok &= (T[..., 0] > 0) & (T[..., 1] > T[..., 0]) & (T[..., 2] > T[..., 1])
-            if shape is not None:
-                ok &= np.all(shape > 0, axis=-1)
+        # comparisons only (no arithmetic on inf), so no floating-point warnings can arise
+        lam = arr[..., 0:3]
+        ok = np.isfinite(arr).all(-1)
+        ok &= lam.min(-1) >= 0
+        ok &= lam.max(-1) > 0
+        ok &= arr[..., 3] > 0
+        ok &= arr[..., 4] > arr[..., 3]
+        ok &= arr[..., 5] > arr[..., 4]
+        if self.thresholds != "fixed":
+            ok &= arr[..., 6:9].min(-1) > 0
         return ok
 
     def _first_threshold_ok(self, T1: np.ndarray, prep: _Prepared, likelihood: str) -> np.ndarray:
@@ -249,25 +253,31 @@ class ConstantRates(Model):
         self.check_data(data)
         arr = self.as_theta(theta)
         prep = _prepare(data)
-        lik = self.likelihood_for(data).likelihood
+        lik = self.likelihood if prep.resolution is not None else "density"
+        fast_eq16 = lik == "density" and self.thresholds == "fixed" and method != "direct"
+        if fast_eq16 and arr.ndim == 1 and not pointwise:
+            return _eq16_sufficient_row(arr, prep)
         batch_shape = arr.shape[:-1]
         flat = arr.reshape(-1, self.ndim)
         ok = self._admissible(flat)
         ok &= self._first_threshold_ok(flat[:, 3], prep, lik)
-        rows = flat[ok]
-        n = prep.rr.size
-        out = np.full((flat.shape[0], n) if pointwise else flat.shape[0], -np.inf)
-        if rows.shape[0]:
-            if method == "direct":
-                terms = self._terms(prep.rr, rows, prep, lik)
-                out[ok] = terms if pointwise else terms.sum(axis=-1)
-            elif pointwise:
-                out[ok] = self._terms(prep.values, rows, prep, lik)[:, prep.inverse]
-            elif lik == "density" and self.thresholds == "fixed":
-                out[ok] = _eq16_sufficient(rows, prep)
-            else:
-                out[ok] = self._terms(prep.values, rows, prep, lik) @ prep.counts
-        return out.reshape(batch_shape + out.shape[1:])
+        every = bool(ok.all())
+        rows = flat if every else flat[ok]
+        if method == "direct":
+            vals = self._terms(prep.rr, rows, prep, lik)
+            vals = vals if pointwise else vals.sum(axis=-1)
+        elif pointwise:
+            vals = self._terms(prep.values, rows, prep, lik)[:, prep.inverse]
+        elif fast_eq16:
+            vals = _eq16_sufficient(rows, prep)
+        else:
+            vals = self._terms(prep.values, rows, prep, lik) @ prep.counts
+        if every:
+            out = vals
+        else:
+            out = np.full((flat.shape[0], *vals.shape[1:]), -np.inf)
+            out[ok] = vals
+        return out.reshape(batch_shape + out.shape[1:])[()]
 
     def _terms(self, r, rows, prep: _Prepared, lik: str) -> np.ndarray:
         """Per-value log-likelihood terms, shape (m, r.size), for admissible rows (m, ndim)."""
@@ -393,18 +403,46 @@ def _eq16_sufficient(rows: np.ndarray, prep: _Prepared) -> np.ndarray:
     """log L of Eq. 16 from the sufficient statistics [26], for admissible rows (m, 6):
     log L = -Lam sum RR + n log f1 + l log(f1 + f2) + m log(f1 + f2 + f3), f_i = lam_i e^{Lam T_i},
     with n, l, m the numbers of RR in [T1, T2), [T2, T3), [T3, inf) (T1 <= min RR is checked by
-    the caller). Zero rates are allowed: a zero count times log 0 contributes 0."""
+    the caller). The f_i are scaled by e^{-Lam T_3} against overflow. Zero rates are allowed: a
+    zero count contributes nothing, a positive count of an empty f-sum makes L = 0."""
     lam = rows[:, 0:3]
     T = rows[:, 3:6]
-    Lam = lam.sum(axis=1)
-    below = np.searchsorted(prep.rr_sorted, T, side="left")  # counts of RR < T_i
+    Lam = lam.sum(1)
     n_tot = prep.rr_sorted.size
-    cnt = np.diff(np.concatenate([below, np.full((rows.shape[0], 1), n_tot)], axis=1), axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        logf = np.log(lam) + Lam[:, None] * T
-        cum = np.logaddexp.accumulate(logf, axis=1)
-        terms = np.where(cnt > 0, cnt * cum, 0.0)
-    return terms.sum(axis=1) - Lam * prep.total
+    below = np.searchsorted(prep.rr_sorted, T, side="left")  # counts of RR < T_i
+    cnt = np.empty(below.shape)
+    cnt[:, :2] = below[:, 1:] - below[:, :2]
+    cnt[:, 2] = n_tot - below[:, 2]
+    csum = (lam * np.exp(Lam[:, None] * (T - T[:, 2:3]))).cumsum(1)
+    empty = csum <= 0.0
+    out = (cnt * np.log(np.maximum(csum, 1e-300))).sum(1)
+    out += Lam * (n_tot * T[:, 2] - prep.total)
+    if empty.any():
+        out[(empty & (cnt > 0)).any(1)] = -np.inf
+    return out
+
+
+def _eq16_sufficient_row(row: np.ndarray, prep: _Prepared) -> np.float64:
+    """:func:`_eq16_sufficient` for one theta row in Python floats, with the support check:
+    a single call costs a few microseconds instead of tens (numpy's per-call overhead)."""
+    l1, l2, l3, t1, t2, t3 = row.tolist()
+    Lam = l1 + l2 + l3
+    if not (min(l1, l2, l3) >= 0.0 and 0.0 < Lam < math.inf and 0.0 < t1 < t2 < t3 < math.inf):
+        return np.float64(-np.inf)
+    if t1 > prep.rmin:
+        return np.float64(-np.inf)
+    b2, b3 = prep.rr_sorted.searchsorted(row[4:6]).tolist()
+    n_tot = prep.rr_sorted.size
+    c1 = l1 * math.exp(Lam * (t1 - t3))
+    c2 = c1 + l2 * math.exp(Lam * (t2 - t3))
+    c3 = c2 + l3
+    out = Lam * (n_tot * t3 - prep.total)
+    for count, c in ((b2, c1), (b3 - b2, c2), (n_tot - b3, c3)):
+        if count:
+            if c <= 0.0:
+                return np.float64(-np.inf)
+            out += count * math.log(c)
+    return np.float64(out)
 
 
 def _threshold_moments(kind: str, T: np.ndarray, shape):
