@@ -27,6 +27,8 @@ import re
 import tempfile
 import urllib.error
 import urllib.request
+import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cache, lru_cache
 from pathlib import Path
@@ -110,10 +112,20 @@ class Database:
         return len(self.records)
 
 
+def _closest(name: str, candidates, *, n: int = 4, cutoff: float = 0.5) -> list[str]:
+    """The ``n`` candidates most similar to ``name`` (difflib ratio; ties alphabetical)."""
+    scored = []
+    for c in candidates:
+        m = difflib.SequenceMatcher(None, name, c)
+        if m.real_quick_ratio() >= cutoff and m.quick_ratio() >= cutoff and m.ratio() >= cutoff:
+            scored.append((-m.ratio(), c))
+    return [c for _, c in sorted(scored)[:n]]
+
+
 def _db_entry(db: str) -> dict:
     reg = _registry()
     if db not in reg:
-        close = difflib.get_close_matches(str(db), reg, n=3, cutoff=0.3)
+        close = _closest(str(db), reg, n=3, cutoff=0.3)
         hint = f"; did you mean {', '.join(close)}?" if close else ""
         raise RecordNotFound(f"unknown database {db!r}{hint} (known: {', '.join(sorted(reg))})")
     return reg[db]
@@ -174,7 +186,7 @@ def find_db(name: str, db: str | None = None) -> tuple[str, str]:
                 return d, name
         candidates = tuple(r for d in _registry() for r in _database(d).records)
         where = "any known database"
-    close = difflib.get_close_matches(name, candidates, n=4, cutoff=0.5)
+    close = _closest(name, candidates)
     hint = f"; closest: {', '.join(close)}" if close else ""
     raise RecordNotFound(
         f"record {name!r} is not in {where}{hint} (list them with `cardiotone records`)"
@@ -305,17 +317,21 @@ def download_record(
 
 def _locate(db: str, record: str, data_dir, download: bool) -> tuple[str, Path]:
     files = _record_files(db, record)
-    searched = []
+    searched, partial = [], []
     for origin, folder in _candidate_dirs(db, data_dir):
-        if all((folder / f).is_file() for f in files):
+        present = [(folder / f).is_file() for f in files]
+        if all(present):
             return origin, folder
+        if any(present):
+            gone = [f for f, ok in zip(files, present, strict=True) if not ok]
+            partial.append(f"{', '.join(gone)} missing in {folder}")
         searched.append(str(folder))
     if download:
         return "download", download_record(record, db=db)
-    missing = files
+    where = "; ".join(partial) if partial else f"not found in {'; '.join(searched)}"
     raise RecordNotFound(
-        f"record {db}/{record}: file(s) {', '.join(missing)} not found in "
-        f"{'; '.join(dict.fromkeys(searched))} (set CARDIOTONE_DATA or allow download=True)"
+        f"record {db}/{record} ({', '.join(files)}): {where} "
+        "(set CARDIOTONE_DATA or allow download)"
     )
 
 
@@ -347,13 +363,25 @@ def parse_comments(comments) -> dict:
     return out
 
 
+@contextmanager
+def _wfdb():
+    """Import wfdb and silence the pandas deprecation warnings it triggers (wfdb 4.3 calls
+    ``DataFrame.set_index(inplace=True)``, deprecated in pandas 3.1) while it runs."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="The inplace keyword", category=DeprecationWarning
+        )
+        import wfdb
+
+        yield wfdb
+
+
 def read_header(path: Path) -> tuple[float, tuple[str, ...]]:
     """Sampling frequency and comment lines of a WFDB header ``path`` (``.hea``)."""
-    import wfdb
-
     path = Path(path)
     try:
-        h = wfdb.rdheader(str(path.with_suffix("")))
+        with _wfdb() as wfdb:
+            h = wfdb.rdheader(str(path.with_suffix("")))
     except Exception as exc:  # wfdb raises many types on a bad header
         raise BadRecord(f"cannot read the header {path}: {exc}") from None
     if not (h.fs and h.fs > 0):
@@ -363,8 +391,6 @@ def read_header(path: Path) -> tuple[float, tuple[str, ...]]:
 
 @lru_cache(maxsize=4)
 def _read_annotations_cached(path: str, size: int, mtime_ns: int):
-    import wfdb
-
     p = Path(path)
     raw = p.read_bytes()
     # A WFDB MIT-format annotation file is a sequence of 16-bit words ending with a 0 word.
@@ -374,7 +400,8 @@ def _read_annotations_cached(path: str, size: int, mtime_ns: int):
             "replace it with a fresh copy"
         )
     try:
-        ann = wfdb.rdann(str(p.with_suffix("")), p.suffix[1:])
+        with _wfdb() as wfdb:
+            ann = wfdb.rdann(str(p.with_suffix("")), p.suffix[1:])
     except Exception as exc:  # wfdb raises many types on a bad file
         raise BadRecord(f"cannot read the annotation file {p}: {exc}") from None
     samples = np.asarray(ann.sample, dtype=np.int64)
