@@ -1,0 +1,152 @@
+"""Shared plumbing of the ``analyses/NN_*.py`` scripts: arguments, output folder, tables, figures.
+
+Every script writes into its own folder (``analyses/output/<stem>/`` unless ``--out``): CSV and
+Markdown tables, PNG figures and a ``summary.json`` of the headline numbers that
+``run_all.py`` reads to write ``RESULTS.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+OUTPUT = ROOT / "output"
+DEFAULT_MIRROR = ROOT.parents[1] / "shared" / "data" / "physionet"
+if "CARDIOTONE_DATA" not in os.environ and DEFAULT_MIRROR.is_dir():
+    os.environ["CARDIOTONE_DATA"] = str(DEFAULT_MIRROR)
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+DPI = 80
+
+
+def parse(stem: str, description: str, argv=None, extra=None) -> argparse.Namespace:
+    """Parse the common ``--quick`` / ``--out`` options (plus ``extra(parser)`` ones) and create
+    the output folder; the namespace gains ``out`` as a :class:`Path`."""
+    p = argparse.ArgumentParser(prog=f"{stem}.py", description=description)
+    p.add_argument("--quick", action="store_true", help="tiny settings for a smoke test")
+    p.add_argument("--out", type=Path, default=OUTPUT / stem, help="output folder")
+    if extra is not None:
+        extra(p)
+    args = p.parse_args(argv)
+    args.out = Path(args.out)
+    args.out.mkdir(parents=True, exist_ok=True)
+    return args
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        if not math.isfinite(v):
+            return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        a = abs(v)
+        if a != 0 and (a < 1e-3 or a >= 1e5):
+            return f"{v:.3e}"
+        return f"{v:.4g}"
+    return str(v)
+
+
+def markdown_table(df) -> str:
+    """A pipe table of a pandas DataFrame (index dropped), floats to 4 significant digits."""
+    cols = [str(c) for c in df.columns]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for row in df.itertuples(index=False):
+        lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_table(df, out: Path, name: str, caption: str) -> None:
+    """Write ``<name>.csv`` and ``<name>.md`` (caption, then the table) into ``out``."""
+    df.to_csv(out / f"{name}.csv", index=False)
+    (out / f"{name}.md").write_text(f"{caption}\n\n{markdown_table(df)}")
+
+
+def figure(nrows=1, ncols=1, *, size=(6.0, 4.0)):
+    """A matplotlib (Agg) figure and axes, imported lazily."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(nrows, ncols, figsize=size, squeeze=False)
+
+
+def save_figure(fig, out: Path, name: str) -> None:
+    """Save ``fig`` as ``<name>.png`` at a modest dpi and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(out / f"{name}.png", dpi=DPI)
+    plt.close(fig)
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating, float)):
+        o = float(o)
+        return o if math.isfinite(o) else None
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    return o
+
+
+def write_json(path: Path, obj) -> None:
+    """Write ``obj`` as JSON (numpy scalars/arrays converted, non-finite floats as null)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(obj), indent=1, sort_keys=True))
+    tmp.replace(path)
+
+
+def read_json(path: Path):
+    """Read a JSON file written by :func:`write_json`."""
+    return json.loads(Path(path).read_text())
+
+
+def bootstrap_ci(stat, *samples, n_boot=2000, rng=0, level=0.95):
+    """Percentile bootstrap interval of ``stat(*samples)``, resampling each sample independently.
+
+    Returns (estimate, lo, hi)."""
+    rng = np.random.default_rng(rng)
+    samples = [np.asarray(s, dtype=float) for s in samples]
+    est = float(stat(*samples))
+    reps = np.empty(n_boot)
+    for b in range(n_boot):
+        reps[b] = stat(*(s[rng.integers(0, s.size, s.size)] for s in samples))
+    a = (1 - level) / 2
+    lo, hi = np.nanquantile(reps, [a, 1 - a])
+    return est, float(lo), float(hi)
+
+
+def permutation_pvalue(x, y, *, n_perm=10000, rng=0) -> float:
+    """Two-sided permutation p-value for a difference of means between samples x and y."""
+    rng = np.random.default_rng(rng)
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    pooled = np.concatenate([x, y])
+    obs = abs(x.mean() - y.mean())
+    idx = np.argsort(rng.random((n_perm, pooled.size)), axis=1)
+    perm = pooled[idx]
+    d = np.abs(perm[:, : x.size].mean(axis=1) - perm[:, x.size :].mean(axis=1))
+    return float((1 + np.sum(d >= obs - 1e-15)) / (n_perm + 1))
+
+
+def holm(p) -> np.ndarray:
+    """Holm step-down adjusted p-values (family-wise error over all entries of ``p``)."""
+    p = np.asarray(p, dtype=float)
+    order = np.argsort(p)
+    m = p.size
+    adj = np.maximum.accumulate((m - np.arange(m)) * p[order])
+    out = np.empty(m)
+    out[order] = np.minimum(adj, 1.0)
+    return out
