@@ -115,7 +115,7 @@ def invert(E, starts, lam):
     """
     Lam = lam.sum(axis=-1)
     C = cumulative(starts, Lam)
-    q = np.sum(C <= E[..., None], axis=-1) - 1
+    q = np.sum(E[..., None] >= C, axis=-1) - 1
     Cq = np.take_along_axis(C, q[..., None], axis=-1)[..., 0]
     Lq = np.take_along_axis(Lam, q[..., None], axis=-1)[..., 0]
     st = np.take_along_axis(starts, q[..., None], axis=-1)[..., 0]

@@ -264,9 +264,17 @@ class FeedbackRates(PartialModel):
             trip = np.stack([rr[jm], rr[jm - self.tau_sym], rr[jm - self.tau_vag]], axis=1)
             uniq, inverse, counts = np.unique(trip, axis=0, return_inverse=True, return_counts=True)
             prep = _Prepared(
-                kind, len(data) - n0, jm - n0, inverse.ravel(), counts,
-                uniq[:, 0], half, uniq[:, 1], uniq[:, 2], None,
-            )  # fmt: skip
+                kind,
+                len(data) - n0,
+                jm - n0,
+                inverse.ravel(),
+                counts,
+                uniq[:, 0],
+                half,
+                uniq[:, 1],
+                uniq[:, 2],
+                None,
+            )
         else:
             start = times - rr
             chans = []
@@ -287,9 +295,17 @@ class FeedbackRates(PartialModel):
                 m0s.append(m0)
             starts, idx_s, idx_v = _pieces.merge_breakpoints(bps[0], m0s[0], bps[1], m0s[1])
             prep = _Prepared(
-                kind, len(data) - n0, jm - n0, np.arange(jm.size), np.ones(jm.size),
-                rr[jm], half, rr[idx_s], rr[idx_v], starts,
-            )  # fmt: skip
+                kind,
+                len(data) - n0,
+                jm - n0,
+                np.arange(jm.size),
+                np.ones(jm.size),
+                rr[jm],
+                half,
+                rr[idx_s],
+                rr[idx_v],
+                starts,
+            )
         self._cache = (data, prep)
         return prep
 
@@ -389,13 +405,41 @@ class FeedbackRates(PartialModel):
             return np.full(need, x0)
         return np.full(int(np.ceil(max(self.tau_sym, self.tau_vag) / x0)) + 2, x0)
 
-    def simulate(self, theta, n: int, *, rng=None, history=None):
-        """Simulate ``n`` intervals for every theta row at once (the loop runs over beats).
+    def simulate(self, theta, n: int, *, rng=None, history=None, resolution=None):
+        """Simulate ``n`` RR intervals after ``history``.
 
-        ``history`` (RR array or RRSeries) is continued from; without it the run starts from
-        constant intervals (see ``_start_history``) - discard a burn-in for stationarity.
-        Returns an RRSeries for a single theta row (1-D theta), else an array (..., n).
+        Parameters
+        ----------
+        theta : array_like (ndim,) or (m, ndim), or dict
+        n : int
+        rng : None, int or Generator
+        history : RR array or RRSeries, optional
+            Observed intervals to continue from (posterior-predictive runs). Without it the run
+            starts from constant intervals of the mean RR [30] at sensed RR = RRref; discard a
+            burn-in if stationarity matters.
+        resolution : float, optional
+            Round the beat times to multiples of it (as sample-index annotations are); the
+            model itself senses the exact intervals.
+
+        Returns
+        -------
+        RRSeries for one theta row; a list of RRSeries for a 2-D theta (as ConstantRates).
+        :meth:`simulate_array` gives the (..., n) array directly.
         """
+        from ..records import RRSeries
+
+        arr = self.as_theta(theta)
+        if arr.ndim > 2:
+            raise BadInput(f"simulate takes theta of shape (ndim,) or (m, ndim), got {arr.shape}")
+        rr = self.simulate_array(arr, n, rng=rng, history=history, resolution=resolution)
+        meta = {"simulated": self.config()}
+        if rr.ndim == 1:
+            return RRSeries.from_rr(rr, resolution=resolution, meta=meta)
+        return [RRSeries.from_rr(x, resolution=resolution, meta=meta) for x in rr]
+
+    def simulate_array(self, theta, n: int, *, rng=None, history=None, resolution=None):
+        """As :meth:`simulate`, for any batch of theta rows at once, returning an array
+        (..., n); the Python loop runs over beats only."""
         if not isinstance(n, (int, np.integer)) or n < 1:
             raise BadInput(f"n={n!r} must be a positive integer")
         batch, p, ok = self._rows(theta)
@@ -448,12 +492,15 @@ class FeedbackRates(PartialModel):
                 )
                 buf[:, j] = w + T[rows, ch]
                 times[:, j] = s + buf[:, j]
-        out = buf[:, H:].reshape(*batch, n)
-        if len(batch) == 0:
-            from ..records import RRSeries
-
-            return RRSeries.from_rr(out)
-        return out
+        out = buf[:, H:]
+        if resolution is not None:
+            if not resolution > 0:
+                raise BadInput(f"resolution={resolution!r} must be > 0 seconds")
+            beats = np.round(np.cumsum(out, axis=1) / resolution)
+            out = np.diff(beats, axis=1, prepend=0.0) * resolution
+            if np.any(out <= 0):
+                raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
+        return out.reshape(*batch, n)
 
     @staticmethod
     def _draw(lam, E, U, T, rows):

@@ -1,0 +1,267 @@
+"""Case III (FeedbackRates): likelihood against independent routes and against simulation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from cardiotone.checks.goodness import autocorrelation, ks_test
+from cardiotone.errors import BadInput
+from cardiotone.models import ConstantRates, _eq16, _pieces
+from cardiotone.models.feedback import FeedbackRates, delay_grid, sigmoid_sym, sigmoid_vag
+from cardiotone.records import RRSeries
+
+TH = np.array([5.0, 1.5, 10.0, 0.30, 0.45, 0.60])  # sym, lam_int, parasym, T_sym, T_int, T_vag
+
+
+def _sim(model, theta, n, seed, burn=200, resolution=None):
+    rr = model.simulate_array(theta, n + burn, rng=seed)[..., burn:]
+    if resolution is not None:
+        rr = np.round(rr / resolution) * resolution
+    return RRSeries.from_rr(rr, resolution=resolution)
+
+
+def test_sigmoids_match_the_paper():
+    x = np.array([0.4, 0.58125, 0.9])
+    assert np.allclose(sigmoid_sym(x), 1 / (1 + (x / 0.58125) ** -7.0))
+    assert np.allclose(sigmoid_vag(x), 1 / (1 + (x / 0.58125) ** 7.0))
+    assert sigmoid_sym(0.58125) == pytest.approx(0.5)
+
+
+def test_parameters_free_fixed_and_config():
+    m = FeedbackRates()
+    assert m.param_names == ("sym", "lam_int", "parasym", "T_sym", "T_int", "T_vag")
+    assert (m.tau_sym, m.tau_vag) == (8, 2)
+    cfg = m.config()
+    assert cfg["fixed"]["beta_sym"] == 7.0 and cfg["fixed"]["rrref_vag"] == pytest.approx(0.58125)
+    m2 = FeedbackRates(
+        free=["sym", "parasym"], fixed={"lam_int": 1.0, "T_sym": 0.3, "T_int": 0.45, "T_vag": 0.6}
+    )
+    assert m2.param_names == ("sym", "parasym")
+    full = m2.full(np.array([[1.0, 2.0]]))
+    assert full["T_int"][0] == 0.45 and full["parasym"][0] == 2.0
+    with pytest.raises(BadInput, match="tau_sym"):
+        FeedbackRates(free=["sym", "tau_sym"])
+    with pytest.raises(BadInput, match="neither free"):
+        FeedbackRates(free=["sym"])
+    with pytest.raises(BadInput, match="integers"):
+        FeedbackRates(fixed={"tau_sym": 2.5})
+    with pytest.raises(BadInput, match="unknown"):
+        FeedbackRates(fixed={"tau": 2})
+
+
+def test_denervated_equals_constant_rates(rng):
+    """SYM = PARASYM = 0 is ConstantRates(lam_sym = lam_vag = 0) on the modelled intervals."""
+    rr = np.round((0.5 + rng.exponential(0.3, 3000)) * 128) / 128
+    data = RRSeries.from_rr(rr, fs=128)
+    for lik in ("censored", "density"):
+        fb = FeedbackRates(likelihood=lik)
+        cr = ConstantRates(likelihood=lik)
+        th = np.array([[0.0, 1.3, 0.0, 0.45, 0.6, 0.8], [0.0, 2.0, 0.0, 0.3, 0.5, 0.7]])
+        thc = np.column_stack([th[:, 0], th[:, 1], th[:, 2], th[:, 3:]])
+        a = fb.log_likelihood(th, data, pointwise=True)
+        b = cr.log_likelihood(thc, data, pointwise=True)[:, fb.n_conditioning :]
+        np.testing.assert_allclose(a, b, rtol=1e-12)
+        np.testing.assert_allclose(fb.log_likelihood(th, data), b.sum(-1), rtol=1e-12)
+
+
+def test_beats_and_seconds_agree_for_equal_rr():
+    """Constant RR: every sensed interval is the same, so both delay conventions (the _eq16
+    kernels and the piecewise kernels with several breakpoints per interval) agree."""
+    data = RRSeries.from_rr(np.full(60, 0.8), fs=128)
+    th = np.array([[5.0, 1.5, 10.0, 0.3, 0.45, 0.6], [20.0, 0.5, 3.0, 0.35, 0.5, 0.75]])
+    for lik in ("density", "censored"):
+        b = FeedbackRates(likelihood=lik)
+        s = FeedbackRates("seconds", likelihood=lik, fixed={"tau_sym": 5.3, "tau_vag": 1.7})
+        lb = b.log_likelihood(th, data, pointwise=True)
+        ls = s.log_likelihood(th, data, pointwise=True)
+        mb, ms = b.modelled(data), s.modelled(data)
+        start = b.n_conditioning
+        sel_b = mb & ms[start - 1 :]
+        np.testing.assert_allclose(lb[:, sel_b], ls[:, start - 1 :][:, sel_b], rtol=1e-12)
+        assert ms.sum() == 60 - 1 - 7  # 5.3 s back needs 7 earlier beats
+
+
+def _brute_logpdf(data, j, r, th, tau_s, tau_v):
+    """Density of interval j at r straight from the definition: rates from the last beat
+    before t - tau found by search, integrals by adaptive quadrature."""
+    sym, lam_int, parasym, *T = th
+    s0 = data.times[j] - data.rr[j]
+
+    def rates(t):
+        ms = np.searchsorted(data.times, t - tau_s, side="right") - 1
+        mv = np.searchsorted(data.times, t - tau_v, side="right") - 1
+        return np.array(
+            [sym * sigmoid_sym(data.rr[ms]), lam_int, parasym * sigmoid_vag(data.rr[mv])]
+        )
+
+    brk = [b - s0 for b in np.concatenate([data.times + tau_s, data.times + tau_v])]
+    p = 0.0
+    for i in range(3):
+        w = r - T[i]
+        if w < 0:
+            continue
+        pts = [b for b in brk if 0 < b < w]
+        integral = integrate.quad(
+            lambda u: rates(s0 + u).sum(),
+            0,
+            w,
+            points=pts or None,
+            epsabs=1e-13,
+            epsrel=1e-13,
+            limit=200,
+        )[0]
+        p += rates(s0 + w)[i] * np.exp(-integral)
+    return np.log(p)
+
+
+def test_seconds_likelihood_against_definition(rng):
+    rr = 0.55 + rng.exponential(0.25, 40)
+    data = RRSeries.from_rr(rr)
+    m = FeedbackRates("seconds", likelihood="density", fixed={"tau_sym": 2.2, "tau_vag": 0.9})
+    ll = m.log_likelihood(TH, data, pointwise=True)
+    mask = m.modelled(data)
+    js = np.flatnonzero(mask) + m.n_conditioning
+    assert js.size > 25
+    for j in js[:12]:
+        ref = _brute_logpdf(data, j, rr[j], TH, 2.2, 0.9)
+        assert ll[j - m.n_conditioning] == pytest.approx(ref, rel=1e-9, abs=1e-9)
+
+
+def test_piecewise_density_integrates_and_cdf_matches(rng):
+    starts = np.array([0.0, 0.13, 0.31, 0.52, np.inf])
+    lam = np.column_stack([rng.uniform(0, 8, 5), np.full(5, 1.2), rng.uniform(0, 6, 5)])
+    T = np.array([0.3, 0.45, 0.6])
+
+    def pdf(r):
+        return float(np.exp(_pieces.logpdf(np.array(r), starts, lam, T)))
+
+    kinks = np.unique((starts[:4, None] + T).ravel())  # pdf is smooth between these
+
+    def integral(x):
+        edges = [e for e in kinks if e < x] + [x]
+        return sum(
+            integrate.quad(pdf, a, b, epsabs=1e-14, epsrel=1e-13, limit=200)[0]
+            for a, b in zip(edges[:-1], edges[1:], strict=True)
+        )
+
+    total = integral(1.5) + integrate.quad(pdf, 1.5, np.inf, epsabs=1e-14)[0]
+    assert total == pytest.approx(1.0, abs=1e-11)
+    for x in (0.41, 0.55, 0.83, 1.4):
+        ref = integral(x)
+        assert float(_pieces.cdf(np.array(x), starts, lam, T)) == pytest.approx(ref, abs=1e-10)
+        lo, hi = x - 0.004, x + 0.004
+        diff = _pieces.cdf(np.array(hi), starts, lam, T) - _pieces.cdf(np.array(lo), starts, lam, T)
+        assert np.exp(_pieces.log_bin_prob(np.array(lo), np.array(hi), starts, lam, T)) == (
+            pytest.approx(float(diff), rel=1e-9)
+        )
+    # one piece is Eq. 16
+    one = np.array([0.0, np.inf])
+    r = np.array([0.35, 0.5, 0.9])
+    np.testing.assert_allclose(
+        _pieces.logpdf(r, one, np.broadcast_to(lam[0], (3, 2, 3)), T), _eq16.logpdf(r, lam[0], T)
+    )
+
+
+@pytest.mark.parametrize(
+    "unit,taus", [("beats", (8, 2)), ("beats", (6, 6)), ("seconds", (4.1, 1.3))]
+)
+@pytest.mark.parametrize(
+    "theta",
+    [
+        TH,
+        [0.0, 1.5, 10.0, 0.3, 0.45, 0.6],
+        [5.0, 1.5, 0.0, 0.3, 0.45, 0.6],
+        [30.0, 1.0, 30.0, 0.25, 0.5, 0.7],
+    ],
+    ids=["both", "sym_cut", "vag_cut", "strong"],
+)
+def test_simulation_rescales_to_iid_uniform(unit, taus, theta):
+    m = FeedbackRates(unit, likelihood="density", fixed={"tau_sym": taus[0], "tau_vag": taus[1]})
+    data = _sim(m, np.asarray(theta), 2000, seed=7)
+    u = m.pit(theta, data)
+    ks = ks_test(u)
+    assert ks.pvalue > 0.01, ks
+    acf = autocorrelation(u, lags=range(1, 11))
+    assert np.all(np.abs(acf.acf) < 1.5 * 1.96 / np.sqrt(u.size)), acf.acf
+
+
+def test_rescaling_detects_a_wrong_model():
+    """The check has power: strong feedback data rescaled under the wrong delays fail."""
+    strong = np.array([30.0, 1.0, 30.0, 0.25, 0.5, 0.7])
+    m = FeedbackRates(likelihood="density", fixed={"tau_sym": 1, "tau_vag": 1})
+    data = _sim(m, strong, 2000, seed=7)
+    wrong = FeedbackRates(likelihood="density", fixed={"tau_sym": 8, "tau_vag": 8})
+    u = wrong.pit(strong, data)
+    acf = autocorrelation(u, lags=range(1, 11))
+    assert ks_test(u).pvalue < 0.01 or acf.fraction_outside > 0.2
+
+
+def test_censored_pit_and_bin_on_quantised_simulation():
+    m = FeedbackRates(likelihood="censored")
+    data = _sim(m, TH, 3000, seed=11, resolution=1 / 128)
+    u = m.pit(TH, data, rng=3)
+    assert ks_test(u).pvalue > 0.01
+    # censored -> density + log(resolution) as the bins shrink
+    fine = RRSeries.from_rr(np.round(data.rr * 1e6) / 1e6, resolution=1e-6)
+    d = FeedbackRates(likelihood="density").log_likelihood(TH, fine, pointwise=True)
+    c = m.log_likelihood(TH, fine, pointwise=True)
+    np.testing.assert_allclose(c, d + np.log(1e-6), atol=1e-4)
+
+
+def test_vectorised_over_theta_rows():
+    m = FeedbackRates("seconds", fixed={"tau_sym": 3.0, "tau_vag": 1.0})
+    data = _sim(m, TH, 300, seed=2, resolution=1 / 128)
+    th = TH * np.linspace(0.8, 1.2, 6)[:, None, None] * np.ones((6, 2, 6))
+    th[..., 3:] = TH[3:]
+    ll = m.log_likelihood(th, data)
+    assert ll.shape == (6, 2)
+    assert ll[2, 1] == pytest.approx(float(m.log_likelihood(th[2, 1], data)), rel=1e-12)
+    bad = th.copy()
+    bad[0, 0, 3] = 0.9  # T_sym > T_int
+    assert m.log_likelihood(bad, data)[0, 0] == -np.inf
+
+
+def test_gaps_break_the_history(rng):
+    """An interval whose history crosses a gap is conditioned on: the log-likelihood of a gapped
+    series is the sum over its two contiguous pieces."""
+    m = FeedbackRates()
+    rr = np.round(_sim(m, TH, 200, seed=4).rr * 128) / 128
+    times = np.cumsum(rr)
+    times[100:] += 5.0  # a 5 s gap after interval 99
+    gapped = RRSeries(times=times, rr=rr, symbols=np.full(200, "N"), fs=128, resolution=1 / 128)
+    a = RRSeries.from_rr(rr[:100], fs=128)
+    b = RRSeries.from_rr(rr[100:], fs=128)
+    total = m.log_likelihood(TH, gapped)
+    assert total == pytest.approx(float(m.log_likelihood(TH, a) + m.log_likelihood(TH, b)))
+    mask = m.modelled(gapped)
+    assert mask.sum() == 200 - 2 * 8
+    assert m.pit(TH, gapped, rng=1).shape == (mask.sum(),)
+
+
+def test_simulate_history_and_errors():
+    m = FeedbackRates()
+    hist = np.full(8, 0.9)
+    a = m.simulate(TH, 50, rng=5, history=hist)
+    b = m.simulate(TH, 50, rng=5, history=RRSeries.from_rr(hist))
+    np.testing.assert_array_equal(a.rr, b.rr)
+    many = m.simulate(np.stack([TH, TH]), 20, rng=1, resolution=1 / 128)
+    assert len(many) == 2 and many[0].resolution == 1 / 128
+    assert np.allclose(many[0].rr * 128, np.round(many[0].rr * 128))
+    c = m.simulate(TH, 50, rng=5, history=np.full(8, 0.4))
+    assert a.rr[0] != c.rr[0]  # the history sets the first rates
+    with pytest.raises(BadInput, match="need 8"):
+        m.simulate(TH, 5, history=np.full(3, 0.9))
+    with pytest.raises(BadInput, match="support"):
+        m.simulate([1.0, 1.0, 1.0, 0.5, 0.4, 0.6], 5)
+    with pytest.raises(BadInput, match="positive integer"):
+        m.simulate(TH, 0)
+
+
+def test_delay_grid():
+    grid = delay_grid([2, 6, 8], [2, 6], likelihood="density", fixed={"beta_sym": 5.0})
+    assert len(grid) == 6
+    m = grid["tau_sym=8,tau_vag=2"]
+    assert (m.tau_sym, m.tau_vag) == (8, 2) and m.fixed["beta_sym"] == 5.0
+    assert m.likelihood == "density" and m.n_conditioning == 8
