@@ -207,9 +207,10 @@ def _rs_values(x: np.ndarray, windows: np.ndarray) -> np.ndarray:
     for j, n in enumerate(windows):
         m = length // n
         seg = x[:, : m * n].reshape(rows, m, n)
-        walk = np.cumsum(seg - seg.mean(axis=-1, keepdims=True), axis=-1)
+        dev = seg - seg.mean(axis=-1, keepdims=True)
+        walk = np.cumsum(dev, axis=-1)
         r = walk.max(axis=-1) - walk.min(axis=-1)
-        s = seg.std(axis=-1, ddof=1)
+        s = np.sqrt((dev * dev).sum(axis=-1) / (n - 1))
         ok = (r != 0) & (s != 0)
         ratio = np.where(ok, r / np.where(ok, s, 1.0), 0.0)
         count = ok.sum(axis=-1)
