@@ -157,15 +157,14 @@ def _records(args: argparse.Namespace) -> int:
     from .physionet import databases, list_records, record_stats
 
     names = [args.db] if args.db else [d.name for d in databases()]
+    stats = {db: record_stats(db) for db in names}
+    rows = [(db, rec, stats[db].get(rec, {})) for db in names for rec in list_records(db)]
     print(f"{'db':<7} {'record':<8} {'beats':>7} {'hours':>6} {'age':>4} {'sex':>3}")
-    for db in names:
-        stats = record_stats(db)
-        for rec in list_records(db):
-            s = stats.get(rec, {})
-            print(
-                f"{db:<7} {rec:<8} {_fmt(s.get('beats'), 'd'):>7} "
-                f"{_fmt(s.get('hours'), '.2f'):>6} {_fmt(s.get('age')):>4} {_fmt(s.get('sex')):>3}"
-            )
+    for db, rec, s in rows:
+        print(
+            f"{db:<7} {rec:<8} {_fmt(s.get('beats'), 'd'):>7} "
+            f"{_fmt(s.get('hours'), '.2f'):>6} {_fmt(s.get('age')):>4} {_fmt(s.get('sex')):>3}"
+        )
     return 0
 
 
