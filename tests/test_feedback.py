@@ -265,3 +265,27 @@ def test_delay_grid():
     m = grid["tau_sym=8,tau_vag=2"]
     assert (m.tau_sym, m.tau_vag) == (8, 2) and m.fixed["beta_sym"] == 5.0
     assert m.likelihood == "density" and m.n_conditioning == 8
+
+
+@pytest.mark.parametrize("lik", ["censored", "density"])
+def test_grouped_fast_path_equals_direct_on_nsr001(nsr001, lik, rng):
+    data = nsr001.window(0, beats=20000)
+    m = FeedbackRates(likelihood=lik, fixed={"tau_sym": 6, "tau_vag": 3})
+    th = np.column_stack(
+        [rng.uniform(0, 20, 16), rng.uniform(0.2, 3, 16), rng.uniform(0, 20, 16),
+         rng.uniform(0.3, 0.5, 16), rng.uniform(0.52, 0.7, 16), rng.uniform(0.72, 1.0, 16)]
+    )  # fmt: skip
+    th[:3, 0] = 0.0
+    th[3:6, 2] = 0.0
+    th[6] = [4.0, 1.0, 6.0, 0.4, 0.4 + 1 / 512, 0.6]  # two thresholds inside one bin
+    th[7, 3:] = [0.5 - 1 / 256, 0.625 + 1 / 256, 0.75]  # thresholds on bin edges
+    assert m._prepare(data).groups is not None
+    fast = m.log_likelihood(th, data)
+    direct = m.log_likelihood(th, data, method="direct")
+    assert np.array_equal(np.isfinite(fast), np.isfinite(direct))
+    assert np.isfinite(direct).sum() >= 8
+    fin = np.isfinite(direct)
+    np.testing.assert_allclose(fast[fin], direct[fin], rtol=1e-9)
+    np.testing.assert_allclose(
+        direct, m.log_likelihood(th, data, pointwise=True).sum(-1), rtol=1e-12
+    )

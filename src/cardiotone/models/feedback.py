@@ -47,6 +47,7 @@ from scipy.special import expit
 from .._validate import as_rng
 from ..errors import BadInput
 from . import _eq16, _pieces
+from ._grouped import GroupTables
 from ._partial import PartialModel
 
 __all__ = ["FeedbackRates", "delay_grid", "sigmoid_sym", "sigmoid_vag"]
@@ -113,6 +114,9 @@ class _Prepared:
     sensed_s: np.ndarray  # beats: (K,) ; seconds: (M, P) sensed RR of each piece
     sensed_v: np.ndarray
     starts: np.ndarray | None  # seconds: (M, P) piece starts
+    groups: GroupTables | None = None  # beats: per sensed-pair tables (fast path)
+    log_s: np.ndarray | None = None  # beats: log sensed RR of each group (sigmoid argument)
+    log_v: np.ndarray | None = None
 
 
 class FeedbackRates(PartialModel):
@@ -263,6 +267,8 @@ class FeedbackRates(PartialModel):
             jm = j[ok]
             trip = np.stack([rr[jm], rr[jm - self.tau_sym], rr[jm - self.tau_vag]], axis=1)
             uniq, inverse, counts = np.unique(trip, axis=0, return_inverse=True, return_counts=True)
+            pairs, group = np.unique(trip[:, 1:], axis=0, return_inverse=True)
+            tables = GroupTables.build(trip[:, 0], group.ravel(), len(pairs), half)
             prep = _Prepared(
                 kind,
                 len(data) - n0,
@@ -274,6 +280,9 @@ class FeedbackRates(PartialModel):
                 uniq[:, 1],
                 uniq[:, 2],
                 None,
+                tables,
+                np.log(pairs[:, 0]),
+                np.log(pairs[:, 1]),
             )
         else:
             start = times - rr
@@ -333,15 +342,37 @@ class FeedbackRates(PartialModel):
                 out[:, sl] = _pieces.logpdf(r[sl], st, lam, T)
         return out
 
-    def log_likelihood(self, theta, data, *, pointwise: bool = False) -> np.ndarray:
+    def log_likelihood(
+        self, theta, data, *, pointwise: bool = False, method: str = "auto"
+    ) -> np.ndarray:
         """Conditional log-likelihood given the first intervals (see the module docstring).
 
-        Returns shape theta.shape[:-1], or with ``pointwise=True`` (..., len(data) -
-        n_conditioning) with 0 at intervals that are conditioned on (:meth:`modelled`).
-        -inf for rows outside the support.
+        Parameters
+        ----------
+        theta : array_like (..., ndim) or dict
+        data : RRSeries
+        pointwise : bool
+            Per-interval terms, shape (..., len(data) - n_conditioning), 0 at intervals that
+            are conditioned on (:meth:`modelled`).
+        method : {"auto", "direct"}
+            ``auto`` uses, for ``beats`` delays, the grouped sufficient statistics of
+            ``_grouped`` (O(#distinct sensed pairs) per theta row) when the data are quantised
+            enough; ``direct`` evaluates Eq. 16 once per distinct (RR, sensed pair) triple.
+
+        Returns
+        -------
+        ndarray, shape theta.shape[:-1]; -inf for rows outside the support.
         """
+        if method not in ("auto", "direct"):
+            raise BadInput(f"method={method!r}; choose 'auto' or 'direct'")
         prep = self._prepare(data)
         batch, p, ok = self._rows(theta)
+        if not pointwise and method == "auto" and prep.groups is not None:
+            col = {k: v[:, None] for k, v in p.items()}
+            ls = col["sym"] * expit(col["beta_sym"] * (prep.log_s - np.log(col["rrref_sym"])))
+            lv = col["parasym"] * expit(col["beta_vag"] * (np.log(col["rrref_vag"]) - prep.log_v))
+            total = prep.groups.log_likelihood(ls, col["lam_int"], lv, self._T(p, 0))
+            return np.where(ok, total, -np.inf).reshape(batch)
         logp = self._distinct_logp(p, prep)
         if pointwise:
             out = np.zeros((logp.shape[0], prep.n_out))
