@@ -196,6 +196,290 @@ def _info(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# fitting, reports and simulation (logic in cardiotone.workflow and cardiotone.report)
+# --------------------------------------------------------------------------------------------
+
+
+def _sampler_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--seed",
+        type=_positive_int,
+        help="random seed (default: a fresh one, recorded in the report)",
+    )
+    p.add_argument("--walkers", type=_positive_int, help="walkers per ensemble")
+    p.add_argument("--chains", type=_positive_int, default=4, help="independent ensembles")
+    p.add_argument("--max-steps", type=_positive_int, help="largest chain length per walker")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _fit_arguments(p: argparse.ArgumentParser) -> None:
+    from .workflow import MODEL_NAMES
+
+    add_record_arguments(p)
+    p.add_argument("--model", choices=MODEL_NAMES, default="constant", help="model to fit")
+    p.add_argument(
+        "--likelihood",
+        choices=("censored", "density"),
+        default="censored",
+        help="censored: each RR known to its sampling bin (default); density: [16]",
+    )
+    _sampler_arguments(p)
+    p.add_argument("--resume", action="store_true", help="continue the run stored in --out")
+    p.add_argument("--out", help="output folder (default results/<record>-<model>)")
+
+
+def _seed(args) -> int:
+    import secrets
+
+    return args.seed if args.seed is not None else secrets.randbelow(2**31)
+
+
+def _print_run(result) -> None:
+    """The tone posteriors as a small table, the convergence line and the report's path."""
+    from .report import display_unit
+
+    table = result.fit.summary()
+    print(f"{'quantity':<10} {'median':>10} {'94% HDI':>23}  unit")
+    for name in table.index:
+        unit, f = display_unit(name)
+        r = table.loc[name]
+        hdi = f"{r['hdi94_lb'] * f:.4g} .. {r['hdi94_ub'] * f:.4g}"
+        print(f"{name:<10} {r['median'] * f:>10.4g} {hdi:>23}  {unit}")
+    print(result.fit.convergence)
+    print(f"report: {result.report.html}")
+
+
+def _warnings_as_lines(run):
+    """Run ``run()`` printing its warnings as one line each on stderr."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = run()
+    for w in caught:
+        print(f"cardiotone: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
+    return out
+
+
+@subcommand(
+    "fit",
+    help="fit a model to a record and write a posterior report (fit.nc, summary.csv, "
+    "report.html, report.json, figures/)",
+    example="cardiotone fit nsr001 --beats 1000 --out results/nsr001",
+    arguments=_fit_arguments,
+)
+def _fit(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .workflow import make_model, run_fit
+
+    data = record_from_args(args)
+    model = make_model(args.model, likelihood=args.likelihood)
+    name = data.record or Path(args.record).stem
+    out = args.out or f"results/{name}-{args.model}"
+    seed = _seed(args)
+    window = f" --start {args.start}" if args.start else ""
+    window += f" --beats {args.beats}" if args.beats is not None else ""
+    window += f" --duration {args.duration}" if args.duration is not None else ""
+    command = (
+        f"cardiotone fit {args.record}{window} --model {args.model} --likelihood "
+        f"{args.likelihood} --seed {seed} --chains {args.chains}"
+        + (f" --walkers {args.walkers}" if args.walkers else "")
+        + (f" --max-steps {args.max_steps}" if args.max_steps else "")
+        + (f" --db {args.db}" if args.db else "")
+    )
+    result = _warnings_as_lines(
+        lambda: run_fit(
+            model,
+            data,
+            out,
+            seed=seed,
+            walkers=args.walkers,
+            chains=args.chains,
+            max_steps=args.max_steps,
+            force=args.force,
+            resume=args.resume,
+            progress=not args.quiet,
+            command=command,
+        )
+    )
+    _print_run(result)
+    return 0
+
+
+def _report_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="a folder written by 'cardiotone fit'")
+    p.add_argument("--seed", type=_positive_int, default=0, help="seed of the report's draws")
+
+
+@subcommand(
+    "report",
+    help="rebuild report.html, report.json and figures/ of a fit folder from its fit.nc",
+    example="cardiotone report results/nsr001",
+    arguments=_report_arguments,
+)
+def _report(args: argparse.Namespace) -> int:
+    from .workflow import rebuild_report
+
+    report = _warnings_as_lines(lambda: rebuild_report(args.folder, seed=args.seed))
+    print(f"report: {report.html}")
+    return 0
+
+
+def _compare_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folders", nargs="+", help="two or more folders written by 'cardiotone fit'")
+    p.add_argument("--out", default="compare.csv", help="CSV file for the table")
+
+
+@subcommand(
+    "compare",
+    help="compare fits of the same data by PSIS-LOO (prints and writes the table)",
+    example="cardiotone compare results/nsr001-constant results/nsr001-feedback",
+    arguments=_compare_arguments,
+)
+def _compare(args: argparse.Namespace) -> int:
+    from .workflow import compare_runs
+
+    table = _warnings_as_lines(lambda: compare_runs(args.folders, out=args.out))
+    print(table.to_string())
+    print(f"table: {args.out}")
+    return 0
+
+
+def _simulate_arguments(p: argparse.ArgumentParser) -> None:
+    from .workflow import MODEL_NAMES
+
+    p.add_argument("--model", choices=MODEL_NAMES, default="constant", help="model")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        default=[],
+        help="a parameter value (rates 1/s, times s); repeat for each",
+    )
+    p.add_argument("-n", type=_positive_int, required=True, help="number of intervals")
+    p.add_argument("--seed", type=_positive_int, help="random seed")
+    p.add_argument(
+        "--fs",
+        type=float,
+        default=128.0,
+        help="annotation sampling rate: RR become multiples of 1/fs (default 128 Hz, "
+        "as nsr2db); 0 keeps exact values",
+    )
+    p.add_argument("--out", required=True, help="CSV file to write (columns time_s, rr_s)")
+
+
+@subcommand(
+    "simulate",
+    help="simulate RR intervals from a model with given parameters into a CSV file",
+    example="cardiotone simulate --model constant --param lam_sym=2 --param lam_int=3 "
+    "--param lam_vag=1.5 --param T_sym=0.55 --param T_int=0.7 --param T_vag=0.85 "
+    "-n 1000 --seed 1 --out sim.csv",
+    arguments=_simulate_arguments,
+)
+def _simulate(args: argparse.Namespace) -> int:
+    from .errors import BadInput
+    from .workflow import make_model, parse_params, simulate_csv
+
+    if not args.fs >= 0:
+        raise BadInput(f"--fs {args.fs} must be >= 0 (0: exact values)")
+    model = make_model(args.model)
+    path = simulate_csv(
+        model,
+        parse_params(args.param),
+        args.n,
+        args.out,
+        seed=args.seed,
+        resolution=1.0 / args.fs if args.fs else None,
+    )
+    print(f"wrote {args.n} intervals to {path}")
+    return 0
+
+
+def _hurst_arguments(p: argparse.ArgumentParser) -> None:
+    add_record_arguments(p)
+    p.add_argument(
+        "--method",
+        choices=("rs", "rs-corrected", "dfa"),
+        default="rs",
+        help="rs: rescaled range; rs-corrected: with the Anis-Lloyd-Peters "
+        "correction; dfa: detrended fluctuation analysis, order 1",
+    )
+
+
+@subcommand(
+    "hurst",
+    help="Hurst exponent (R/S) or DFA exponent of a record",
+    example="cardiotone hurst nsr001 --beats 10000 --method dfa",
+    arguments=_hurst_arguments,
+)
+def _hurst(args: argparse.Namespace) -> int:
+    from .checks import fractal
+
+    data = record_from_args(args)
+    if args.method == "dfa":
+        res = fractal.dfa(data.rr)
+        sizes, value, label = res.scales, res.alpha, "DFA alpha (order 1)"
+    else:
+        res = fractal.hurst_rs(data.rr, corrected=args.method == "rs-corrected")
+        sizes, value, label = (
+            res.windows,
+            res.H,
+            "Hurst H (R/S" + (", Anis-Lloyd-Peters corrected)" if res.corrected else ")"),
+        )
+    print(f"{data!r}")
+    print(
+        f"{label} = {float(value):.4f}  (window sizes {sizes.min()}..{sizes.max()}, "
+        f"{sizes.size} sizes, N = {len(data)})"
+    )
+    return 0
+
+
+def _demo_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--beats", type=_positive_int, default=1000, help="intervals to simulate")
+    _sampler_arguments(p)
+    p.add_argument(
+        "--out",
+        default="results/demo",
+        help="output folder (default results/demo, overwritten by each demo)",
+    )
+
+
+@subcommand(
+    "demo",
+    help="simulate a record from known tones, fit it and write a report showing truth against "
+    "posterior (needs no data)",
+    example="cardiotone demo --out results/demo",
+    arguments=_demo_arguments,
+)
+def _demo(args: argparse.Namespace) -> int:
+    from .workflow import demo
+
+    seed = args.seed if args.seed is not None else 20261214
+    command = (
+        f"cardiotone demo --beats {args.beats} --seed {seed} --chains {args.chains}"
+        + (f" --walkers {args.walkers}" if args.walkers else "")
+        + (f" --max-steps {args.max_steps}" if args.max_steps else "")
+    )
+    result = _warnings_as_lines(
+        lambda: demo(
+            args.out,
+            beats=args.beats,
+            seed=seed,
+            walkers=args.walkers,
+            chains=args.chains,
+            max_steps=args.max_steps,
+            force=args.force or args.out == "results/demo",
+            progress=not args.quiet,
+            command=command,
+        )
+    )
+    _print_run(result)
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
 # entry point
 # --------------------------------------------------------------------------------------------
 
