@@ -288,7 +288,7 @@ def test_download_with_corrupted_file_is_refused_and_leaves_nothing(server, isol
     with pytest.raises(ChecksumMismatch, match=r"nsr001\.ecg: sha256 .* refused"):
         download_record("nsr001", base_url=url)
     left = sorted(p.name for p in (isolated / "physionet" / "nsr2db").iterdir())
-    assert "nsr001.ecg" not in left and not [n for n in left if n.endswith(".part")]
+    assert "nsr001.ecg" not in left and not [n for n in left if n.startswith(".")]
 
 
 def test_tampered_cache_file_is_refused(server, isolated):

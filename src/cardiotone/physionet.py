@@ -24,7 +24,6 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 import urllib.error
 import urllib.request
 import warnings
@@ -279,6 +278,8 @@ def download_record(
     ChecksumMismatch
         A downloaded file's sha256 differs from the registry's (nothing is written).
     """
+    from .report import atomic_write  # temporary file + rename
+
     db, record = find_db(name, db)
     d = _database(db)
     target = Path(cache) if cache is not None else cache_dir() / db
@@ -304,14 +305,7 @@ def download_record(
                 f"{url}: sha256 {got[:16]}... differs from the registry's {want[:16]}...; "
                 "download refused, nothing written"
             )
-        fd, tmp = tempfile.mkstemp(dir=target, prefix=f".{fname}.", suffix=".part")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.replace(tmp, dest)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write(dest, data)
     return target
 
 
