@@ -98,6 +98,12 @@ def simulate_case(generator: str, thresholds: str, n: int, reps: int, case: int)
     )
 
 
+def single_run_p(p: np.ndarray, d: np.ndarray, diff: float) -> float:
+    """Fraction of (pooled run, de-pooled run) pairs whose exponents differ by at least
+    ``|diff|``: how often one run of each generator shows a gap as large as the paper's."""
+    return float(np.mean(np.abs(p[:, None] - d[None, :]) >= abs(diff)))
+
+
 def main(argv=None):
     args = parse(STEM, __doc__.splitlines()[0], argv)
     lengths = (300, 1000) if args.quick else (1000, 24400)
@@ -168,6 +174,9 @@ def main(argv=None):
                         "diff_hi95": hi,
                         "perm_p": permutation_pvalue(p, d, n_perm=n_perm, rng=SEED),
                         "paper_diff": PAPER[("pooled", thr)] - PAPER[("depooled", thr)],
+                        "p_single_runs": single_run_p(
+                            p, d, PAPER[("pooled", thr)] - PAPER[("depooled", thr)]
+                        ),
                         "paper_diff_in_95": bool(
                             lo <= PAPER[("pooled", thr)] - PAPER[("depooled", thr)] <= hi
                         ),
@@ -182,7 +191,8 @@ def main(argv=None):
         "Pooled minus de-pooled mean exponent: percentile-bootstrap 95% interval "
         f"({n_boot} resamples) and two-sided permutation p-value ({n_perm} permutations) of the "
         f"difference of means (holm_p: Holm-adjusted over the {len(diffs)} tests), beside the "
-        f"paper's difference. {setting}.",
+        "paper's difference; p_single_runs: fraction of (pooled, de-pooled) pairs of single runs "
+        f"that differ by at least the paper's |difference|. {setting}.",
     )
 
     fig, axes = figure(len(lengths), len(THRESHOLDS), size=(11, 3.4 * len(lengths)))

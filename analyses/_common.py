@@ -23,6 +23,10 @@ if "CARDIOTONE_DATA" not in os.environ and DEFAULT_MIRROR.is_dir():
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 DPI = 80
+#: The "daytime" window of a 24 h record: WINDOW intervals from the first one starting at least
+#: DAYTIME_OFFSET_S after the recording start (the headers hold no clock time).
+DAYTIME_OFFSET_S = 2 * 3600.0
+WINDOW = 1000
 
 
 def parse(stem: str, description: str, argv=None, extra=None) -> argparse.Namespace:
@@ -149,4 +153,42 @@ def holm(p) -> np.ndarray:
     adj = np.maximum.accumulate((m - np.arange(m)) * p[order])
     out = np.empty(m)
     out[order] = np.minimum(adj, 1.0)
+    return out
+
+
+# ------------------------------------------------------------------ records and fits
+def daytime_window(rec):
+    """WINDOW intervals from the first one starting >= 2 h after the recording start."""
+    starts = rec.times - rec.rr
+    k = int(np.searchsorted(starts, DAYTIME_OFFSET_S, side="left"))
+    return rec.window(k, beats=WINDOW), k
+
+
+def fit_settings(quick: bool) -> dict:
+    """Sampler settings for :func:`cardiotone.fit` (tiny in --quick)."""
+    if quick:
+        return {"walkers": 12, "chains": 2, "max_steps": 200}
+    return {}
+
+
+def posterior_medians(fit, prefix: str = "") -> dict:
+    """Posterior medians of every scalar variable, convergence and PSIS-LOO of one fit."""
+    import arviz as az
+
+    post = fit.posterior["posterior"].to_dataset()
+    out = {}
+    for v in post.data_vars:
+        if post[v].ndim == 2:
+            out[prefix + v] = float(post[v].median())
+    if "lam_sym" in post and "lam_vag" in post:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = (post["lam_sym"] / post["lam_vag"]).to_numpy()
+        out[prefix + "sym_vag_ratio"] = float(np.median(ratio))
+    params = list(fit.model.param_names)
+    rhat = az.rhat(fit.posterior, var_names=params)["posterior"].to_dataset()
+    out[prefix + "rhat_max"] = max(float(rhat[p]) for p in params)
+    out[prefix + "converged"] = bool(getattr(fit, "converged", np.nan))
+    loo = az.loo(fit.posterior)
+    out[prefix + "elpd_loo"] = float(loo.elpd)
+    out[prefix + "elpd_loo_se"] = float(loo.se)
     return out

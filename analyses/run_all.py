@@ -1,0 +1,322 @@
+"""Run every ``analyses/NN_*.py`` script and write ``analyses/RESULTS.md``.
+
+    python analyses/run_all.py                 # full settings (slow: see each script)
+    python analyses/run_all.py --quick         # tiny settings (smoke run)
+    python analyses/run_all.py --report-only   # rewrite RESULTS.md from the existing outputs
+    python analyses/run_all.py --only 01 03    # run some scripts, then rewrite RESULTS.md
+
+RESULTS.md is built only from the files the scripts wrote (``summary.json``, tables ``*.md``,
+figures ``*.png`` in ``output/<stem>/``), so it can be regenerated without rerunning anything.
+For each claim of the paper it states one verdict -- holds, does not hold, or cannot be
+decided -- with the numbers behind it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import time
+import traceback
+from datetime import UTC, datetime
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _common import OUTPUT, write_json  # noqa: E402
+
+
+def scripts() -> list[Path]:
+    """The analysis scripts, in order: ``analyses/NN_*.py``."""
+    return sorted(p for p in HERE.glob("[0-9][0-9]_*.py"))
+
+
+def load(path: Path):
+    """Import a script (its name starts with a digit) as a module."""
+    spec = importlib.util.spec_from_file_location(f"analysis_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def run(path: Path, out: Path, quick: bool) -> dict:
+    """Run one script's ``main``; never raises (the failure is recorded)."""
+    argv = ["--out", str(out)] + (["--quick"] if quick else [])
+    t0 = time.perf_counter()
+    try:
+        load(path).main(argv)
+        status, error = "ok", ""
+    except Exception as exc:  # one failing analysis must not stop the others
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+        traceback.print_exc()
+    return {
+        "script": path.name,
+        "status": status,
+        "error": error,
+        "wall_s": round(time.perf_counter() - t0, 2),
+        "quick": quick,
+        "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+# ------------------------------------------------------------------------------ claims
+def _summary(root: Path, stem: str):
+    path = root / stem / "summary.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "cannot be decided"
+
+
+def claim_counts(root: Path):
+    s = _summary(root, "01_nsr001_dissection")
+    title = "nsr001, first 1000 intervals, T = (.508, .65, .80): n, l, m = 589, 409, 2; "
+    title += "RRmin = .531, RRmax = .852 (Eq. 26 example)"
+    if s is None:
+        return title, UNDECIDED, "01_nsr001_dissection has not been run."
+    rows = [r for r in s["counts"] if r["cleaning"] == "nn"]
+    ours = {r["quantity"]: r["ours"] for r in rows}
+    ok = all(r["agrees"] for r in rows)
+    text = (
+        f"we count n, l, m = {ours['n']}, {ours['l']}, {ours['m']} and RRmin, RRmax = "
+        f"{ours['RRmin']:.4f}, {ours['RRmax']:.4f} s on the NN-cleaned record (raw intervals: "
+        f"{'same' if all(r['agrees'] for r in s['counts']) else 'different, see table'})."
+    )
+    mle = s["mle"][0]
+    text += (
+        f" The MLE of the rates at those T (closed form, density [16]) is lambda = "
+        f"({mle['lam_sym']:.3f}, {mle['lam_int']:.3f}, {mle['lam_vag']:.3f}) /s"
+        + (", i.e. no vagal tone at T_vag = .80 s" if mle["lam_vag"] < 1e-9 else "")
+        + "."
+    )
+    return title, HOLDS if ok else FAILS, text
+
+
+def claim_histogram(root: Path):
+    s = _summary(root, "02_histogram_method")
+    title = (
+        "Appendix II: the histogram method gives lambda = (5, 5.481, 2.159) for T = (.55, .63, "
+        ".72) on a 24,400-beat record and (0.01, 1.997, 5.192) for T = (.64, .82, 1.08)"
+    )
+    if s is None:
+        return title, UNDECIDED, "02_histogram_method has not been run."
+    rec = s.get("recovery", {})
+    text = (
+        "the paper does not name the records, so its numbers cannot be reproduced; "
+        f"on simulated data with the paper's first parameter set ({rec.get('n', '?')} beats, "
+        f"{rec.get('replicates', '?')} replicates) the method returns median lambda = "
+        f"{_tuple(rec.get('median_lam'))} with T read off the histogram "
+        f"(median T = {_tuple(rec.get('median_T'))}) and {_tuple(rec.get('median_lam_trueT'))} "
+        "with the true T. "
+        f"On the {s.get('n_records', '?')} nsr2db+chf2db records ({s.get('data', '')}) the three "
+        f"equations had a positive solution in {s.get('positive_text', '?')}."
+    )
+    if "vs_bayes" in s:
+        text += " " + s["vs_bayes"]
+    return title, UNDECIDED, text
+
+
+def _tuple(x, fmt="{:.3g}"):
+    if x is None:
+        return "?"
+    return "(" + ", ".join("nan" if v is None else fmt.format(v) for v in x) + ")"
+
+
+def claim_pooled(root: Path):
+    s = _summary(root, "03_hurst_generators")
+    title = "pooled and de-pooled generators give different Hurst exponents (.5799 vs .4682)"
+    if s is None:
+        return title, UNDECIDED, "03_hurst_generators has not been run."
+    d = [r for r in s["differences"] if r["thresholds"] == "fixed"]
+    parts = [
+        f"N = {r['N']}, {r['estimator']}: pooled - de-pooled = {r['diff']:+.4f} "
+        f"[{r['diff_lo95']:+.4f}, {r['diff_hi95']:+.4f}] (permutation p = {r['perm_p']:.2g})"
+        for r in d
+    ]
+    allsig = [r for r in s["differences"] if r.get("holm_p", r["perm_p"]) < 0.05]
+    far = all(not r["paper_diff_in_95"] for r in d)
+    text = (
+        f"with {s['replicates']} replicates per case ({s['settings']}) the difference is "
+        + "; ".join(parts)
+        + f". The paper's +0.1117 is {'outside' if far else 'inside'} every interval of the mean "
+        "difference; as a gap between two single runs it occurs with probability "
+        + ", ".join(f"{r['p_single_runs']:.3f} ({r['estimator']}, N = {r['N']})" for r in d)
+        + f". Over all "
+        f"{len(s['differences'])} generator comparisons (3 threshold laws x 3 estimators x 2 N), "
+        f"{len(allsig)} are significant after Holm correction. Both generators draw iid "
+        "intervals from the same law [16], so no difference is expected."
+    )
+    return title, FAILS if far and not allsig else UNDECIDED, text
+
+
+def claim_six(root: Path):
+    s = _summary(root, "03_hurst_generators")
+    title = (
+        "six-case table: .5799 / .4682 / .4492 / .4985 / .5609 / .4684 (pooled/de-pooled x "
+        "fixed/inverse-Gaussian/Pareto thresholds)"
+    )
+    if s is None:
+        return title, UNDECIDED, "03_hurst_generators has not been run."
+    parts = []
+    for n in s["lengths"]:
+        for est in ("rs_plain", "rs_corrected", "dfa"):
+            rows = [r for r in s["cases"] if r["N"] == n and r["estimator"] == est]
+            inside = sum(r["paper_in_95"] for r in rows)
+            lo = min(r["mean"] for r in rows)
+            hi = max(r["mean"] for r in rows)
+            parts.append(
+                f"N = {n}, {est}: means {lo:.3f}-{hi:.3f}, paper's value inside the 2.5-97.5% "
+                f"replicate range in {inside}/6 cases"
+            )
+    sd = {(r["N"], r["estimator"]): r["sd"] for r in s["cases"] if r["generator"] == "pooled"}
+    text = (
+        "as distinct properties of the six cases: the case means differ little and every case "
+        "gives exponents near 0.5 (plain R/S biased upward at small N): "
+        + "; ".join(parts)
+        + ". The single-run SD (pooled, fixed T) is "
+        + ", ".join(f"{v:.3f} ({e}, N = {n})" for (n, e), v in sorted(sd.items()))
+        + ", so a table of one run per case scatters by about as much as the paper's; its "
+        "pattern (two cases above .5, four below) is not a property of the generators."
+    )
+    return title, FAILS, text
+
+
+def claim_feedback(root: Path):
+    s = _summary(root, "04_feedback_sweeps")
+    title = (
+        "with feedback, Hurst rises toward 1 with PARASYM at SYM = 1, falls with SYM at "
+        "PARASYM = 30, stays ~0.5 with the vagus cut, rises with PARASYM with the sympathetic "
+        "nerve cut, ~0.5 with both cut; weaker trends with equal delays"
+    )
+    if s is None:
+        return title, UNDECIDED, "04_feedback_sweeps has written no summary.json."
+    claims = s.get("claims")
+    if not claims:
+        return title, UNDECIDED, "04_feedback_sweeps' summary.json states no verdicts; see below."
+    verdicts = {c.get("verdict") for c in claims}
+    overall = HOLDS if verdicts == {HOLDS} else FAILS if FAILS in verdicts else UNDECIDED
+    text = " ".join(
+        f"{c.get('claim', '')}: {c.get('verdict')} ({c.get('numbers', '')})." for c in claims
+    )
+    return title, overall, text
+
+
+def claim_cohort(root: Path):
+    s = _summary(root, "05_cohort")
+    title = (
+        "healthy vs heart failure: the tones (lam_sym, lam_vag, P_vag, lam_sym/lam_vag) and the "
+        "fractal exponents separate the groups (the paper's premise: vagal tone and Hurst high "
+        "in health, sympathetic dominance in disease)"
+    )
+    if s is None:
+        return title, UNDECIDED, "05_cohort has not been run."
+    rows = s.get("effects", [])
+    if not rows:
+        return title, UNDECIDED, "05_cohort produced no group comparison."
+    parts = [
+        f"{r['quantity']} ({r['window']}): AUC {r['auc']:.2f} [{r['auc_lo']:.2f}, "
+        f"{r['auc_hi']:.2f}], Cliff's delta {r['cliff']:+.2f}"
+        for r in rows
+    ]
+    text = (
+        f"{s.get('n_nsr', '?')} nsr2db vs {s.get('n_chf', '?')} chf2db records "
+        f"({s.get('settings', '')}): " + "; ".join(parts) + ". " + s.get("verdict_text", "")
+    )
+    return title, s.get("verdict", UNDECIDED), text
+
+
+CLAIMS = (claim_counts, claim_histogram, claim_pooled, claim_six, claim_feedback, claim_cohort)
+
+
+# ------------------------------------------------------------------------------ report
+def _first_paragraph(path: Path) -> str:
+    import ast
+
+    doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+    return doc.split("\n\n")[0].replace("\n", " ")
+
+
+def write_results(root: Path, results: Path, log: list[dict]) -> str:
+    """Compose RESULTS.md from the outputs under ``root``; returns its text."""
+    rel = Path(os.path.relpath(root, results.parent))
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True
+        ).stdout.strip()
+    except OSError:
+        sha = "?"
+    lines = [
+        "# Results: the paper's claims tested",
+        "",
+        f"Written by `analyses/run_all.py` on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC from the "
+        f"outputs in `{rel}/` (code at git {sha or '?'}). Regenerate with `make analyses` "
+        "(reruns everything) or `python analyses/run_all.py --report-only`.",
+        "",
+    ]
+    if log:
+        lines += [
+            "| script | status | wall time (s) | settings | finished |",
+            "|---|---|---|---|---|",
+        ]
+        for r in log:
+            err = f" ({r['error']})" if r["error"] else ""
+            mode = "quick" if r["quick"] else "full"
+            lines.append(
+                f"| {r['script']} | {r['status']}{err} | {r['wall_s']} | {mode} | {r['finished']} |"
+            )
+        lines.append("")
+    lines += ["## Claims of the paper", ""]
+    for fn in CLAIMS:
+        title, verdict, text = fn(root)
+        lines.append(f"- **{title}** -- **{verdict}**: {text}")
+    lines.append("")
+    for path in scripts():
+        folder = root / path.stem
+        lines += [f"## {path.stem}", "", _first_paragraph(path), ""]
+        if not folder.is_dir():
+            lines += ["_No outputs yet._", ""]
+            continue
+        for table in sorted(folder.glob("*.md")):
+            lines += [f"### {table.stem}", "", table.read_text().strip(), ""]
+            csv = table.with_suffix(".csv")
+            if csv.is_file():
+                lines += [f"CSV: [{csv.name}]({(rel / path.stem / csv.name).as_posix()})", ""]
+        for png in sorted(folder.glob("*.png")):
+            lines += [f"![{png.stem}]({(rel / path.stem / png.name).as_posix()})", ""]
+    text = "\n".join(lines)
+    results.write_text(text)
+    return text
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="pass --quick to every script")
+    p.add_argument("--report-only", action="store_true", help="only rewrite RESULTS.md")
+    p.add_argument("--only", nargs="*", help="script numbers or stems to run (e.g. 01 03)")
+    p.add_argument("--out-root", type=Path, default=OUTPUT, help="folder of <stem>/ outputs")
+    p.add_argument("--results", type=Path, default=HERE / "RESULTS.md", help="file to write")
+    args = p.parse_args(argv)
+    root = args.out_root
+    root.mkdir(parents=True, exist_ok=True)
+    log_path = root / "run_log.json"
+    log = {r["script"]: r for r in (json.loads(log_path.read_text()) if log_path.is_file() else [])}
+    if not args.report_only:
+        for path in scripts():
+            if args.only and not any(path.stem.startswith(o) for o in args.only):
+                continue
+            print(f"== {path.name}", flush=True)
+            log[path.name] = run(path, root / path.stem, args.quick)
+            print(f"   {log[path.name]['status']} in {log[path.name]['wall_s']} s", flush=True)
+            write_json(log_path, sorted(log.values(), key=lambda r: r["script"]))
+    ordered = sorted(log.values(), key=lambda r: r["script"])
+    write_results(root, args.results, ordered)
+    print(f"wrote {args.results}")
+    return 0 if all(r["status"] == "ok" for r in ordered) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
