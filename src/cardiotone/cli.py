@@ -479,6 +479,76 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cohort_arguments(p: argparse.ArgumentParser) -> None:
+    from .cohort import EXECUTORS
+    from .workflow import MODEL_NAMES
+
+    p.add_argument("db", nargs="+", metavar="DB", help="databases to fit (nsr2db chf2db ...)")
+    p.add_argument("--records", nargs="+", metavar="R", help="only these records of the DBs")
+    p.add_argument("--model", choices=MODEL_NAMES, default="constant", help="model to fit")
+    p.add_argument(
+        "--likelihood",
+        choices=("censored", "density"),
+        default="censored",
+        help="censored: each RR known to its sampling bin (default); density: [16]",
+    )
+    p.add_argument("--start", type=_positive_int, default=0, help="first interval of each window")
+    p.add_argument("--beats", type=_positive_int, help="intervals per record (default: all)")
+    p.add_argument(
+        "--out", required=True, help="output folder: one folder per record, cohort.csv/.html"
+    )
+    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (1: sequential)")
+    p.add_argument("--executor", choices=EXECUTORS, default="process", help="where fits run")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster of --jobs workers)",
+    )
+    p.add_argument(
+        "--seed", type=_positive_int, default=0, help="base seed (each record's derives from it)"
+    )
+    p.add_argument("--walkers", type=_positive_int, help="walkers per ensemble")
+    p.add_argument("--chains", type=_positive_int, default=4, help="independent ensembles")
+    p.add_argument("--max-steps", type=_positive_int, help="largest chain length per walker")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+@subcommand(
+    "cohort",
+    help="fit many records (one result folder each, as 'fit' writes) and tabulate them in "
+    "cohort.csv/.html; resumable, in parallel with --jobs or on a Dask cluster; exit 1 if "
+    "any record failed",
+    example="cardiotone cohort nsr2db chf2db --beats 1000 --out results/cohort --jobs 2",
+    arguments=_cohort_arguments,
+)
+def _cohort(args: argparse.Namespace) -> int:
+    from .cohort import cohort_records, fit_cohort
+
+    res = fit_cohort(
+        cohort_records(args.db, args.records),
+        out=args.out,
+        model=args.model,
+        likelihood=args.likelihood,
+        start=args.start,
+        beats=args.beats,
+        seed=args.seed,
+        walkers=args.walkers,
+        chains=args.chains,
+        max_steps=args.max_steps,
+        jobs=args.jobs,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        progress=not args.quiet,
+    )
+    for _, row in res.table[res.table["status"] == "failed"].iterrows():
+        print(f"cardiotone: failed {row['record']}: {row['error']}", file=sys.stderr)
+    print(
+        f"{len(res.table)} records: {res.n_fitted} fitted, {res.n_skipped} skipped (complete), "
+        f"{res.n_failed} failed in {res.wall_s:.1f} s\ntable: {res.csv}\n       {res.html}"
+    )
+    return 1 if res.n_failed else 0
+
+
 # --------------------------------------------------------------------------------------------
 # entry point
 # --------------------------------------------------------------------------------------------
