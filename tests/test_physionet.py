@@ -318,3 +318,19 @@ def test_injected_fetch_function(isolated, mirror):
         "http://example.invalid/files/nsrdb/1.0.0/16265.hea",
     ]
     assert (folder / "16265.atr").read_bytes() == (mirror / "nsrdb" / "16265.atr").read_bytes()
+
+
+def test_beat_symbols_are_wfdbs_qrs_set():
+    from cardiotone.physionet import BEAT_SYMBOLS, _wfdb
+
+    with _wfdb() as wfdb:
+        table = wfdb.io.annotation.ann_label_table
+        is_qrs = wfdb.io.annotation.is_qrs
+    qrs = {s for code, s in zip(table.label_store, table.symbol, strict=True) if is_qrs[code]}
+    assert qrs == BEAT_SYMBOLS
+
+
+def test_db_prefix_conflicting_with_db_argument():
+    assert find_db("nsr001", "nsr2db") == find_db("nsr2db/nsr001", "nsr2db") == ("nsr2db", "nsr001")
+    with pytest.raises(BadInput, match="give one database"):
+        find_db("nsr2db/nsr001", "chf2db")

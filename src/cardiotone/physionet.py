@@ -172,8 +172,11 @@ def find_db(name: str, db: str | None = None) -> tuple[str, str]:
         closest names).
     """
     name = str(name).strip()
-    if "/" in name and db is None:
-        db, name = name.split("/", 1)
+    if "/" in name:
+        prefix, name = name.split("/", 1)
+        if db is not None and db != prefix:
+            raise BadInput(f"record {prefix}/{name} given with db={db!r}; give one database")
+        db = prefix
     if db is not None:
         if name in _database(db).records:
             return db, name
@@ -247,7 +250,7 @@ def download_record(
     name: str,
     *,
     db: str | None = None,
-    cache: str | os.PathLike | None = None,
+    folder: str | os.PathLike | None = None,
     base_url: str | None = None,
     fetch=None,
 ) -> Path:
@@ -263,7 +266,7 @@ def download_record(
         Record name (``"nsr001"``).
     db : str, optional
         Database; inferred from ``name`` when omitted.
-    cache : path, optional
+    folder : path, optional
         Folder to download into (default ``cache_dir() / db``).
     base_url : str, optional
         Server root (default ``$CARDIOTONE_PHYSIONET_URL`` or ``https://physionet.org/files``);
@@ -282,7 +285,7 @@ def download_record(
 
     db, record = find_db(name, db)
     d = _database(db)
-    target = Path(cache) if cache is not None else cache_dir() / db
+    target = Path(folder) if folder is not None else cache_dir() / db
     base = (base_url or os.environ.get("CARDIOTONE_PHYSIONET_URL") or DEFAULT_BASE_URL).rstrip("/")
     fetch = fetch or _http_get
     hashes = _db_entry(db)["files"]
