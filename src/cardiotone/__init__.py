@@ -25,6 +25,10 @@ _LAZY = {
     "load_rr_file": "textfiles",
     "databases": "physionet",
     "list_records": "physionet",
+    "hurst_rs": "checks.fractal",
+    "dfa": "checks.fractal",
+    "posterior_predictive": "checks.ppc",
+    "ppc_statistics": "checks.ppc",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]
