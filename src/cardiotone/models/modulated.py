@@ -1,0 +1,304 @@
+"""Case II: rates that are known functions of time, without feedback (MODELS.md, "Case II").
+
+Each rate is sinusoidally modulated,
+
+    lambda_i(t) = lambda_i (1 + a_i sin(2 pi f_i t + phi_i)),   0 <= a_i <= 1,
+
+e.g. respiratory sinus arrhythmia at ~0.25 Hz on the vagal rate and a ~0.1 Hz Mayer wave on the
+sympathetic rate; t is the record's time (``RRSeries.times``). After the beat at t_k the first
+spike wins: channel i fires first at waiting time w with density
+lambda_i(t_k + w) exp(-Lambda(t_k, w)) and RR = w + T_i, where the integrated intensity is
+closed form,
+
+    Lambda_i(t, w) = lambda_i [w - a_i / (2 pi f_i) (cos(2 pi f_i (t + w) + phi_i)
+                                                   - cos(2 pi f_i t + phi_i))].
+
+So p(r) = sum_i lambda_i(t_k + r - T_i) exp(-Lambda(t_k, r - T_i)) H(r - T_i) is exact. The CDF
+has no closed form in general (lambda_i / Lambda varies with time); with w_i = r - T_i
+(w_1 > w_2 > w_3),
+
+    F(r) = [1 - exp(-Lambda(w_3))] + int_{w_3}^{w_2} (lambda_1 + lambda_2) e^{-Lambda}
+           + int_{w_2}^{w_1} lambda_1 e^{-Lambda},
+
+the first term exact and the two short integrals (over the threshold gaps) by composite
+Gauss-Legendre quadrature; a censored bin's probability is one short integral per channel,
+also by Gauss-Legendre. Tested against adaptive quadrature to 1e-10 (absolute).
+Simulation is by thinning (Lewis-Shedler) against the bound sum_i lambda_i (1 + a_i).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from .._validate import as_rng
+from ..errors import BadInput
+from ._partial import PartialModel
+
+__all__ = ["ModulatedRates"]
+
+CHANNELS = ("sym", "int", "vag")
+PARAMS = (
+    *(f"lam_{c}" for c in CHANNELS),
+    *(f"T_{c}" for c in CHANNELS),
+    *(f"{k}_{c}" for c in CHANNELS for k in ("a", "f", "phi")),
+)
+DEFAULTS = {
+    "a_sym": 0.0, "f_sym": 0.1, "phi_sym": 0.0,
+    "a_int": 0.0, "f_int": 0.1, "phi_int": 0.0,
+    "a_vag": 0.0, "f_vag": 0.25, "phi_vag": 0.0,
+}  # fmt: skip
+_BIN_NODES = np.polynomial.legendre.leggauss(6)  # a bin is short: Lam * width << 1
+_GAP_NODES = np.polynomial.legendre.leggauss(12)
+_GAP_PIECES = 4  # composite rule over each threshold gap
+_SAFE = {"lam_sym": 1.0, "lam_int": 1.0, "lam_vag": 1.0, "T_sym": 0.3, "T_int": 0.4,
+         "T_vag": 0.5, "a_sym": 0.0, "a_int": 0.0, "a_vag": 0.0, "f_sym": 0.1, "f_int": 0.1,
+         "f_vag": 0.1, "phi_sym": 0.0, "phi_int": 0.0, "phi_vag": 0.0}  # fmt: skip
+_CHUNK = 2_000_000
+
+
+class ModulatedRates(PartialModel):
+    """Sinusoidally modulated rates (Case II).
+
+    Parameters
+    ----------
+    likelihood : {"censored", "density"}
+        As for ConstantRates; ``censored`` needs the data's resolution (falls back to
+        ``density`` with a warning).
+    free : sequence of str, optional
+        Fitted parameters; default ``lam_*, T_*`` and the amplitudes and phases of the
+        sympathetic (Mayer, f_sym = 0.1 Hz) and vagal (respiratory, f_vag = 0.25 Hz)
+        modulation. Frequencies are fixed unless made free.
+    fixed : dict, optional
+        Values of the non-free parameters (defaults: a = 0, phi = 0, f as above).
+
+    Notes
+    -----
+    Support: lam_i >= 0 with sum > 0, 0 < T_sym < T_int < T_vag, 0 <= a_i <= 1, f_i > 0,
+    -pi <= phi_i <= pi.
+    """
+
+    name = "modulated"
+    all_params = PARAMS
+    defaults = DEFAULTS
+    default_free = (
+        "lam_sym", "lam_int", "lam_vag", "T_sym", "T_int", "T_vag",
+        "a_sym", "phi_sym", "a_vag", "phi_vag",
+    )  # fmt: skip
+
+    def __init__(self, likelihood: str = "censored", free=None, fixed=None):
+        if likelihood not in ("censored", "density"):
+            raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
+        self.likelihood = likelihood
+        self._init_params(free, fixed)
+
+    def config(self) -> dict:
+        return {**super().config(), "likelihood": self.likelihood}
+
+    # ----------------------------------------------------------------- parameters
+    def support(self, theta, data=None) -> np.ndarray:
+        p = self.full(theta)
+        lam = np.stack([p[f"lam_{c}"] for c in CHANNELS], -1)
+        ok = np.all(lam >= 0, -1) & (lam.sum(-1) > 0)
+        ok &= (p["T_sym"] > 0) & (p["T_sym"] < p["T_int"]) & (p["T_int"] < p["T_vag"])
+        for c in CHANNELS:
+            ok &= (p[f"a_{c}"] >= 0) & (p[f"a_{c}"] <= 1) & (p[f"f_{c}"] > 0)
+            ok &= np.abs(p[f"phi_{c}"]) <= np.pi
+        return ok
+
+    def _rows(self, theta):
+        arr = self.as_theta(theta)
+        batch = arr.shape[:-1]
+        flat = arr.reshape(-1, self.ndim)
+        ok = self.support(flat)
+        p = {k: np.where(ok, v, _SAFE[k]) for k, v in self.full(flat).items()}
+        return batch, p, ok
+
+    def _kind(self, data):
+        """(likelihood used, half bin width): censored needs a known resolution."""
+        self.check_data(data)
+        if self.likelihood == "density":
+            return "density", 0.0
+        if data.resolution is None:
+            warnings.warn(
+                f"{data!r} has no known resolution: ModulatedRates uses the density likelihood",
+                UserWarning,
+                stacklevel=3,
+            )
+            return "density", 0.0
+        return "censored", 0.5 * data.resolution
+
+    @staticmethod
+    def _coef(p):
+        """Per-channel coefficient arrays (B, 1, 3): lam, a, omega = 2 pi f, phi, T."""
+
+        def get(k):
+            return np.stack([p[f"{k}_{c}"] for c in CHANNELS], -1)[:, None, :]
+
+        return get("lam"), get("a"), 2 * np.pi * get("f"), get("phi"), get("T")
+
+    @staticmethod
+    def _own_rate(coef, t0, u):
+        """lambda_i(t0 + u_i) of channel i at its own waiting time u_i; u (B, M, 3)."""
+        lam, a, om, phi, _ = coef
+        return lam * (1.0 + a * np.sin(om * (t0[:, None] + u) + phi))
+
+    @staticmethod
+    def _Lambda(coef, t0, u):
+        """Lambda(t0, u_i) = sum_j int_0^{u_i} lambda_j(t0 + s) ds for each u_i, (B, M, 3),
+        with cos(A + B) - cos(A) = -2 sin(B / 2) sin(A + B / 2) (no cancellation)."""
+        lam, a, om, phi, _ = (c[..., None, :] for c in coef)  # (B, 1, 1, 3) over channels j
+        uu = u[..., None]
+        wave = np.sin(0.5 * om * uu) * np.sin(om * (t0[:, None, None] + 0.5 * uu) + phi)
+        return np.sum(lam * (uu + 2.0 * a / om * wave), axis=-1)
+
+    def _log_integral(self, coef, t0, a, b, nodes, pieces=1):
+        """log int_{a_i}^{b_i} lambda_i(t0 + u) exp(-Lambda(t0, u)) du per channel, (B, M, 3),
+        by composite Gauss-Legendre; -inf where b_i <= a_i."""
+        x, wts = nodes
+        step = (b - a) / pieces
+        half = 0.5 * step
+        terms = []
+        with np.errstate(divide="ignore"):
+            for k in range(pieces):
+                mid = a + (k + 0.5) * step
+                for xn, wn in zip(x, wts, strict=True):
+                    u = mid + half * xn
+                    own = self._own_rate(coef, t0, u)
+                    terms.append(np.log(wn * half * own) - self._Lambda(coef, t0, u))
+        lt = np.stack(terms)
+        m = np.max(lt, axis=0)
+        ms = np.where(np.isfinite(m), m, 0.0)
+        with np.errstate(divide="ignore"):
+            out = np.log(np.sum(np.exp(lt - ms), axis=0)) + ms
+        return np.where((b > a) & np.isfinite(m), out, -np.inf)
+
+    def _log_terms(self, coef, t0, r, half):
+        """Per channel, log of the probability (censored) or density of RR = r, (B, M, 3)."""
+        T = coef[4]
+        if half > 0:
+            a = np.maximum(r[:, None] - half - T, 0.0)
+            b = np.maximum(r[:, None] + half - T, 0.0)
+            return self._log_integral(coef, t0, a, b, _BIN_NODES)
+        w = r[:, None] - T
+        u = np.maximum(w, 0.0)
+        with np.errstate(divide="ignore"):
+            lt = np.log(self._own_rate(coef, t0, u)) - self._Lambda(coef, t0, u)
+        return np.where(w >= 0, lt, -np.inf)
+
+    def cdf(self, theta, data, x=None) -> np.ndarray:
+        """F(x_k | beat at t_k) for every interval (x = data.rr by default), (..., N):
+        1 - exp(-Lambda(w_3)) + sum_{i=1,2} int_{w_3}^{w_i} lambda_i e^{-Lambda} (module doc)."""
+        self.check_data(data)
+        batch, p, ok = self._rows(theta)
+        t0 = data.times - data.rr
+        x = data.rr if x is None else np.asarray(x, dtype=np.float64)
+        coef = self._coef(p)
+        w = np.maximum(x[:, None] - coef[4], 0.0)  # (B, M, 3)
+        w3 = np.broadcast_to(w[..., 2:3], w.shape)
+        base = -np.expm1(-self._Lambda(coef, t0, w3)[..., 0])
+        extra = np.exp(self._log_integral(coef, t0, w3, w, _GAP_NODES, _GAP_PIECES))
+        out = base + extra.sum(-1)
+        out = np.where(ok[:, None], out, np.nan)
+        return out.reshape(*batch, out.shape[-1])
+
+    def log_likelihood(self, theta, data, *, pointwise: bool = False) -> np.ndarray:
+        """log-likelihood (sum over intervals, or per interval with ``pointwise=True``);
+        -inf off the support."""
+        self.check_data(data)
+        kind, half = self._kind(data)
+        batch, p, ok = self._rows(theta)
+        coef = self._coef(p)
+        t0 = data.times - data.rr
+        r = data.rr
+        B = ok.size
+        out = np.empty((B, r.size))
+        step = max(1, _CHUNK // (B * 3 * (_BIN_NODES[0].size if half else 1)))
+        for s0 in range(0, r.size, step):
+            sl = slice(s0, s0 + step)
+            lt = self._log_terms(coef, t0[sl], r[sl], half)
+            m = np.max(lt, -1)
+            ms = np.where(np.isfinite(m), m, 0.0)
+            with np.errstate(divide="ignore"):
+                v = np.log(np.sum(np.exp(lt - ms[..., None]), -1)) + ms
+            out[:, sl] = np.where(np.isfinite(m), v, -np.inf)
+        out[~ok] = -np.inf
+        if pointwise:
+            return out.reshape(*batch, r.size)
+        return out.sum(-1).reshape(batch)
+
+    def pit(self, theta, data, *, rng=None) -> np.ndarray:
+        """u_k = F(RR_k | t_k), randomised within the sampling bin for quantised data."""
+        kind, half = self._kind(data)
+        batch, _, ok = self._rows(theta)
+        if not ok.all():
+            raise BadInput(f"pit: theta row(s) {np.flatnonzero(~ok).tolist()} outside support")
+        if not half:
+            return self.cdf(theta, data)
+        lo = self.cdf(theta, data, np.maximum(data.rr - half, 0.0))
+        hi = self.cdf(theta, data, data.rr + half)
+        return lo + as_rng(rng).random(lo.shape) * (hi - lo)
+
+    # ----------------------------------------------------------------- simulation
+    def simulate(self, theta, n: int, *, rng=None, history=None, resolution=None):
+        """Simulate ``n`` intervals by thinning; ``history`` (RR array or RRSeries) only sets
+        the start time (its end), the intervals being independent given time.
+
+        Returns an RRSeries (times from that start) for one theta row, a list for 2-D theta.
+        """
+        from ..records import RRSeries
+
+        arr = self.as_theta(theta)
+        if arr.ndim > 2:
+            raise BadInput(f"simulate takes theta of shape (ndim,) or (m, ndim), got {arr.shape}")
+        t0 = 0.0
+        if history is not None:
+            t0 = float(history.times[-1]) if hasattr(history, "times") else float(np.sum(history))
+        rr = self.simulate_array(arr, n, rng=rng, t0=t0)
+        if resolution is not None:
+            if not resolution > 0:
+                raise BadInput(f"resolution={resolution!r} must be > 0 seconds")
+            beats = np.round((t0 + np.cumsum(rr, axis=-1)) / resolution)
+            prev = np.round(t0 / resolution)
+            rr = np.diff(beats, axis=-1, prepend=np.broadcast_to(prev, beats.shape[:-1] + (1,)))
+            rr = rr * resolution
+            t0 = prev * resolution
+        meta = {"simulated": self.config()}
+        if rr.ndim == 1:
+            return RRSeries.from_rr(rr, resolution=resolution, t0=t0, meta=meta)
+        return [RRSeries.from_rr(x, resolution=resolution, t0=t0, meta=meta) for x in rr]
+
+    def simulate_array(self, theta, n: int, *, rng=None, t0: float = 0.0) -> np.ndarray:
+        """(..., n) intervals for every theta row at once, starting at time ``t0``."""
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise BadInput(f"n={n!r} must be a positive integer")
+        batch, p, ok = self._rows(theta)
+        if not ok.all():
+            raise BadInput(
+                f"simulate: theta row(s) {np.flatnonzero(~ok).tolist()} are outside the support"
+            )
+        rng = as_rng(rng)
+        lam, a, om, phi, T = (c[:, 0, :] for c in self._coef(p))  # (B, 3)
+        bound = np.sum(lam * (1.0 + a), -1)
+        B = ok.size
+        rows = np.arange(B)
+        now = np.full(B, float(t0))
+        out = np.empty((B, n))
+        for k in range(n):
+            w = np.zeros(B)
+            todo = rows
+            while todo.size:
+                w[todo] += rng.standard_exponential(todo.size) / bound[todo]
+                rate = lam[todo] * (
+                    1.0 + a[todo] * np.sin(om[todo] * (now[todo] + w[todo])[:, None] + phi[todo])
+                )
+                u = rng.random(todo.size) * bound[todo]
+                cum = np.cumsum(rate, -1)
+                hit = u < cum[:, 2]
+                ch = np.sum(u[hit, None] > cum[hit, :2], -1)
+                done = todo[hit]
+                out[done, k] = w[done] + T[done, ch]
+                todo = todo[~hit]
+            now += out[:, k]
+        return out.reshape(*batch, n)

@@ -1,0 +1,117 @@
+"""Case II (ModulatedRates): exact integrated intensity, quadrature CDF, thinning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from cardiotone.checks.goodness import autocorrelation, ks_test
+from cardiotone.errors import BadInput
+from cardiotone.models import ConstantRates
+from cardiotone.models.modulated import ModulatedRates
+from cardiotone.records import RRSeries
+
+TH = np.array([4.0, 1.5, 6.0, 0.3, 0.45, 0.6, 0.5, 1.0, 0.8, -2.0])
+TH_STRONG = np.array([12.0, 1.0, 15.0, 0.3, 0.45, 0.6, 1.0, 0.0, 0.9, 2.5])
+
+
+def _one(r, t0):
+    return RRSeries.from_rr(np.array([r]), t0=t0)
+
+
+@pytest.mark.parametrize("theta", [TH, TH_STRONG])
+@pytest.mark.parametrize("t0", [13.3, 86_000.7])
+def test_density_integrates_to_one_and_cdf_is_its_integral(theta, t0):
+    m = ModulatedRates(likelihood="density")
+
+    def pdf(r):
+        return float(np.exp(m.log_likelihood(theta, _one(r, t0))))
+
+    def integral(x):
+        edges = [e for e in (0.3, 0.45, 0.6) if e < x] + [x]
+        return sum(
+            integrate.quad(pdf, a, b, epsabs=1e-14, epsrel=1e-13, limit=200)[0]
+            for a, b in zip(edges[:-1], edges[1:], strict=True)
+        )
+
+    total = integral(3.0) + integrate.quad(pdf, 3.0, np.inf, epsabs=1e-14)[0]
+    assert total == pytest.approx(1.0, abs=1e-10)
+    for x in (0.4, 0.52, 0.71, 1.3):
+        assert float(m.cdf(theta, _one(x, t0))[0]) == pytest.approx(integral(x), abs=1e-10)
+
+
+def test_integrated_intensity_against_quadrature(rng):
+    m = ModulatedRates()
+    coef = m._coef(m.full(TH_STRONG[None, :]))
+    t0 = np.array([5.0, 1234.5])
+    u = rng.uniform(0, 1.5, (1, 2, 3))
+    big = m._Lambda(coef, t0, u)
+    for j in range(2):
+        for i in range(3):
+
+            def rate(s, j=j):
+                return m._own_rate(coef, np.array([t0[j]]), np.full((1, 1, 3), s))[0, 0].sum()
+
+            ref = integrate.quad(rate, 0, u[0, j, i], epsabs=1e-13)[0]
+            assert big[0, j, i] == pytest.approx(ref, rel=1e-11)
+
+
+def test_censored_bin_is_cdf_difference():
+    m = ModulatedRates(likelihood="censored")
+    d = RRSeries.from_rr(np.array([0.43, 0.61, 0.8, 0.302]), resolution=1 / 128, t0=7.0)
+    ll = m.log_likelihood(TH, d, pointwise=True)
+    t0 = d.times - d.rr
+    for k in range(4):
+        lo = m.cdf(TH, _one(d.rr[k] - 1 / 256, t0[k]))[0]
+        hi = m.cdf(TH, _one(d.rr[k] + 1 / 256, t0[k]))[0]
+        assert np.exp(ll[k]) == pytest.approx(hi - lo, rel=1e-9)
+
+
+@pytest.mark.parametrize("lik", ["censored", "density"])
+def test_no_modulation_is_constant_rates(lik, rng):
+    rr = np.round((0.5 + rng.exponential(0.3, 500)) * 128) / 128
+    data = RRSeries.from_rr(rr, fs=128, t0=3.0)
+    m = ModulatedRates(likelihood=lik)
+    th = TH.copy()
+    th[[6, 8]] = 0.0  # a_sym = a_vag = 0
+    ref = ConstantRates(likelihood=lik).log_likelihood(th[:6], data, pointwise=True)
+    np.testing.assert_allclose(m.log_likelihood(th, data, pointwise=True), ref, rtol=1e-10)
+
+
+@pytest.mark.parametrize("theta", [TH, TH_STRONG, [0.0, 1.5, 6.0, 0.3, 0.45, 0.6, 0, 0, 0.8, 1.0]])
+def test_thinning_simulation_rescales_to_uniform(theta):
+    m = ModulatedRates(likelihood="density")
+    data = m.simulate(theta, 2000, rng=3, history=np.full(10, 0.8))
+    assert data.times[0] - data.rr[0] == pytest.approx(8.0)
+    u = m.pit(theta, data)
+    assert ks_test(u).pvalue > 0.01
+    acf = autocorrelation(u, lags=range(1, 11))
+    assert np.all(np.abs(acf.acf) < 1.5 * acf.band)
+
+
+def test_censored_pit_on_quantised_simulation():
+    m = ModulatedRates()
+    data = m.simulate(TH_STRONG, 2000, rng=4, resolution=1 / 128)
+    assert ks_test(m.pit(TH_STRONG, data, rng=1)).pvalue > 0.01
+    # the modulation is visible: rescaling under constant rates fails on the same data
+    const = ModulatedRates(free=["lam_sym", "lam_int", "lam_vag", "T_sym", "T_int", "T_vag"])
+    u = const.pit(TH_STRONG[:6], data, rng=1)
+    acf = autocorrelation(u, lags=range(1, 11))
+    assert ks_test(u).pvalue < 0.01 or acf.fraction_outside > 0.2
+
+
+def test_vectorised_support_and_errors():
+    m = ModulatedRates()
+    data = m.simulate(TH, 100, rng=1, resolution=1 / 128)
+    th = np.stack([TH, TH_STRONG, TH])
+    th[2, 6] = 1.5  # amplitude > 1
+    ll = m.log_likelihood(th, data)
+    assert ll[2] == -np.inf and np.isfinite(ll[:2]).all()
+    assert ll[1] == pytest.approx(float(m.log_likelihood(TH_STRONG, data)), rel=1e-12)
+    assert len(m.simulate(th[:2], 5, rng=1)) == 2
+    with pytest.raises(BadInput, match="support"):
+        m.simulate(th[2], 5)
+    with pytest.raises(BadInput, match="neither free"):
+        ModulatedRates(free=["lam_sym"])
+    assert m.config()["fixed"]["f_vag"] == 0.25
