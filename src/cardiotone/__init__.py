@@ -25,10 +25,16 @@ _LAZY = {
     "load_rr_file": "textfiles",
     "databases": "physionet",
     "list_records": "physionet",
+    "fit": "inference",
+    "load_fit": "inference",
+    "compare": "inference",
+    "Fit": "inference",
+    "ConvergenceWarning": "inference",
     "hurst_rs": "checks.fractal",
     "dfa": "checks.fractal",
     "posterior_predictive": "checks.ppc",
     "ppc_statistics": "checks.ppc",
+    "goodness": "checks.goodness",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]

@@ -2,5 +2,7 @@
 
 from .base import Model
 from .constant import ConstantRates
+from .feedback import FeedbackRates, delay_grid
+from .modulated import ModulatedRates
 
-__all__ = ["ConstantRates", "Model"]
+__all__ = ["ConstantRates", "FeedbackRates", "Model", "ModulatedRates", "delay_grid"]
