@@ -12,7 +12,7 @@ from cardiotone.models import ConstantRates
 from cardiotone.models.modulated import ModulatedRates
 from cardiotone.records import RRSeries
 
-TH = np.array([4.0, 1.5, 6.0, 0.3, 0.45, 0.6, 0.5, 1.0, 0.8, -2.0])
+TH = np.array([4.0, 1.5, 6.0, 0.3, 0.45, 0.6, 0.5, 1.0, 0.8, 4.3])
 TH_STRONG = np.array([12.0, 1.0, 15.0, 0.3, 0.45, 0.6, 1.0, 0.0, 0.9, 2.5])
 
 
@@ -74,7 +74,7 @@ def test_no_modulation_is_constant_rates(lik, rng):
     data = RRSeries.from_rr(rr, fs=128, t0=3.0)
     m = ModulatedRates(likelihood=lik)
     th = TH.copy()
-    th[[6, 8]] = 0.0  # a_sym = a_vag = 0
+    th[[6, 8]] = 0.0  # amp_sym = amp_vag = 0
     ref = ConstantRates(likelihood=lik).log_likelihood(th[:6], data, pointwise=True)
     np.testing.assert_allclose(m.log_likelihood(th, data, pointwise=True), ref, rtol=1e-10)
 
@@ -114,4 +114,4 @@ def test_vectorised_support_and_errors():
         m.simulate(th[2], 5)
     with pytest.raises(BadInput, match="neither free"):
         ModulatedRates(free=["lam_sym"])
-    assert m.config()["fixed"]["f_vag"] == 0.25
+    assert m.config()["fixed"]["freq_vag"] == 0.25

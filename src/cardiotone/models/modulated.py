@@ -2,7 +2,9 @@
 
 Each rate is sinusoidally modulated,
 
-    lambda_i(t) = lambda_i (1 + a_i sin(2 pi f_i t + phi_i)),   0 <= a_i <= 1,
+    lambda_i(t) = lambda_i (1 + a_i sin(2 pi f_i t + phi_i)),   0 <= a_i <= 1
+
+(parameters ``amp_i`` = a_i, ``freq_i`` = f_i in Hz, ``phase_i`` = phi_i in [0, 2 pi]),
 
 e.g. respiratory sinus arrhythmia at ~0.25 Hz on the vagal rate and a ~0.1 Hz Mayer wave on the
 sympathetic rate; t is the record's time (``RRSeries.times``). After the beat at t_k the first
@@ -42,19 +44,25 @@ CHANNELS = ("sym", "int", "vag")
 PARAMS = (
     *(f"lam_{c}" for c in CHANNELS),
     *(f"T_{c}" for c in CHANNELS),
-    *(f"{k}_{c}" for c in CHANNELS for k in ("a", "f", "phi")),
+    *(f"{k}_{c}" for c in CHANNELS for k in ("amp", "freq", "phase")),
 )
 DEFAULTS = {
-    "a_sym": 0.0, "f_sym": 0.1, "phi_sym": 0.0,
-    "a_int": 0.0, "f_int": 0.1, "phi_int": 0.0,
-    "a_vag": 0.0, "f_vag": 0.25, "phi_vag": 0.0,
+    "amp_sym": 0.0, "freq_sym": 0.1, "phase_sym": 0.0,
+    "amp_int": 0.0, "freq_int": 0.1, "phase_int": 0.0,
+    "amp_vag": 0.0, "freq_vag": 0.25, "phase_vag": 0.0,
 }  # fmt: skip
 _BIN_NODES = np.polynomial.legendre.leggauss(6)  # a bin is short: Lam * width << 1
 _GAP_NODES = np.polynomial.legendre.leggauss(12)
 _GAP_PIECES = 4  # composite rule over each threshold gap
-_SAFE = {"lam_sym": 1.0, "lam_int": 1.0, "lam_vag": 1.0, "T_sym": 0.3, "T_int": 0.4,
-         "T_vag": 0.5, "a_sym": 0.0, "a_int": 0.0, "a_vag": 0.0, "f_sym": 0.1, "f_int": 0.1,
-         "f_vag": 0.1, "phi_sym": 0.0, "phi_int": 0.0, "phi_vag": 0.0}  # fmt: skip
+_SAFE = {  # stand-in values for rows outside the support (their result is -inf anyway)
+    **{f"lam_{c}": 1.0 for c in CHANNELS},
+    **{f"amp_{c}": 0.0 for c in CHANNELS},
+    **{f"freq_{c}": 0.1 for c in CHANNELS},
+    **{f"phase_{c}": 0.0 for c in CHANNELS},
+    "T_sym": 0.3,
+    "T_int": 0.4,
+    "T_vag": 0.5,
+}
 _CHUNK = 2_000_000
 
 
@@ -68,15 +76,15 @@ class ModulatedRates(PartialModel):
         ``density`` with a warning).
     free : sequence of str, optional
         Fitted parameters; default ``lam_*, T_*`` and the amplitudes and phases of the
-        sympathetic (Mayer, f_sym = 0.1 Hz) and vagal (respiratory, f_vag = 0.25 Hz)
+        sympathetic (Mayer, freq_sym = 0.1 Hz) and vagal (respiratory, freq_vag = 0.25 Hz)
         modulation. Frequencies are fixed unless made free.
     fixed : dict, optional
-        Values of the non-free parameters (defaults: a = 0, phi = 0, f as above).
+        Values of the non-free parameters (defaults: amp = 0, phase = 0, freq as above).
 
     Notes
     -----
-    Support: lam_i >= 0 with sum > 0, 0 < T_sym < T_int < T_vag, 0 <= a_i <= 1, f_i > 0,
-    -pi <= phi_i <= pi.
+    Support: lam_i >= 0 with sum > 0, 0 < T_sym < T_int < T_vag, 0 <= amp_i <= 1, freq_i > 0,
+    0 <= phase_i <= 2 pi (the priors of cardiotone.priors use these names).
     """
 
     name = "modulated"
@@ -84,7 +92,7 @@ class ModulatedRates(PartialModel):
     defaults = DEFAULTS
     default_free = (
         "lam_sym", "lam_int", "lam_vag", "T_sym", "T_int", "T_vag",
-        "a_sym", "phi_sym", "a_vag", "phi_vag",
+        "amp_sym", "phase_sym", "amp_vag", "phase_vag",
     )  # fmt: skip
 
     def __init__(self, likelihood: str = "censored", free=None, fixed=None):
@@ -103,8 +111,8 @@ class ModulatedRates(PartialModel):
         ok = np.all(lam >= 0, -1) & (lam.sum(-1) > 0)
         ok &= (p["T_sym"] > 0) & (p["T_sym"] < p["T_int"]) & (p["T_int"] < p["T_vag"])
         for c in CHANNELS:
-            ok &= (p[f"a_{c}"] >= 0) & (p[f"a_{c}"] <= 1) & (p[f"f_{c}"] > 0)
-            ok &= np.abs(p[f"phi_{c}"]) <= np.pi
+            ok &= (p[f"amp_{c}"] >= 0) & (p[f"amp_{c}"] <= 1) & (p[f"freq_{c}"] > 0)
+            ok &= (p[f"phase_{c}"] >= 0) & (p[f"phase_{c}"] <= 2 * np.pi)
         return ok
 
     def _rows(self, theta):
@@ -136,7 +144,7 @@ class ModulatedRates(PartialModel):
         def get(k):
             return np.stack([p[f"{k}_{c}"] for c in CHANNELS], -1)[:, None, :]
 
-        return get("lam"), get("a"), 2 * np.pi * get("f"), get("phi"), get("T")
+        return get("lam"), get("amp"), 2 * np.pi * get("freq"), get("phase"), get("T")
 
     @staticmethod
     def _own_rate(coef, t0, u):
