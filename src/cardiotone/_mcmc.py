@@ -1,0 +1,329 @@
+"""The sampling machinery behind :func:`cardiotone.fit`: log posterior, mode search, initial
+ball, emcee blocks, convergence diagnostics and the resumable checkpoint file.
+
+Everything here works in the sampling parametrisation ``z`` of :class:`cardiotone.priors.Priors`
+(each parameter mapped to the real line through its prior's support); the posterior density in
+``z`` includes the Jacobian, so its samples map back to samples of the posterior in the model's
+own parameters.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import emcee
+import numpy as np
+from scipy.optimize import minimize
+
+from .errors import BadInput
+from .priors import Priors, draw_in_support
+
+__all__ = [
+    "Checkpoint",
+    "Diagnostics",
+    "LogPosterior",
+    "block_seed",
+    "diagnose",
+    "find_mode",
+    "initial_ball",
+    "run_block",
+]
+
+TAU_FACTOR = 50  # chain length (after burn-in) > 50 tau for every parameter
+RHAT_MAX = 1.01  # rank-normalised split R-hat across ensembles
+ESS_MIN = 400  # bulk ESS
+
+
+class LogPosterior:
+    """Vectorised log posterior density in the sampling parametrisation.
+
+    ``self(z)`` for ``z`` of shape (n, ndim) returns log prior + log likelihood + log |dx/dz|,
+    -inf outside the priors' or the model's support (a NaN from the likelihood counts as
+    outside). Picklable, so blocks can run in worker processes.
+    """
+
+    def __init__(self, model, data, priors: Priors):
+        self.model = model
+        self.data = data
+        self.priors = priors
+
+    def __call__(self, z) -> np.ndarray:
+        z = np.atleast_2d(z)
+        x, logj = self.priors.from_unconstrained(z)
+        lp = self.priors.logpdf(x) + logj
+        ok = np.isfinite(lp)
+        out = np.full(z.shape[0], -np.inf)
+        if ok.any():
+            out[ok] = lp[ok] + self.model.log_likelihood(x[ok], self.data)
+        out[np.isnan(out)] = -np.inf
+        return out
+
+    def log_jacobian(self, z) -> np.ndarray:
+        return self.priors.from_unconstrained(z)[1]
+
+
+def find_mode(post: LogPosterior, rng, *, candidates: int = 4096, starts: int = 3):
+    """Posterior mode in ``z`` by Nelder-Mead from the best ``starts`` of ``candidates`` prior
+    draws inside the support (one vectorised evaluation), then one restart from the best
+    optimum. Tolerances are loose (1e-4 in z, 1e-3 in log density): the mode only places the
+    walkers, burn-in does the rest.
+
+    Returns
+    -------
+    z_mode : ndarray (ndim,)
+    lp_mode : float
+    """
+    x = draw_in_support(post.model, post.priors, post.data, candidates, rng)
+    z = post.priors.to_unconstrained(x)
+    z = z[np.all(np.isfinite(z), axis=1)]
+    lp = post(z)
+    order = np.argsort(-lp)[:starts]
+    order = order[np.isfinite(lp[order])]
+    if order.size == 0:
+        raise BadInput(
+            f"no prior draw inside the support of {post.model.name} has a finite likelihood "
+            f"for {post.data!r}; check the data and priors ({post.priors.describe()})"
+        )
+
+    def objective(v):
+        val = post(v[None, :])[0]
+        return -val if np.isfinite(val) else 1e300
+
+    ndim = z.shape[1]
+    opts = {"maxfev": 300 * ndim, "xatol": 1e-4, "fatol": 1e-3, "adaptive": True}
+    runs = [minimize(objective, z[i], method="Nelder-Mead", options=opts) for i in order]
+    best = min(runs, key=lambda r: r.fun)
+    again = minimize(objective, best.x, method="Nelder-Mead", options=opts)
+    best = min((best, again), key=lambda r: r.fun)
+    return best.x, -float(best.fun)
+
+
+def initial_ball(post: LogPosterior, z_mode, nwalkers: int, rng, *, scale: float = 0.1):
+    """``nwalkers`` starting points in a small Gaussian ball around ``z_mode``, all inside the
+    support. The ball's per-parameter width is ``scale`` times the conditional posterior
+    standard deviation read off finite differences (the largest step whose drop in log density
+    stays below 5); points outside the support are redrawn in a shrinking ball.
+
+    Returns
+    -------
+    z0 : ndarray (nwalkers, ndim)
+    lp0 : ndarray (nwalkers,)
+    """
+    z_mode = np.asarray(z_mode, dtype=np.float64)
+    ndim = z_mode.size
+    lp_mode = post(z_mode[None])[0]
+    steps = 10.0 ** -np.arange(1, 7)  # 0.1 ... 1e-6
+    eye = np.eye(ndim)
+    pts = z_mode + np.concatenate([s * sign * eye for s in steps for sign in (1.0, -1.0)])
+    drop = lp_mode - post(pts).reshape(steps.size, 2, ndim)  # (step, side, param)
+    sd = np.full(ndim, 1e-6)
+    for j in range(ndim):
+        for k, s in enumerate(steps):
+            dj = drop[k, :, j]
+            if np.all(np.isfinite(dj)) and dj.max() <= 5.0:
+                sd[j] = s / np.sqrt(2.0 * max(dj.mean(), s * s / 2.0))  # flat: sd ~ 1
+                break
+    sd = scale * np.minimum(sd, 1.0)
+    z0 = z_mode + sd * rng.standard_normal((nwalkers, ndim))
+    lp0 = post(z0)
+    for _ in range(60):
+        bad = ~np.isfinite(lp0)
+        if not bad.any():
+            return z0, lp0
+        sd = sd * 0.7
+        z0[bad] = z_mode + sd * rng.standard_normal((int(bad.sum()), ndim))
+        lp0[bad] = post(z0[bad])
+    raise BadInput(
+        f"could not place {nwalkers} walkers inside the support of {post.model.name} around "
+        f"the posterior mode (it lies on the support's edge); check the priors and data"
+    )
+
+
+def moves():
+    """Differential-evolution moves for correlated posteriors (Nelson et al. 2013,
+    ter Braak and Vrugt 2008), as in emcee's "Using different moves" tutorial."""
+    return [(emcee.moves.DEMove(), 0.8), (emcee.moves.DESnookerMove(), 0.2)]
+
+
+def block_seed(entropy: int, ensemble: int, start: int) -> int:
+    """Seed of the block of ``ensemble`` starting at iteration ``start``: fixed by the run's
+    entropy, so an interrupted and resumed run draws the same numbers as an uninterrupted one."""
+    ss = np.random.SeedSequence(entropy, spawn_key=(ensemble, start))
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+def run_block(task):
+    """Advance one ensemble by ``nsteps``: ``task = (post, coords, lp, nsteps, seed)``.
+
+    Returns (chain (nsteps, W, ndim), log_prob (nsteps, W), accepted (W,)).
+    """
+    post, coords, lp, nsteps, seed = task
+    nwalkers, ndim = coords.shape
+    sampler = emcee.EnsembleSampler(nwalkers, ndim, post, vectorize=True, moves=moves())
+    state = emcee.State(coords, log_prob=lp, random_state=np.random.RandomState(seed).get_state())
+    sampler.run_mcmc(state, nsteps, progress=False, skip_initial_state_check=True)
+    return sampler.get_chain(), sampler.get_log_prob(), sampler.backend.accepted.copy()
+
+
+# ------------------------------------------------------------------ diagnostics
+@dataclass(frozen=True)
+class Diagnostics:
+    """Convergence figures of the chains at one check.
+
+    ``tau`` (steps) is the integrated autocorrelation time per parameter, estimated on the
+    kept part with the autocorrelation averaged over every walker of every ensemble (emcee's
+    estimator). ``rhat`` and ``ess_bulk``/``ess_tail`` are ArviZ's rank-normalised split
+    R-hat and ESS on the thinned draws laid out as the Fit's posterior (chain = ensemble).
+    """
+
+    n_steps: int
+    burn: int
+    thin: int
+    tau: np.ndarray
+    rhat: np.ndarray
+    ess_bulk: np.ndarray
+    ess_tail: np.ndarray
+    failed: tuple[str, ...]
+
+    @property
+    def converged(self) -> bool:
+        return not self.failed
+
+
+def walker_major(a: np.ndarray) -> np.ndarray:
+    """(C, n, W, ...) -> (C, W * n, ...): draw index = walker * n + step."""
+    c, n, w = a.shape[:3]
+    return np.swapaxes(a, 1, 2).reshape(c, w * n, *a.shape[3:])
+
+
+def integrated_time(z: np.ndarray) -> np.ndarray:
+    """tau per parameter of chains z (C, L, W, ndim), autocorrelation averaged over walkers."""
+    c, n, w, d = z.shape
+    flat = np.swapaxes(z, 0, 1).reshape(n, c * w, d)
+    return emcee.autocorr.integrated_time(flat, quiet=True, tol=0)
+
+
+def diagnose(z: np.ndarray, priors: Priors, names) -> Diagnostics:
+    """Burn-in, thinning and the three convergence criteria for chains z (C, L, W, ndim)."""
+    import arviz_stats as azs
+
+    n = z.shape[1]
+    tau_all = integrated_time(z)
+    burn = int(np.ceil(2.0 * np.max(tau_all)))
+    tau = integrated_time(z[:, burn:]) if n - burn >= 8 else tau_all
+    burn = max(burn, int(np.ceil(2.0 * np.max(tau))))
+    burn = min(burn, n // 2)  # a too-short chain keeps half (and fails the length test)
+    thin = max(1, int(np.max(tau) // 2))
+    x = walker_major(priors.from_unconstrained(z[:, burn::thin])[0])
+    rhat = np.asarray(azs.rhat(x, chain_axis=0, draw_axis=1))
+    ess_b = np.asarray(azs.ess(x, method="bulk", chain_axis=0, draw_axis=1))
+    ess_t = np.asarray(azs.ess(x, method="tail", prob=(0.05, 0.95), chain_axis=0, draw_axis=1))
+    failed = []
+    kept = n - burn
+    j = int(np.argmax(tau))
+    if not kept > TAU_FACTOR * tau[j]:
+        failed.append(
+            f"length: {kept} steps kept after burn-in, not > {TAU_FACTOR} tau = "
+            f"{TAU_FACTOR * tau[j]:.0f} (tau = {tau[j]:.1f} for {names[j]})"
+        )
+    j = int(np.nanargmax(np.where(np.isfinite(rhat), rhat, np.inf)))
+    if not rhat[j] < RHAT_MAX:
+        failed.append(f"R-hat: {rhat[j]:.4f} for {names[j]}, not < {RHAT_MAX}")
+    j = int(np.nanargmin(np.where(np.isfinite(ess_b), ess_b, -np.inf)))
+    if not ess_b[j] >= ESS_MIN:
+        failed.append(f"bulk ESS: {ess_b[j]:.0f} for {names[j]}, not >= {ESS_MIN}")
+    return Diagnostics(n, burn, thin, tau, rhat, ess_b, ess_t, tuple(failed))
+
+
+def next_length(diag: Diagnostics, max_steps: int) -> int:
+    """Total chain length to aim for next: enough for 50 tau after a 2 tau burn-in with a 20%
+    margin (tau estimates from short chains run low), else half as long again."""
+    n = diag.n_steps
+    want = int(np.ceil(1.2 * (TAU_FACTOR + 2) * np.max(diag.tau)))
+    return min(max_steps, max(want, n + max(100, n // 2)))
+
+
+# ------------------------------------------------------------------ checkpoint file
+class Checkpoint:
+    """A resumable run in one HDF5 file, one group ``ensemble_<k>`` per ensemble in emcee's
+    :class:`~emcee.backends.HDFBackend` layout (readable with
+    ``emcee.backends.HDFBackend(path, name="ensemble_0", read_only=True)``; the chains are in
+    the sampling parametrisation ``z``), plus the run's fingerprint and seed in the file's
+    attributes.
+
+    The whole file is rewritten after every block to a temporary file in the same folder and
+    renamed over the old one (os.replace), so a process killed at any moment (SIGKILL
+    included) leaves the previous complete checkpoint. emcee's own per-step HDF5 writes would
+    be slower and can leave a corrupt file when killed mid-write.
+    """
+
+    def __init__(self, path, fingerprint: str):
+        self.path = Path(path)
+        self.fingerprint = fingerprint
+        parent = self.path.parent if str(self.path.parent) else Path(".")
+        if not parent.is_dir():
+            raise BadInput(f"backend folder {parent} does not exist; create it first")
+        if not os.access(parent, os.W_OK):
+            raise BadInput(f"backend folder {parent} is not writable; choose another path")
+        if self.path.exists() and not self.path.is_file():
+            raise BadInput(f"backend path {self.path} exists and is not a file")
+
+    def load(self):
+        """(entropy, z (C, L, W, d), lp (C, L, W), accepted (C, W)) or None if no file."""
+        import h5py
+
+        if not self.path.exists():
+            return None
+        try:
+            with h5py.File(self.path, "r") as f:
+                found = f.attrs.get("cardiotone_fingerprint")
+                if found != self.fingerprint:
+                    raise BadInput(
+                        f"backend {self.path} holds a different run (model, data, priors, "
+                        "nwalkers or chains differ); delete it or pass another path"
+                    )
+                entropy = int(f.attrs["cardiotone_entropy"])
+                groups = sorted(
+                    (k for k in f if k.startswith("ensemble_")), key=lambda k: int(k.split("_")[1])
+                )
+                it = [int(f[g].attrs["iteration"]) for g in groups]
+                n = min(it)
+                z = np.stack([f[g]["chain"][:n] for g in groups])
+                lp = np.stack([f[g]["log_prob"][:n] for g in groups])
+                acc = np.stack([f[g]["accepted"][...] for g in groups])
+        except OSError as exc:
+            raise BadInput(
+                f"backend {self.path} cannot be read ({exc}); delete it to start afresh"
+            ) from None
+        return entropy, z, lp, acc
+
+    def save(self, entropy: int, z: np.ndarray, lp: np.ndarray, accepted: np.ndarray, meta: dict):
+        """Write the whole run atomically (temporary file, then os.replace)."""
+        import h5py
+
+        c, n, w, d = z.shape
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=self.path.name, suffix=".tmp")
+        os.close(fd)
+        try:
+            for k in range(c):
+                backend = emcee.backends.HDFBackend(tmp, name=f"ensemble_{k}")
+                backend.reset(w, d)
+                backend.grow(n, None)
+                with backend.open("a") as f:
+                    g = f[backend.name]
+                    g["chain"][...] = z[k]
+                    g["log_prob"][...] = lp[k]
+                    g["accepted"][...] = accepted[k]
+                    g.attrs["iteration"] = n
+            with h5py.File(tmp, "a") as f:
+                f.attrs["cardiotone_fingerprint"] = self.fingerprint
+                f.attrs["cardiotone_entropy"] = str(entropy)
+                f.attrs["cardiotone_run"] = json.dumps(meta)
+            os.replace(tmp, self.path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
