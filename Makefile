@@ -15,6 +15,14 @@ PYTHON_FOR_VENV := $(shell for c in python3.13 python3.12 \
 	  $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/dev/null && { echo $$p; break; }; \
 	done)
 
+# Records are read from $CARDIOTONE_DATA when set; in this workplace the PhysioNet mirror sits
+# beside the checkout, so use it when present (elsewhere records download into the cache).
+ifeq ($(origin CARDIOTONE_DATA), undefined)
+  ifneq ($(wildcard ../shared/data/physionet/nsr2db),)
+    export CARDIOTONE_DATA := $(abspath ../shared/data/physionet)
+  endif
+endif
+
 .PHONY: demo test test-all bench analyses lint clean venv
 
 venv: $(STAMP)
