@@ -1,0 +1,142 @@
+"""Case III (FeedbackRates) figures.
+
+- Log-likelihood of 100 000 intervals (nsr001, 128 Hz annotations) for 64 theta rows, delays in
+  beats: the grouped sufficient-statistics path against the per-(RR, sensed pair) evaluation of
+  Eq. 16 (``method="direct"``) in the same run; censored and density. Target <= 50 ms.
+- The same with delays in seconds (exact piecewise time rescaling; 10 000 intervals, no target).
+- Simulation of 500 draws x 1000 beats (beats and seconds delays) against a plain per-beat
+  Python loop for one draw x 500 beats. Target <= 2 s.
+- A fit of the first 1000 intervals of nsr001 to convergence (cardiotone.fit). Target <= 60 s.
+Quick mode uses 10x smaller sizes and skips the fit.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import time
+
+import numpy as np
+from _harness import Figure, best_time
+
+TH = np.array([5.0, 1.5, 10.0, 0.45, 0.6, 0.8])
+
+
+def _data(n):
+    from cardiotone import load_record
+
+    os.environ.setdefault(
+        "CARDIOTONE_DATA",
+        os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "physionet"),
+    )
+    return load_record("nsr001", download=False).window(0, beats=n)
+
+
+def _thetas(rows, rng):
+    th = np.tile(TH, (rows, 1))
+    th[:, :3] *= rng.uniform(0.5, 1.5, (rows, 3))
+    return th
+
+
+def _plain_loop(n):
+    """One draw, one beat at a time, scalar Python (the baseline for the simulators)."""
+    rr = [0.8] * 8
+    sym, lam_int, parasym, t1, t2, t3 = TH
+    ref = 93.0 / 0.16 / 1000.0
+    for _ in range(n):
+        s = 1.0 / (1.0 + (rr[-8] / ref) ** -7.0)
+        v = 1.0 / (1.0 + (rr[-2] / ref) ** 7.0)
+        lam = (sym * s, lam_int, parasym * v)
+        waits = [random.expovariate(x) if x > 0 else math.inf for x in lam]
+        i = waits.index(min(waits))
+        rr.append(waits[i] + (t1, t2, t3)[i])
+    return rr
+
+
+def figures(quick: bool) -> list[Figure]:
+    from cardiotone.models import FeedbackRates
+
+    rng = np.random.default_rng(0)
+    n_ll = 10_000 if quick else 100_000
+    data = _data(n_ll)
+    th = _thetas(64, rng)
+    figs = []
+    for lik in ("censored", "density"):
+        m = FeedbackRates(likelihood=lik)
+        m.log_likelihood(th, data)  # builds the cached tables
+        fast = best_time(lambda m=m: m.log_likelihood(th, data), repeat=7)
+        direct = best_time(lambda m=m: m.log_likelihood(th, data, method="direct"), repeat=2)
+        groups = m._prepare(data).groups.counts.shape[0]
+        figs.append(
+            Figure(
+                f"feedback log-lik {lik}, beats (8, 2), {len(data)} intervals x 64 theta",
+                fast,
+                "per-(RR, sensed pair) Eq. 16",
+                direct,
+                "<= 50 ms",
+                fast <= 0.05,
+                f"{groups} distinct sensed pairs",
+            )
+        )
+    n_sec = 1000 if quick else 10_000
+    ms = FeedbackRates("seconds", fixed={"tau_sym": 6.0, "tau_vag": 1.5})
+    small = data.window(0, beats=n_sec)
+    ms.log_likelihood(th, small)
+    t_sec = best_time(lambda: ms.log_likelihood(th, small), repeat=2)
+    figs.append(
+        Figure(
+            f"feedback log-lik censored, seconds (6 s, 1.5 s), {len(small)} intervals x 64",
+            t_sec,
+            None,
+            None,
+            "none (exact piecewise rescaling)",
+            None,
+            f"{ms._prepare(small).starts.shape[1]} pieces max per interval",
+        )
+    )
+    draws, beats = (50, 1000) if quick else (500, 1000)
+    base_n = 500
+    t0 = time.perf_counter()
+    _plain_loop(base_n)
+    t_base = time.perf_counter() - t0
+    for unit, fixed in (("beats", None), ("seconds", {"tau_sym": 6.0, "tau_vag": 1.5})):
+        m = FeedbackRates(unit, fixed=fixed)
+        thd = _thetas(draws, rng)
+        t_sim = best_time(lambda m=m, thd=thd: m.simulate_array(thd, beats, rng=1), repeat=2)
+        per_beat_ours = t_sim / (draws * beats)
+        figs.append(
+            Figure(
+                f"feedback simulate {unit}: {draws} draws x {beats} beats",
+                t_sim,
+                f"plain Python loop, 1 draw x {base_n}",
+                t_base,
+                "<= 2 s",
+                t_sim <= 2.0,
+                f"per draw-beat {per_beat_ours * 1e6:.2f} us vs {t_base / base_n * 1e6:.2f} us",
+            )
+        )
+    if not quick:
+        import warnings
+
+        from cardiotone.inference import fit
+
+        d1000 = data.window(0, beats=1000)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            f = fit(FeedbackRates(), d1000, rng=1, progress=False)
+        t_fit = time.perf_counter() - t0
+        c = f.convergence
+        figs.append(
+            Figure(
+                "feedback fit, nsr001 first 1000 intervals, to convergence",
+                t_fit,
+                None,
+                None,
+                "<= 60 s",
+                t_fit <= 60.0 and c.converged,
+                f"converged={c.converged}, {c.n_steps} steps, ESS/s {c.ess_per_s:.1f}",
+            )
+        )
+    return figs
