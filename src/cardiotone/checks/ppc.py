@@ -135,9 +135,10 @@ def posterior_predictive(fit, *, draws: int = 200, n: int | None = None, rng=Non
     if not isinstance(sims, (list, tuple)):
         sims = [sims]
     rr = np.stack([np.asarray(getattr(s, "rr", s), dtype=float) for s in sims])
+    dim = _observed_dim(fit)
     ds = xr.Dataset(
-        {"rr": (("chain", "draw", _observed_dim(fit)), rr[np.newaxis])},
-        coords={"chain": [0], "draw": np.arange(rr.shape[0])},
+        {"rr": (("chain", "draw", dim), rr[np.newaxis])},
+        coords={"chain": [0], "draw": np.arange(rr.shape[0]), dim: np.arange(n)},
         attrs={
             "model": fit.model.name,
             "draws": rr.shape[0],
