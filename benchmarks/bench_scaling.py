@@ -21,6 +21,10 @@ from _harness import Figure, best_time
 
 RESOLUTION = 1.0 / 128
 THETA_CONSTANT = np.array([1.2, 1.6, 0.6, 0.52, 0.64, 0.80])
+# FeedbackRates (beats delays, the paper's tau_vag = 2, tau_sym = 8): sym, lam_int, parasym, T's
+THETA_FEEDBACK = np.array([2.0, 1.5, 3.0, 0.50, 0.64, 0.80])
+FEEDBACK_BLOCK = 100_000  # feedback data: independent simulated series of this length, joined
+FIT_STEPS = 200  # fixed budget per fit: steps per walker, 2 ensembles, default walkers
 FLAT_FACTOR = 3.0  # "flat": cost at N within this factor of the cost at N = 1e3
 SLOPE_RANGE = (0.8, 1.2)  # "linear": log-log slope of cost against N
 
@@ -29,55 +33,149 @@ def _sizes(quick: bool) -> tuple[int, ...]:
     return (1_000, 10_000, 100_000) if quick else (1_000, 10_000, 100_000, 1_000_000)
 
 
-def _constant_data(n: int, seed: int):
-    """n simulated intervals, each rounded to a multiple of RESOLUTION (so that the censored
-    likelihood's bins of +-RESOLUTION/2 hold the true intervals)."""
+def _quantised(rr):
+    """Intervals rounded to multiples of RESOLUTION (so that the censored likelihood's bins of
+    +-RESOLUTION/2 hold the simulated intervals)."""
     from cardiotone import RRSeries
+
+    return RRSeries.from_rr(np.round(rr / RESOLUTION) * RESOLUTION, resolution=RESOLUTION)
+
+
+def _constant_data(n: int, seed: int):
     from cardiotone.models import ConstantRates
 
-    rr = ConstantRates().simulate(THETA_CONSTANT, n, rng=seed).rr
-    return RRSeries.from_rr(np.round(rr / RESOLUTION) * RESOLUTION, resolution=RESOLUTION)
+    return _quantised(ConstantRates().simulate(THETA_CONSTANT, n, rng=seed).rr)
+
+
+def _feedback_data(n: int, seed: int):
+    """Feedback intervals; beyond FEEDBACK_BLOCK they are independent series of that length
+    simulated at once (the simulator loops over beats) and joined end to end."""
+    from cardiotone.models import FeedbackRates
+
+    rows = -(-n // FEEDBACK_BLOCK)
+    theta = np.broadcast_to(THETA_FEEDBACK, (rows, THETA_FEEDBACK.size))
+    rr = FeedbackRates().simulate_array(theta, min(n, FEEDBACK_BLOCK), rng=seed)
+    return _quantised(rr.ravel()[:n])
 
 
 def _slope(ns, ts) -> float:
     return float(np.polyfit(np.log(ns), np.log(ts), 1)[0])
 
 
-def _constant_loglik(quick: bool) -> list[Figure]:
-    from cardiotone.models import ConstantRates
+def _verdict(growth: str, ns: list[int], ts: list[float], last: bool):
+    """(target, passed, note) of the latest size for "flat" (within FLAT_FACTOR of N = 1e3)
+    or "linear" (log-log slope of cost against N so far, judged on the last size)."""
+    if growth == "flat":
+        return f"flat in N (<= {FLAT_FACTOR:g}x the N=1e3 cost)", ts[-1] <= FLAT_FACTOR * ts[0], ""
+    slope = _slope(ns, ts) if len(ns) > 1 else float("nan")
+    passed = bool(slope <= SLOPE_RANGE[1]) if last else None
+    return f"at most linear: log-log slope <= {SLOPE_RANGE[1]}", passed, f"; slope {slope:.2f}"
 
-    figs = []
-    for likelihood in ("censored", "density"):
-        model = ConstantRates(likelihood=likelihood)
-        first = None
-        for n in _sizes(quick):
-            data = _constant_data(n, seed=n)
-            t0 = time.perf_counter()
-            value = model.log_likelihood(THETA_CONSTANT, data)  # preprocessing happens here
-            prep_s = time.perf_counter() - t0
-            if not np.isfinite(value):
-                raise RuntimeError(f"log-likelihood at the true theta is {value} (N={n})")
-            fast = best_time(lambda m=model, d=data: m.log_likelihood(THETA_CONSTANT, d), repeat=7)
-            direct = best_time(
-                lambda m=model, d=data: m.log_likelihood(THETA_CONSTANT, d, method="direct"),
-                repeat=3 if n >= 100_000 else 5,
+
+def _loglik_rows(label, model, theta, data_fn, baseline, quick, *, growth) -> list[Figure]:
+    """One figure per N: a single-theta log-likelihood, fast path against ``method="direct"``."""
+    sizes = _sizes(quick)
+    ns, ts, figs = [], [], []
+    for n in sizes:
+        data = data_fn(n, seed=n)
+        t0 = time.perf_counter()
+        value = model.log_likelihood(theta, data)  # preprocessing happens here, once
+        prep_s = time.perf_counter() - t0
+        if not np.isfinite(value):
+            raise RuntimeError(f"{label}: log-likelihood at the true theta is {value} (N={n})")
+        fast = best_time(lambda d=data: model.log_likelihood(theta, d), repeat=7)
+        direct = best_time(
+            lambda d=data: model.log_likelihood(theta, d, method="direct"),
+            repeat=3 if n >= 100_000 else 5,
+        )
+        ns.append(n)
+        ts.append(fast)
+        target, passed, extra = _verdict(growth, ns, ts, n == sizes[-1])
+        figs.append(
+            Figure(
+                name=f"scaling: {label} loglik, 1 theta, N={n:.0e}",
+                ours_s=fast,
+                baseline=baseline,
+                baseline_s=direct,
+                target=target,
+                passed=passed,
+                note=f"{fast / ts[0]:.2f}x N=1e3; {np.unique(data.rr).size} distinct RR; first "
+                f"call incl. preprocessing {prep_s * 1e3:.1f} ms{extra}",
             )
-            first = fast if first is None else first
-            figs.append(
-                Figure(
-                    name=f"scaling: constant {likelihood} loglik, 1 theta, N={n:.0e}",
-                    ours_s=fast,
-                    baseline="direct O(N)",
-                    baseline_s=direct,
-                    target=f"flat in N (<= {FLAT_FACTOR:g}x the N=1e3 cost)",
-                    passed=fast <= FLAT_FACTOR * first,
-                    note=f"{fast / first:.2f}x N=1e3; {np.unique(data.rr).size} distinct RR; "
-                    f"first call incl. preprocessing {prep_s * 1e3:.1f} ms",
-                )
+        )
+    return figs
+
+
+def _fit_rows(label, model, data_fn, quick, *, growth) -> list[Figure]:
+    """A fixed-budget fit per N (mode search + sampling); the baseline is the same fit at
+    N = 1e3."""
+    import warnings
+
+    from cardiotone.inference import ConvergenceWarning, fit
+
+    steps = 60 if quick else FIT_STEPS
+    sizes = _sizes(quick)
+    ns, ts, figs = [], [], []
+    for n in sizes:
+        data = data_fn(n, seed=n + 1)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            result = fit(model, data, chains=2, max_steps=steps, rng=n, progress=False)
+        total = time.perf_counter() - t0
+        ns.append(n)
+        ts.append(result.convergence.wall_time_s)  # mode search + sampling
+        target, passed, extra = _verdict(growth, ns, ts, n == sizes[-1])
+        figs.append(
+            Figure(
+                name=f"scaling: {label} fit ({steps} steps x 2 x {result.convergence.nwalkers}"
+                f" walkers), N={n:.0e}",
+                ours_s=ts[-1],
+                baseline="same fit at N=1e3",
+                baseline_s=ts[0],
+                target=target,
+                passed=passed,
+                note=f"mode search + sampling; whole fit() with the pointwise log-likelihood "
+                f"for LOO and the DataTree {total:.1f} s{extra}",
             )
+        )
     return figs
 
 
 def figures(quick: bool) -> list[Figure]:
     """The scaling table (see the module docstring)."""
-    return _constant_loglik(quick)
+    from cardiotone.models import ConstantRates, FeedbackRates
+
+    direct = "direct O(N)"
+    per_triple = "method='direct' (per distinct RR/sensed triple)"
+    return [
+        *_loglik_rows(
+            "constant censored",
+            ConstantRates(likelihood="censored"),
+            THETA_CONSTANT,
+            _constant_data,
+            direct,
+            quick,
+            growth="flat",
+        ),
+        *_loglik_rows(
+            "constant density",
+            ConstantRates(likelihood="density"),
+            THETA_CONSTANT,
+            _constant_data,
+            direct,
+            quick,
+            growth="flat",
+        ),
+        *_loglik_rows(
+            "feedback censored",
+            FeedbackRates(),
+            THETA_FEEDBACK,
+            _feedback_data,
+            per_triple,
+            quick,
+            growth="linear",
+        ),
+        *_fit_rows("constant", ConstantRates(), _constant_data, quick, growth="flat"),
+        *_fit_rows("feedback", FeedbackRates(), _feedback_data, quick, growth="linear"),
+    ]

@@ -340,14 +340,18 @@ def _process_rows(tasks: list[_Task], jobs: int) -> Iterator[tuple[_Task, dict[s
     # spawn: fresh interpreters that read OMP_NUM_THREADS at numpy import, and no fork of a
     # process that may hold threads
     ctx = multiprocessing.get_context("spawn")
-    with _single_threaded_env(), ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
-        futures = {pool.submit(_run_task, t): t for t in tasks}
-        for fut in as_completed(futures):
-            task = futures[fut]
-            try:
-                yield task, fut.result()
-            except Exception as exc:  # a worker that died (killed, out of memory)
-                yield task, _failed(task, exc)
+    with _single_threaded_env():
+        pool = ProcessPoolExecutor(jobs, mp_context=ctx)
+        try:
+            futures = {pool.submit(_run_task, t): t for t in tasks}
+            for fut in as_completed(futures):
+                task = futures[fut]
+                try:
+                    yield task, fut.result()
+                except Exception as exc:  # a worker that died (killed, out of memory)
+                    yield task, _failed(task, exc)
+        finally:  # on an interrupt, drop the records not started instead of running them
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _dask_rows(
