@@ -35,6 +35,7 @@ _LAZY = {
     "posterior_predictive": "checks.ppc",
     "ppc_statistics": "checks.ppc",
     "goodness": "checks.goodness",
+    "fit_cohort": "cohort",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]
