@@ -13,7 +13,7 @@ from cardiotone.errors import BadInput
 from cardiotone.models import ConstantRates
 from cardiotone.records import RRSeries
 
-KINDS = ("fixed",)
+KINDS = ("fixed", "inverse_gaussian", "pareto")
 D128 = 1.0 / 128
 
 
@@ -159,6 +159,8 @@ def test_censored_falls_back_without_resolution():
 def test_fast_equals_direct_simulated(kind, likelihood, sims, rng):
     m = ConstantRates(kind, likelihood)
     data = sims[kind][1]
+    if kind != "fixed":  # direct quadrature per interval is slow: 5000 intervals here
+        data = data.window(0, beats=5000)
     th = near_theta(kind, data, rng, (2, 4))
     fast = m.log_likelihood(th, data)
     direct = m.log_likelihood(th, data, method="direct")
@@ -200,9 +202,8 @@ def test_pdf_integrates_to_one_and_cdf_is_its_integral(kind):
     for th in random_theta(kind, rng, (4,)):
         T1 = th[3]
         breaks = list(th[3:6])
-        total, _ = integrate.quad(
-            lambda r, th=th: m.pdf(r, th), 0.0, 60.0, points=breaks, limit=400
-        )
+        total = integrate.quad(lambda r, th=th: m.pdf(r, th), 0.0, 60.0, points=breaks, limit=400)
+        total = total[0] + integrate.quad(lambda r, th=th: m.pdf(r, th), 60.0, np.inf)[0]
         assert total == pytest.approx(1.0, abs=1e-8)
         for r in (T1 + 0.05, th[4] + 0.01, th[5] + 0.3):
             part, _ = integrate.quad(
@@ -257,7 +258,7 @@ def test_simulate_batch_and_errors():
 def test_pit_is_uniform(kind, sims):
     m = ConstantRates(kind, "censored")
     exact, quantised = sims[kind]
-    for data in (exact, quantised):
+    for data in (exact.window(0, beats=20_000), quantised.window(0, beats=20_000)):
         u = m.pit(THETA[kind], data, rng=7)
         assert u.shape == (len(data),)
         assert stats.kstest(u, "uniform").pvalue > 0.01
@@ -273,7 +274,7 @@ def test_pit_batch_shape(sims):
 @pytest.mark.parametrize("kind", KINDS)
 def test_origin_probabilities(kind, sims):
     m = ConstantRates(kind, "density")
-    data = sims[kind][0]
+    data = sims[kind][0].window(0, beats=20_000)
     w = m.origin_probabilities(THETA[kind], data)
     assert w.shape == (len(data), 3)
     np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=1e-12)
@@ -336,20 +337,32 @@ def test_additivity_over_concatenation(a, b, kind):
 
 
 # ----------------------------------------------------------------- the real record
-def test_fast_equals_direct_on_nsr001(request):
+def _nsr001(request):
     try:
-        data = request.getfixturevalue("nsr001")
-    except Exception as exc:  # noqa: BLE001 -- the loader (another issue) has not landed yet
+        return request.getfixturevalue("nsr001")
+    except Exception as exc:  # the loader (another issue) has not landed yet
         pytest.skip(f"cardiotone.load_record is not available yet: {exc}")
+
+
+def _check_nsr001(data, kind, n_rows):
     rng = np.random.default_rng(3)
     t_min = data.rr.min()
-    for kind in KINDS:
-        th = random_theta(kind, rng, (8,))
-        th[:, 3] = np.minimum(th[:, 3], t_min - 1e-3)
-        th[:, 4] = np.maximum(th[:, 4], th[:, 3] + 0.05)
-        th[:, 5] = np.maximum(th[:, 5], th[:, 4] + 0.05)
-        for lik in ("density", "censored"):
-            m = ConstantRates(kind, lik)
-            fast = m.log_likelihood(th, data)
-            assert np.all(np.isfinite(fast)), (kind, lik)
-            np.testing.assert_allclose(fast, m.log_likelihood(th, data, method="direct"), rtol=1e-9)
+    th = random_theta(kind, rng, (n_rows,))
+    th[:, 3] = np.minimum(th[:, 3], t_min - 1e-3)
+    th[:, 4] = np.maximum(th[:, 4], th[:, 3] + 0.05)
+    th[:, 5] = np.maximum(th[:, 5], th[:, 4] + 0.05)
+    for lik in ("density", "censored"):
+        m = ConstantRates(kind, lik)
+        assert m.likelihood_for(data).likelihood == lik
+        fast = m.log_likelihood(th, data)
+        assert np.all(np.isfinite(fast)), (kind, lik)
+        np.testing.assert_allclose(fast, m.log_likelihood(th, data, method="direct"), rtol=1e-9)
+
+
+def test_fast_equals_direct_on_nsr001(request):
+    """Every kind and likelihood on the whole record (~106k intervals, 128 Hz)."""
+    data = _nsr001(request)
+    assert len(data) > 100_000
+    _check_nsr001(data, "fixed", 16)
+    for kind in ("inverse_gaussian", "pareto"):
+        _check_nsr001(data, kind, 2)

@@ -27,7 +27,7 @@ import numpy as np
 
 from .._validate import as_rng
 from ..errors import BadInput
-from . import _eq16
+from . import _eq16, thresholds
 from .base import Model
 
 __all__ = ["ConstantRates", "LikelihoodChoice"]
@@ -36,6 +36,7 @@ CHANNELS = ("sym", "int", "vag")
 THRESHOLDS = ("fixed", "inverse_gaussian", "pareto")
 LIKELIHOODS = ("censored", "density")
 _SHAPE_NAME = {"inverse_gaussian": "kappa", "pareto": "alpha"}
+_CHUNK = 1 << 21  # elements of the largest temporary in a direct/distinct-value evaluation
 
 
 @dataclass(frozen=True)
@@ -170,11 +171,7 @@ class ConstantRates(Model):
 
     # ----------------------------------------------------------------- the RR law
     def _kernels(self):
-        if self.thresholds == "fixed":
-            return _eq16
-        from . import thresholds
-
-        return thresholds.kernels(self.thresholds)
+        return _eq16 if self.thresholds == "fixed" else thresholds.kernels(self.thresholds)
 
     def _batch(self, arr):
         lam, T, shape = self._split(arr)
@@ -280,13 +277,23 @@ class ConstantRates(Model):
         return out.reshape(batch_shape + out.shape[1:])[()]
 
     def _terms(self, r, rows, prep: _Prepared, lik: str) -> np.ndarray:
-        """Per-value log-likelihood terms, shape (m, r.size), for admissible rows (m, ndim)."""
+        """Per-value log-likelihood terms, shape (m, r.size), for admissible rows (m, ndim),
+        in chunks of values that keep the temporaries near _CHUNK elements."""
         kern = self._kernels()
         batch = self._batch(rows[:, None, :])
-        if lik == "density":
-            return kern.logpdf(r, *batch)
-        half = 0.5 * prep.resolution
-        return kern.log_bin_prob(np.maximum(r - half, 0.0), r + half, *batch)
+        per_value = rows.shape[0] * 3 * (1 if self.thresholds == "fixed" else thresholds.N_QUAD)
+        step = max(1, _CHUNK // max(per_value, 1))
+        out = np.empty((rows.shape[0], r.size))
+        half = None if lik == "density" else 0.5 * prep.resolution
+        for i in range(0, r.size, step):
+            x = r[i : i + step]
+            if half is None:
+                out[:, i : i + step] = kern.logpdf(x, *batch)
+            else:
+                out[:, i : i + step] = kern.log_bin_prob(
+                    np.maximum(x - half, 0.0), x + half, *batch
+                )
+        return out
 
     def origin_probabilities(self, theta, data) -> np.ndarray:
         """Posterior probability that the beat ending each interval came from channel
