@@ -36,6 +36,7 @@ _LAZY = {
     "ppc_statistics": "checks.ppc",
     "goodness": "checks.goodness",
     "fit_cohort": "cohort",
+    "write_report": "report",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]

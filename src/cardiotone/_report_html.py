@@ -193,12 +193,17 @@ def _posterior(post: Mapping[str, Any], origin: Mapping[str, Any] | None) -> str
     return out
 
 
+def _verdict(sec: Mapping[str, Any], vid: str) -> str:
+    cls = "ok" if sec["ok"] else "bad"
+    return f'<p class="verdict {cls}" id="{vid}">{_e(sec["verdict"])}</p>\n'
+
+
 def _ppc(ppc: Mapping[str, Any]) -> str:
     rows = [
         (k, v["observed"], v["predictive_mean"], v["q03"], v["q97"], v["p_value"])
         for k, v in ppc["rows"].items()
     ]
-    return _table(
+    return _verdict(ppc, "ppc-verdict") + _table(
         "ppc",
         ("statistic", "observed", "predictive mean", "3%", "97%", "p-value"),
         rows,
@@ -208,7 +213,9 @@ def _ppc(ppc: Mapping[str, Any]) -> str:
 
 def _goodness(good: Mapping[str, Any]) -> str:
     rows = [(k, v) for k, v in good["rows"].items()]
-    return _table("goodness", ("quantity", "value"), rows, good.get("note"))
+    return _verdict(good, "goodness-verdict") + _table(
+        "goodness", ("quantity", "value"), rows, good.get("note")
+    )
 
 
 def _repro(rep: Mapping[str, Any]) -> str:
@@ -246,7 +253,14 @@ def page(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
             "Posterior: tones, thresholds, origin fractions, mean HR",
             _posterior(content["posterior"], content.get("origin")),
         ),
-        ("checks", "Model checks", _goodness(content["goodness"]) + "\n" + _ppc(content["ppc"])),
+        (
+            "checks",
+            "Model checks",
+            "<h3>Goodness of fit by time rescaling</h3>\n"
+            + _goodness(content["goodness"])
+            + "\n<h3>Posterior-predictive checks</h3>\n"
+            + _ppc(content["ppc"]),
+        ),
         ("figures", "Figures", _figures(images)),
         ("repro", "Reproducibility", _repro(content["reproducibility"])),
     ]

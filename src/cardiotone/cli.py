@@ -239,7 +239,7 @@ def _print_run(result) -> None:
     """The tone posteriors as a small table, the convergence line and the report's path."""
     from .report import display_unit
 
-    table = result.fit.summary()
+    table = result.summary
     print(f"{'quantity':<10} {'median':>10} {'94% HDI':>23}  unit")
     for name in table.index:
         unit, f = display_unit(name)

@@ -30,10 +30,10 @@ CHANNEL_COLORS = {"sym": "#c0392b", "int": "#7f8c8d", "vag": "#2471a3"}
 _CHAIN_CMAP = "tab10"
 
 
-def _figure(width: float, height: float):
+def _figure(width: float, height: float, *, layout: str | None = "constrained"):
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(width, height), layout="constrained")
+    return Figure(figsize=(width, height), layout=layout)
 
 
 def png_bytes(fig, *, dpi: int = 100) -> bytes:
@@ -199,7 +199,8 @@ def pair_plot(
     if idx.size > max_points:
         idx = np.sort(as_rng(rng).choice(idx, size=max_points, replace=False))
     k = len(names)
-    fig = _figure(1.55 * k + 0.6, 1.55 * k + 0.6)
+    fig = _figure(1.55 * k + 0.6, 1.55 * k + 0.6, layout=None)  # constrained: slow on k^2 axes
+    fig.subplots_adjust(left=0.1, bottom=0.1, right=0.98, top=0.94, wspace=0.25, hspace=0.25)
     axes = fig.subplots(k, k, squeeze=False)
     for i in range(k):
         for j in range(k):

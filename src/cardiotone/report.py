@@ -273,12 +273,27 @@ def _ppc(fit, m: int, rng) -> dict[str, Any]:
     series = posterior_predictive(fit, draws=m, rng=rng)
     table = ppc_statistics(fit, PPC_STATS)
     cols = ("observed", "predictive_mean", "q03", "q97", "p_value")
+    rows = {s: {c: _num(table.loc[s, c]) for c in cols} for s in PPC_STATS}
+    bad = [s for s, r in rows.items() if r["p_value"] is not None and r["p_value"] < 0.05]
+    good = [s for s in PPC_STATS if s not in bad]
+    if bad:
+        verdict = (
+            f"The record's {', '.join(bad)} lie outside what the fitted model produces "
+            f"(posterior-predictive p < 0.05): the model does not reproduce these features"
+            + (f"; it does reproduce {', '.join(good)}." if good else ".")
+        )
+    else:
+        verdict = (
+            "Every checked statistic of the record is typical of the fitted model (p >= 0.05)."
+        )
     return {
         "series": series,
         "predicted": statistic_values(series, PPC_STATS),
         "observed": {s: float(table.loc[s, "observed"]) for s in PPC_STATS},
         "table": {
-            "rows": {s: {c: _num(table.loc[s, c]) for c in cols} for s in PPC_STATS},
+            "rows": rows,
+            "verdict": verdict,
+            "ok": not bad,
             "note": f"{series.shape[0]} records of {series.shape[1]} intervals simulated from "
             "as many posterior draws (rounded to the record's resolution); q03/q97: "
             "equal-tailed 94% predictive interval; p-value: two-sided posterior-predictive, "
@@ -311,6 +326,17 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         "KS p-value at one draw": ks.pvalue,
         "fraction of lags 1-20 outside the ACF band, one draw": acf.fraction_outside,
     }
+    ks_ok = summ["fraction_inside"] >= 0.5
+    acf_ok = abs(summ["acf1_median"]) <= summ["acf_band"]
+    verdict = (
+        f"Distribution: the rescaled intervals {'are' if ks_ok else 'are NOT'} consistent with "
+        f"Uniform(0, 1) (median KS distance {summ['ks_median']:.3f} against the 95% band "
+        f"{summ['band']:.3f}; {summ['fraction_inside']:.0%} of draws inside). Serial "
+        f"dependence: the lag-1 autocorrelation of Phi^-1(u) is {summ['acf1_median']:.3f} "
+        f"against +-{summ['acf_band']:.3f}, so the model "
+        + ("explains the beat-to-beat dependence." if acf_ok else "leaves beat-to-beat "
+           "correlation unexplained (an iid model cannot produce it).")
+    )  # fmt: skip
     return {
         "u": u,
         "distances": over.distance,
@@ -319,6 +345,8 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         "acf_band": acf.band,
         "table": {
             "rows": {k: _num(v) for k, v in rows.items()},
+            "verdict": verdict,
+            "ok": bool(ks_ok and acf_ok),
             "n": summ["n"],
             "note": f"time rescaling (Brown et al. 2002): u_k = F(RR_k | history), randomised "
             f"PIT for quantized RR; KS against Uniform(0, 1) for {over.distance.size} "

@@ -51,10 +51,12 @@ _OUTPUTS = ("fit.nc", "summary.csv", "report.html", "report.json", "truth.json",
 
 @dataclass(frozen=True)
 class RunResult:
-    """A finished run: its folder, fit, report and sampling wall time (s)."""
+    """A finished run: its folder, fit, ``Fit.summary()`` table, report and sampling wall
+    time (s)."""
 
     out: Path
     fit: Any
+    summary: Any
     report: Report
     seconds: float
 
@@ -138,10 +140,11 @@ def run_fit(
     result = fit_model(model, data, **options)
     seconds = time.perf_counter() - t0
     result.save(out / "fit.nc")
-    atomic_write(out / "summary.csv", result.summary().to_csv())
+    summary = result.summary()
+    atomic_write(out / "summary.csv", summary.to_csv())
     _write_truth(out, truth)
     report = write_report(result, out, truth=truth, command=command, ppc_draws=ppc_draws, rng=seed)
-    return RunResult(out=out, fit=result, report=report, seconds=seconds)
+    return RunResult(out=out, fit=result, summary=summary, report=report, seconds=seconds)
 
 
 def rebuild_report(out, *, command: str | None = None, seed=None, ppc_draws: int = 200) -> Report:
