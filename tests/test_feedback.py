@@ -289,3 +289,24 @@ def test_grouped_fast_path_equals_direct_on_nsr001(nsr001, lik, rng):
     np.testing.assert_allclose(
         direct, m.log_likelihood(th, data, pointwise=True).sum(-1), rtol=1e-12
     )
+
+
+@pytest.mark.slow
+def test_posterior_covers_truth_on_simulated_feedback_data():
+    """cardiotone.fit on N = 2000 simulated intervals (128 Hz): the 94% HDIs cover the true
+    SYM, lam_int, PARASYM and T's, R-hat < 1.01 (a few minutes on 2 busy cores)."""
+    import warnings
+
+    from cardiotone.inference import fit
+
+    m = FeedbackRates()
+    truth = np.array([6.0, 1.2, 12.0, 0.32, 0.48, 0.66])
+    data = _sim(m, truth, 2000, seed=123, resolution=1 / 128)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        f = fit(m, data, rng=1, progress=False)
+    s = f.summary()
+    assert f.convergence.converged
+    for j, p in enumerate(m.param_names):
+        assert s.loc[p, "hdi94_lb"] <= truth[j] <= s.loc[p, "hdi94_ub"], (p, s.loc[p])
+        assert s.loc[p, "r_hat"] < 1.01
