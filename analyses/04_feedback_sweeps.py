@@ -184,6 +184,24 @@ def claims(table: pd.DataFrame, both_cut: dict, est: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def verdicts(ct: pd.DataFrame) -> list[dict]:
+    """One verdict per claim: "holds" if it holds for every estimator and lam_int setting,
+    "does not hold" if for none, else "cannot be decided" (it depends on the estimator or the
+    setting); the numbers say which (DFA and corrected R/S, both settings)."""
+    out = []
+    for claim, g in ct.groupby("claim", sort=False):
+        h = g["holds"].astype(bool)
+        verdict = "holds" if h.all() else "does not hold" if not h.any() else "cannot be decided"
+        parts = [
+            f"{r.estimator}, lam_int {r.lam_int:g}: {'yes' if r.holds else 'no'} ({r.numbers})"
+            for r in g.itertuples()
+            if r.estimator != LABEL["rs_plain"]
+        ]
+        held = f"holds in {int(h.sum())} of {h.size} (estimator x setting)"
+        out.append({"claim": claim, "verdict": verdict, "numbers": held + "; " + "; ".join(parts)})
+    return out
+
+
 def plot(table, curves, both, seeds, out, tag):
     """One 2x2 figure per delay setting and one of the denervations."""
     for dl in DELAYS:
@@ -305,7 +323,8 @@ def main(argv=None):
         {
             "settings": setting,
             "both_cut": both_rows,
-            "claims": ct.to_dict(orient="records"),
+            "claims": verdicts(ct),
+            "claims_by_setting": ct.to_dict(orient="records"),
         },
     )
     print((args.out / "claims.md").read_text())
