@@ -13,12 +13,14 @@ inverse-Gaussian (mean T_i, shape kappa_i) or Pareto (scale T_i, shape alpha_i) 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._validate import as_rng
 from .errors import BadInput
 
-__all__ = ["GENERATORS", "simulate_constant"]
+__all__ = ["GENERATORS", "SimulatedBeats", "simulate_beats", "simulate_constant"]
 
 GENERATORS = ("depooled", "pooled")
 
@@ -46,7 +48,15 @@ def _pick(x, idx):
     )[..., 0]
 
 
-def simulate_constant(
+@dataclass(frozen=True)
+class SimulatedBeats:
+    """RR intervals with the origin of each beat (0 sym, 1 int, 2 vag), both (..., n)."""
+
+    rr: np.ndarray
+    origin: np.ndarray
+
+
+def simulate_beats(
     lam,
     T,
     n: int,
@@ -56,8 +66,9 @@ def simulate_constant(
     generator: str = "depooled",
     resolution: float | None = None,
     rng=None,
-) -> np.ndarray:
-    """Simulate ``n`` iid RR intervals of Case I for every parameter row.
+) -> SimulatedBeats:
+    """Simulate ``n`` iid RR intervals of Case I for every parameter row, with the origin of
+    each beat (the labelled beats of [17-20]).
 
     Parameters
     ----------
@@ -78,7 +89,8 @@ def simulate_constant(
 
     Returns
     -------
-    ndarray, shape lam.shape[:-1] + (n,)
+    SimulatedBeats
+        ``rr`` and ``origin``, each of shape lam.shape[:-1] + (n,).
     """
     if generator not in GENERATORS:
         raise BadInput(f"generator={generator!r}; choose one of {GENERATORS}")
@@ -111,4 +123,29 @@ def simulate_constant(
             raise BadInput(f"resolution={resolution!r} must be > 0")
         ticks = np.rint(np.cumsum(rr, axis=-1) / resolution)
         rr = np.diff(ticks, axis=-1, prepend=0.0) * resolution
-    return rr
+    return SimulatedBeats(rr=rr, origin=idx)
+
+
+def simulate_constant(
+    lam,
+    T,
+    n: int,
+    *,
+    thresholds: str = "fixed",
+    shape=None,
+    generator: str = "depooled",
+    resolution: float | None = None,
+    rng=None,
+) -> np.ndarray:
+    """The RR intervals of :func:`simulate_beats` alone: an array lam.shape[:-1] + (n,), e.g.
+    (m, n) for m parameter rows (posterior-predictive runs)."""
+    return simulate_beats(
+        lam,
+        T,
+        n,
+        thresholds=thresholds,
+        shape=shape,
+        generator=generator,
+        resolution=resolution,
+        rng=rng,
+    ).rr
