@@ -310,3 +310,22 @@ def test_posterior_covers_truth_on_simulated_feedback_data():
     for j, p in enumerate(m.param_names):
         assert s.loc[p, "hdi94_lb"] <= truth[j] <= s.loc[p, "hdi94_ub"], (p, s.loc[p])
         assert s.loc[p, "r_hat"] < 1.01
+
+
+def test_inverse_gaussian_thresholds(rng):
+    """IG thresholds: denervated equals ConstantRates(inverse_gaussian); simulated data rescale
+    to uniform; seconds delays are refused."""
+    m = FeedbackRates(thresholds="inverse_gaussian")
+    assert m.param_names[-3:] == ("kappa_sym", "kappa_int", "kappa_vag")
+    rr = np.round((0.5 + rng.exponential(0.3, 800)) * 128) / 128
+    data = RRSeries.from_rr(rr, fs=128)
+    th = np.array([[0.0, 1.3, 0.0, 0.45, 0.6, 0.8, 300.0, 200.0, 100.0]])
+    a = m.log_likelihood(th, data, pointwise=True)
+    b = ConstantRates("inverse_gaussian").log_likelihood(th, data, pointwise=True)
+    np.testing.assert_allclose(a, b[:, m.n_conditioning :], rtol=1e-10)
+    theta = np.array([5.0, 1.5, 10.0, 0.3, 0.45, 0.6, 20.0, 30.0, 40.0])
+    sim = _sim(m, theta, 2000, seed=9, resolution=1 / 128)
+    assert ks_test(m.pit(theta, sim, rng=2)).pvalue > 0.01
+    assert m.log_likelihood(theta, sim) > m.log_likelihood(theta * [1, 1, 1, 1, 1, 1, 3, 3, 3], sim)
+    with pytest.raises(BadInput, match="beats"):
+        FeedbackRates("seconds", thresholds="inverse_gaussian")

@@ -47,6 +47,7 @@ from scipy.special import expit
 from .._validate import as_rng
 from ..errors import BadInput
 from . import _eq16, _pieces
+from . import thresholds as _thresholds
 from ._grouped import GroupTables
 from ._partial import PartialModel
 
@@ -87,6 +88,7 @@ _SAFE = {  # stand-in values for rows outside the support (their result is -inf 
     "rrref_sym": RRREF,
     "rrref_vag": RRREF,
 }
+_SAFE.update({f"kappa_{c}": 1.0 for c in ("sym", "int", "vag")})
 _CHUNK = 2_000_000  # elements per (theta row x interval x piece) block in seconds mode
 
 
@@ -126,8 +128,12 @@ class FeedbackRates(PartialModel):
     ----------
     delay_unit : {"beats", "seconds"}
         How ``tau_sym`` / ``tau_vag`` are counted (see the module docstring).
-    thresholds : {"fixed"}
-        Fixed threshold times T_i. (``"inverse_gaussian"`` is not implemented for feedback.)
+    thresholds : {"fixed", "inverse_gaussian"}
+        Fixed threshold times T_i, or inverse-Gaussian ones with means ``T_*`` and shapes
+        ``kappa_*`` (three more parameters, free by default; MODELS.md "Random threshold
+        times"), evaluated per interval by the kernels of ``models.thresholds`` (no grouped
+        fast path). Inverse-Gaussian thresholds need ``beats`` delays: with rates that change
+        within the interval the convolution with the threshold law has no exact form here.
     likelihood : {"censored", "density"}
         ``censored`` (default): each RR known to within its sampling bin (needs the data's
         resolution; falls back to ``density`` with a warning when unknown); ``density``: Eq. 16.
@@ -155,10 +161,14 @@ class FeedbackRates(PartialModel):
     ):
         if delay_unit not in ("beats", "seconds"):
             raise BadInput(f"delay_unit={delay_unit!r}; use 'beats' or 'seconds'")
-        if thresholds != "fixed":
-            raise BadInput(
-                f"thresholds={thresholds!r} is not implemented for FeedbackRates; use 'fixed'"
-            )
+        if thresholds not in ("fixed", "inverse_gaussian"):
+            raise BadInput(f"thresholds={thresholds!r}; use 'fixed' or 'inverse_gaussian'")
+        if thresholds == "inverse_gaussian":
+            if delay_unit != "beats":
+                raise BadInput("inverse-Gaussian thresholds need delay_unit='beats'")
+            kappas = ("kappa_sym", "kappa_int", "kappa_vag")
+            self.all_params = PARAMS + kappas
+            self.default_free = self.default_free + kappas
         if likelihood not in ("censored", "density"):
             raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
         self.delay_unit = delay_unit
@@ -194,10 +204,10 @@ class FeedbackRates(PartialModel):
         p = self.full(theta)
         ok = (p["sym"] >= 0) & (p["parasym"] >= 0) & (p["lam_int"] > 0)
         ok &= (p["T_sym"] > 0) & (p["T_sym"] < p["T_int"]) & (p["T_int"] < p["T_vag"])
-        for k in ("beta_sym", "beta_vag", "rrref_sym", "rrref_vag"):
+        for k in ("beta_sym", "beta_vag", "rrref_sym", "rrref_vag", *self._kappas):
             ok &= p[k] > 0
         ok &= np.all(np.isfinite(np.stack(list(p.values()), axis=-1)), axis=-1)
-        if data is not None and self._kind(data) == "density":
+        if data is not None and self._kind(data) == "density" and not self._kappas:
             ok &= p["T_sym"] <= data.rr.min()
         return ok
 
@@ -219,6 +229,23 @@ class FeedbackRates(PartialModel):
         lv = col["parasym"] * sigmoid_vag(sensed_v, col["rrref_vag"], col["beta_vag"])
         li = np.broadcast_to(col["lam_int"], ls.shape)
         return np.stack([ls, li, lv], axis=-1)
+
+    @property
+    def _kappas(self) -> tuple[str, ...]:
+        return self.all_params[len(PARAMS) :]
+
+    def _shape(self, p, extra_dims: int):
+        """IG shapes (B, 1..., 3), or None for fixed thresholds."""
+        if not self._kappas:
+            return None
+        k = np.stack([p[name] for name in self._kappas], axis=-1)
+        return k.reshape(k.shape[:1] + (1,) * extra_dims + (3,))
+
+    def _kernel(self, p, extra_dims: int):
+        """(kernels, extra args): ``_eq16`` or the random-threshold kernels with the shapes."""
+        if not self._kappas:
+            return _eq16, ()
+        return _thresholds.kernels(self.thresholds), (self._shape(p, extra_dims),)
 
     @staticmethod
     def _T(p, extra_dims: int):
@@ -325,9 +352,11 @@ class FeedbackRates(PartialModel):
         if self.delay_unit == "beats":
             lam = self._lam(p, prep.sensed_s, prep.sensed_v, 1)
             T = self._T(p, 1)
+            kern, extra = self._kernel(p, 1)
             if prep.kind == "censored":
-                return _eq16.log_bin_prob(r - h, r + h, lam, T)
-            return _eq16.logpdf(r, lam, T)
+                lo = np.maximum(r - h, 0.0)[None, :]
+                return kern.log_bin_prob(lo, (r + h)[None, :], lam, T, *extra)
+            return kern.logpdf(r, lam, T, *extra)
         B = p["sym"].shape[0]
         out = np.empty((B, r.size))
         step = max(1, _CHUNK // max(1, B * prep.starts.shape[1]))
@@ -367,7 +396,8 @@ class FeedbackRates(PartialModel):
             raise BadInput(f"method={method!r}; choose 'auto' or 'direct'")
         prep = self._prepare(data)
         batch, p, ok = self._rows(theta)
-        if not pointwise and method == "auto" and prep.groups is not None:
+        fast = prep.groups is not None and not self._kappas
+        if not pointwise and method == "auto" and fast:
             col = {k: v[:, None] for k, v in p.items()}
             ls = col["sym"] * expit(col["beta_sym"] * (prep.log_s - np.log(col["rrref_sym"])))
             lv = col["parasym"] * expit(col["beta_vag"] * (np.log(col["rrref_vag"]) - prep.log_v))
@@ -396,8 +426,10 @@ class FeedbackRates(PartialModel):
         if self.delay_unit == "beats":
             lam = self._lam(p, prep.sensed_s, prep.sensed_v, 1)
             T = self._T(p, 1)
-            lo = _eq16.cdf(r - h, lam, T)
-            mass = np.exp(_eq16.log_bin_prob(r - h, r + h, lam, T)) if h else 0.0
+            kern, extra = self._kernel(p, 1)
+            lo_r = np.maximum(r - h, 0.0)[None, :]
+            lo = kern.cdf(lo_r, lam, T, *extra)
+            mass = np.exp(kern.log_bin_prob(lo_r, (r + h)[None, :], lam, T, *extra)) if h else 0.0
         else:
             lam = self._lam(p, prep.sensed_s, prep.sensed_v, 2)
             T = self._T(p, 1)
@@ -486,12 +518,13 @@ class FeedbackRates(PartialModel):
         E = rng.standard_exponential((B, n))
         U = rng.random((B, n))
         T = self._T(p, 0)
+        shape = self._shape(p, 0)
         rows = np.arange(B)
         if self.delay_unit == "beats":
             for k in range(n):
                 j = H + k
                 lam = self._lam(p, buf[:, j - self.tau_sym], buf[:, j - self.tau_vag], 0)
-                buf[:, j] = self._draw(lam, E[:, k], U[:, k], T, rows)
+                buf[:, j] = self._draw(lam, E[:, k], U[:, k], T, rows, shape, rng)
         else:
             times = np.zeros((B, H + n))
             times[:, :H] = np.cumsum(hist)
@@ -534,11 +567,13 @@ class FeedbackRates(PartialModel):
         return out.reshape(*batch, n)
 
     @staticmethod
-    def _draw(lam, E, U, T, rows):
-        """One Eq. 16 interval per row: first spike at Exp(Lam), origin i w.p. lam_i / Lam."""
+    def _draw(lam, E, U, T, rows, shape, rng):
+        """One Eq. 16 interval per row: first spike at Exp(Lam), origin i w.p. lam_i / Lam,
+        plus the winner's threshold time (fixed T_i, or IG(T_i, kappa_i) drawn afresh)."""
         Lam = lam.sum(-1)
         ch = np.sum(U[:, None] * Lam[:, None] > np.cumsum(lam, -1)[:, :2], -1)
-        return E / Lam + T[rows, ch]
+        thr = T[rows, ch] if shape is None else rng.wald(T[rows, ch], shape[rows, ch])
+        return E / Lam + thr
 
 
 def delay_grid(tau_sym, tau_vag, **model_kwargs) -> dict[str, FeedbackRates]:
