@@ -86,6 +86,17 @@ def test_fit_refuses_a_non_empty_folder(sim_csv, run_dir, capsys):
     assert (run_dir / "report.json").read_bytes() == before
 
 
+def test_fit_resume_continues_the_stored_run(sim_csv, run_dir, capsys):
+    from cardiotone.inference import load_fit
+
+    before = load_fit(run_dir / "fit.nc").draws()
+    code, _, err = _run(capsys, "fit", str(sim_csv), "--seed", "1", "--out", str(run_dir),
+                        "--resume", *TINY)  # fmt: skip
+    assert code == 0, err
+    after = load_fit(run_dir / "fit.nc").draws()
+    np.testing.assert_array_equal(after, before)  # the stored run had ended: same draws
+
+
 def test_report_rebuilds_from_fit_nc(run_dir, capsys):
     (run_dir / "report.html").unlink()
     for p in (run_dir / "figures").glob("*.png"):

@@ -139,7 +139,7 @@ def run_fit(
     t0 = time.perf_counter()
     result = fit_model(model, data, **options)
     seconds = time.perf_counter() - t0
-    result.save(out / "fit.nc")
+    result.save(out / "fit.nc", overwrite=True)  # prepare_output decided what may be replaced
     summary = result.summary()
     atomic_write(out / "summary.csv", summary.to_csv())
     _write_truth(out, truth)
