@@ -360,9 +360,16 @@ def _check_nsr001(data, kind, n_rows):
 
 
 def test_fast_equals_direct_on_nsr001(request):
-    """Every kind and likelihood on the whole record (~106k intervals, 128 Hz)."""
+    """Fixed thresholds on the whole record (~106k intervals, 128 Hz); random thresholds on its
+    first 10,000 intervals (the whole record for them is the slow test below)."""
     data = _nsr001(request)
     assert len(data) > 100_000
     _check_nsr001(data, "fixed", 16)
     for kind in ("inverse_gaussian", "pareto"):
-        _check_nsr001(data, kind, 2)
+        _check_nsr001(data.window(0, beats=10_000), kind, 1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["inverse_gaussian", "pareto"])
+def test_fast_equals_direct_on_whole_nsr001_random_thresholds(request, kind):
+    _check_nsr001(_nsr001(request), kind, 2)

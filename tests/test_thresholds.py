@@ -125,8 +125,8 @@ def test_cdf_plus_sf_is_one_and_bins(kind):
             lambda x: np.exp(th.logpdf(x, lam, T, shape, kind=kind)), lo[j], hi[j], epsrel=1e-12
         )[0]
         assert np.exp(lb[j]) == pytest.approx(want, rel=1e-9, abs=1e-300)
-    # the 1-D edge-sharing path equals the elementwise path
-    lb2 = th.log_bin_prob(lo[:, None], hi[:, None], lam, T, shape, kind=kind)[:, 0]
+    # the edge-sharing path equals the elementwise path
+    lb2 = th.log_bin_prob(lo, hi, lam, T, shape, kind=kind, shared_edges=True)
     np.testing.assert_allclose(lb, lb2, rtol=1e-13)
     w = th.origin_weights(r[r > 0.6], lam, T, shape, kind=kind)
     np.testing.assert_allclose(w.sum(axis=-1), 1.0, rtol=1e-12)

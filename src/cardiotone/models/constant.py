@@ -261,14 +261,14 @@ class ConstantRates(Model):
         every = bool(ok.all())
         rows = flat if every else flat[ok]
         if method == "direct":
-            vals = self._terms(prep.rr, rows, prep, lik)
+            vals = self._terms(prep.rr, rows, prep, lik, distinct=False)
             vals = vals if pointwise else vals.sum(axis=-1)
         elif pointwise:
-            vals = self._terms(prep.values, rows, prep, lik)[:, prep.inverse]
+            vals = self._terms(prep.values, rows, prep, lik, distinct=True)[:, prep.inverse]
         elif fast_eq16:
             vals = _eq16_sufficient(rows, prep)
         else:
-            vals = self._terms(prep.values, rows, prep, lik) @ prep.counts
+            vals = self._terms(prep.values, rows, prep, lik, distinct=True) @ prep.counts
         if every:
             out = vals
         else:
@@ -276,23 +276,25 @@ class ConstantRates(Model):
             out[ok] = vals
         return out.reshape(batch_shape + out.shape[1:])[()]
 
-    def _terms(self, r, rows, prep: _Prepared, lik: str) -> np.ndarray:
+    def _terms(self, r, rows, prep: _Prepared, lik: str, *, distinct: bool) -> np.ndarray:
         """Per-value log-likelihood terms, shape (m, r.size), for admissible rows (m, ndim),
-        in chunks of values that keep the temporaries near _CHUNK elements."""
+        in chunks of values that keep the temporaries near _CHUNK elements. ``distinct``: r
+        holds distinct sorted values, so random-threshold bins may share their edges."""
         kern = self._kernels()
         batch = self._batch(rows[:, None, :])
-        per_value = rows.shape[0] * 3 * (1 if self.thresholds == "fixed" else thresholds.N_QUAD)
+        fixed = self.thresholds == "fixed"
+        per_value = rows.shape[0] * 3 * (1 if fixed else thresholds.N_QUAD)
         step = max(1, _CHUNK // max(per_value, 1))
         out = np.empty((rows.shape[0], r.size))
         half = None if lik == "density" else 0.5 * prep.resolution
+        kw = {} if fixed else {"shared_edges": distinct}
         for i in range(0, r.size, step):
             x = r[i : i + step]
             if half is None:
                 out[:, i : i + step] = kern.logpdf(x, *batch)
             else:
-                out[:, i : i + step] = kern.log_bin_prob(
-                    np.maximum(x - half, 0.0), x + half, *batch
-                )
+                lo = np.maximum(x - half, 0.0)
+                out[:, i : i + step] = kern.log_bin_prob(lo, x + half, *batch, **kw)
         return out
 
     def origin_probabilities(self, theta, data) -> np.ndarray:

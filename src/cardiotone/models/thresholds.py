@@ -238,14 +238,14 @@ def sf(r, lam, T, shape, *, kind):
     return _cdf_sf(r, lam, T, shape, kind)[1]
 
 
-def log_bin_prob(lo, hi, lam, T, shape, *, kind):
+def log_bin_prob(lo, hi, lam, T, shape, *, kind, shared_edges=False):
     """log(F(hi) - F(lo)): differences of F in the lower half, of 1 - F in the upper half.
 
-    For 1-D ``lo``/``hi`` (bins of distinct values) F is evaluated once per distinct edge, so
-    adjacent bins share their common edge.
+    With ``shared_edges`` (1-D ``lo``/``hi``, e.g. the bins of distinct quantised values) F is
+    evaluated once per distinct edge, so adjacent bins share their common edge.
     """
     lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
-    if lo.ndim == 1 and hi.ndim == 1:
+    if shared_edges and lo.ndim == 1 and hi.ndim == 1:
         edges, inv = np.unique(np.concatenate([lo, hi]), return_inverse=True)
         f, s = _cdf_sf(edges, lam, T, shape, kind)
         f_lo, f_hi = f[..., inv[: lo.size]], f[..., inv[lo.size :]]
