@@ -123,12 +123,16 @@ def bootstrap_ci(stat, *samples, n_boot=2000, rng=0, level=0.95):
     Returns (estimate, lo, hi)."""
     rng = np.random.default_rng(rng)
     samples = [np.asarray(s, dtype=float) for s in samples]
-    est = float(stat(*samples))
-    reps = np.empty(n_boot)
-    for b in range(n_boot):
-        reps[b] = stat(*(s[rng.integers(0, s.size, s.size)] for s in samples))
-    a = (1 - level) / 2
-    lo, hi = np.nanquantile(reps, [a, 1 - a])
+    import warnings
+
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # degenerate resamples give NaN
+        est = float(stat(*samples))
+        reps = np.empty(n_boot)
+        for b in range(n_boot):
+            reps[b] = stat(*(s[rng.integers(0, s.size, s.size)] for s in samples))
+        a = (1 - level) / 2
+        lo, hi = np.nanquantile(reps, [a, 1 - a])
     return est, float(lo), float(hi)
 
 
@@ -158,37 +162,78 @@ def holm(p) -> np.ndarray:
 
 # ------------------------------------------------------------------ records and fits
 def daytime_window(rec):
-    """WINDOW intervals from the first one starting >= 2 h after the recording start."""
+    """WINDOW intervals from the first one starting >= 2 h after the recording start; returns
+    (window, index of its first interval). Cleaning gaps inside are allowed (and counted)."""
     starts = rec.times - rec.rr
     k = int(np.searchsorted(starts, DAYTIME_OFFSET_S, side="left"))
     return rec.window(k, beats=WINDOW), k
 
 
-def fit_settings(quick: bool) -> dict:
-    """Sampler settings for :func:`cardiotone.fit` (tiny in --quick)."""
-    if quick:
-        return {"walkers": 12, "chains": 2, "max_steps": 200}
-    return {}
+def modelled_intervals(fit) -> np.ndarray:
+    """Interval indices whose log-likelihood the fit's model actually models (history-dependent
+    models condition on their first intervals and on those after a cleaning gap)."""
+    iv = fit.posterior["log_likelihood"]["interval"].values
+    if hasattr(fit.model, "modelled"):
+        iv = iv[np.asarray(fit.model.modelled(fit.data))]
+    return iv
+
+
+#: Sampler settings of the scripts. The package default (4 ensembles x 32 walkers, up to
+#: 20 000 steps) took ~470 s for one 1000-interval constant fit on the shared, loaded 2-core machine
+#: the cohort (83 records x 3 fits) uses a fixed, smaller budget and records convergence.
+FIT_SETTINGS = {
+    "quick": {"nwalkers": 16, "chains": 2, "max_steps": 200},
+    "cohort": {"nwalkers": 32, "chains": 2, "max_steps": 2000},
+    "single": {"nwalkers": 32, "chains": 4, "max_steps": 8000},
+}
+
+
+def fit_settings(mode) -> dict:
+    """Sampler settings for :func:`cardiotone.fit`: ``mode`` is a key of :data:`FIT_SETTINGS`
+    (True/False mean "quick"/"cohort")."""
+    if isinstance(mode, bool):
+        mode = "quick" if mode else "cohort"
+    return dict(FIT_SETTINGS[mode])
+
+
+def run_fit(model, data, *, seed: int, quick):
+    """:func:`cardiotone.fit` with :func:`fit_settings`, silent; convergence and PSIS warnings
+    are caught (the fit's own ``convergence`` and the Pareto-k counts record them)."""
+    import warnings
+
+    from cardiotone.inference import fit
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return fit(model, data, rng=seed, progress=False, **fit_settings(quick))
+
+
+def describe_fit(quick) -> str:
+    """The sampler settings in words, for table captions."""
+    s = fit_settings(quick)
+    text = ", ".join(f"{k}={v}" for k, v in s.items())
+    return f"cardiotone.fit (emcee, {text}; stops early at R-hat < 1.01, bulk ESS > 400, 50 tau)"
 
 
 def posterior_medians(fit, prefix: str = "") -> dict:
-    """Posterior medians of every scalar variable, convergence and PSIS-LOO of one fit."""
-    import arviz as az
+    """Posterior medians of every parameter and derived quantity (and of lam_sym/lam_vag
+    per draw), worst R-hat, smallest bulk ESS, convergence flag and PSIS-LOO of one fit."""
+    import warnings
 
+    table = fit.summary()
+    out = {prefix + str(v): float(table.loc[v, "median"]) for v in table.index}
     post = fit.posterior["posterior"].to_dataset()
-    out = {}
-    for v in post.data_vars:
-        if post[v].ndim == 2:
-            out[prefix + v] = float(post[v].median())
     if "lam_sym" in post and "lam_vag" in post:
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = (post["lam_sym"] / post["lam_vag"]).to_numpy()
         out[prefix + "sym_vag_ratio"] = float(np.median(ratio))
     params = list(fit.model.param_names)
-    rhat = az.rhat(fit.posterior, var_names=params)["posterior"].to_dataset()
-    out[prefix + "rhat_max"] = max(float(rhat[p]) for p in params)
-    out[prefix + "converged"] = bool(getattr(fit, "converged", np.nan))
-    loo = az.loo(fit.posterior)
+    out[prefix + "rhat_max"] = float(table.loc[params, "r_hat"].max())
+    out[prefix + "ess_bulk_min"] = float(table.loc[params, "ess_bulk"].min())
+    out[prefix + "converged"] = bool(fit.convergence.converged)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        loo = fit.loo(intervals=modelled_intervals(fit))
     out[prefix + "elpd_loo"] = float(loo.elpd)
     out[prefix + "elpd_loo_se"] = float(loo.se)
     return out

@@ -1,0 +1,416 @@
+"""Healthy (nsr2db, 54 records) against heart failure (chf2db, 29 records): posterior tones of
+the constant and feedback models, fractal exponents, effect sizes, LOO model choice and AUCs.
+
+Per record (NN-cleaned, 1/128 s resolution):
+
+- window: 1000 NN intervals from the first interval starting >= 2 h after the recording start
+  ("daytime" rule: the headers hold no clock time, so the window is placed by elapsed time,
+  past the first hours of settling after the recorder is fitted); constant-rate fit (censored
+  likelihood, free T), feedback fit (delays in beats, (tau_sym, tau_vag) = (8, 2), sigmoids
+  fixed at the paper's values), PSIS-LOO comparison of the two, DFA alpha_1 (4-16 beats),
+  alpha_2 (16-64 beats), R/S Hurst (plain and corrected, nolds-compatible default windows);
+- 24 h: the whole record: constant-rate fit and the same fractal measures (no feedback fit on
+  24 h: see RESULTS.md for the time it would take).
+
+Per-record results are cached as ``records/<record>.json`` in the output folder (one file per
+record, written as each part completes), so an interrupted run resumes where it stopped;
+``--jobs`` worker processes share the records.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+import pandas as pd
+from _common import (
+    DAYTIME_OFFSET_S,
+    WINDOW,
+    bootstrap_ci,
+    daytime_window,
+    figure,
+    fit_settings,
+    modelled_intervals,
+    parse,
+    posterior_medians,
+    read_json,
+    run_fit,
+    save_figure,
+    write_json,
+    write_table,
+)
+
+STEM = "05_cohort"
+SEED = 20261214
+QUICK_RECORDS = ("nsr001", "nsr002", "chf201", "chf202")
+GROUP = {"nsr2db": "healthy", "chf2db": "CHF"}
+#: Quantities compared between groups: (column, label, direction expected by the paper's
+#: premise: +1 higher in health, -1 higher in heart failure, 0 no stated direction).
+QUANTITIES = (
+    ("lam_sym", "lambda_sym (1/s), constant model", -1),
+    ("lam_int", "lambda_int (1/s), constant model", 0),
+    ("lam_vag", "lambda_vag (1/s), constant model", +1),
+    ("P_vag", "P_vag = lambda_vag/Lam [21], constant model", +1),
+    ("sym_vag_ratio", "lambda_sym/lambda_vag, constant model", -1),
+    ("fb_sym", "SYM (1/s), feedback model", -1),
+    ("fb_parasym", "PARASYM (1/s), feedback model", +1),
+    ("dfa_alpha1", "DFA alpha_1 (order 1, boxes 4-16)", +1),
+    ("dfa_alpha2", "DFA alpha_2 (order 1, boxes 16-64)", +1),
+    ("hurst_rs", "R/S Hurst, plain (default windows)", +1),
+    ("hurst_rs_corrected", "R/S Hurst, Anis-Lloyd-Peters corrected", +1),
+    ("mean_rr", "mean RR (s)", 0),
+)
+
+
+def settings_key(quick: bool, feedback: bool) -> dict:
+    return {
+        "quick": quick,
+        "window": WINDOW,
+        "daytime_offset_s": DAYTIME_OFFSET_S,
+        "feedback": feedback,
+        "fit": fit_settings(quick),
+        "seed": SEED,
+    }
+
+
+# ------------------------------------------------------------------------------ one record
+def fractal(rr: np.ndarray) -> dict:
+    from cardiotone.checks.fractal import dfa_alpha1, dfa_alpha2, hurst_rs
+
+    return {
+        "dfa_alpha1": float(dfa_alpha1(rr)),
+        "dfa_alpha2": float(dfa_alpha2(rr)),
+        "hurst_rs": float(hurst_rs(rr)),
+        "hurst_rs_corrected": float(hurst_rs(rr, corrected=True)),
+        "mean_rr": float(np.mean(rr)),
+        "sdnn": float(np.std(rr, ddof=1)),
+    }
+
+
+def _fit(model, data, seed, quick):
+    return run_fit(model, data, seed=seed, quick=quick)
+
+
+def window_part(rec, seed: int, quick: bool, feedback: bool) -> dict:
+    from cardiotone.models.constant import ConstantRates
+    from cardiotone.models.feedback import FeedbackRates
+
+    win, k = daytime_window(rec)
+    out = {
+        "start_index": k,
+        "start_s": float(win.times[0] - win.rr[0]),
+        "n": len(win),
+        "gaps": int(np.sum(~np.asarray(win.contiguous))),
+    }
+    out.update(fractal(win.rr))
+    t0 = time.perf_counter()
+    fc = _fit(ConstantRates(), win, seed, quick)
+    out["constant_fit_s"] = time.perf_counter() - t0
+    out.update(posterior_medians(fc))
+    if feedback:
+        t0 = time.perf_counter()
+        ff = _fit(FeedbackRates(), win, seed + 1, quick)
+        out["feedback_fit_s"] = time.perf_counter() - t0
+        fb = posterior_medians(ff, prefix="fb_")
+        out.update(fb)
+        out.update(loo_compare({"constant": fc, "feedback": ff}))
+    return out
+
+
+def loo_compare(fits: dict) -> dict:
+    """PSIS-LOO of two fits of the same window on the intervals both model: the winner, the
+    elpd difference (loser - winner) and its SE, sqrt(n) x SD of the pointwise differences."""
+    common = None
+    for f in fits.values():
+        iv = modelled_intervals(f)
+        common = iv if common is None else np.intersect1d(common, iv)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        pw = {k: np.asarray(f.loo(intervals=common).elpd_i).ravel() for k, f in fits.items()}
+    (a, pa), (b, pb) = sorted(pw.items(), key=lambda kv: -kv[1].sum())
+    d = pb - pa
+    return {
+        "loo_winner": a,
+        "loo_elpd_diff": float(d.sum()),
+        "loo_dse": float(np.sqrt(d.size) * d.std(ddof=1)),
+        "loo_intervals": int(d.size),
+    }
+
+
+def day_part(rec, seed: int, quick: bool) -> dict:
+    from cardiotone.models.constant import ConstantRates
+
+    data = rec.window(0, beats=5000) if quick else rec
+    out = {"n": len(data)}
+    out.update(fractal(data.rr))
+    t0 = time.perf_counter()
+    fc = _fit(ConstantRates(), data, seed + 2, quick)
+    out["constant_fit_s"] = time.perf_counter() - t0
+    out.update(posterior_medians(fc))
+    return out
+
+
+def record_job(job) -> dict:
+    """Compute (or resume) one record's results; never raises."""
+    name, folder, key, parts = job
+    import cardiotone
+
+    path = Path(folder) / f"{name}.json"
+    res = read_json(path) if path.is_file() else {}
+    if res.get("settings") != key:
+        res = {"settings": key}
+    try:
+        rec = cardiotone.load_record(name, download=False)
+        res.update(record=name, db=rec.db, group=GROUP.get(rec.db, rec.db))
+        res.update(age=rec.meta.get("age"), sex=rec.meta.get("sex"), n_total=len(rec))
+        seed = SEED + sum(map(ord, name)) * 7
+        for part in parts:
+            if part in res:
+                continue
+            t0 = time.perf_counter()
+            if part == "window":
+                res[part] = window_part(rec, seed, key["quick"], key["feedback"])
+            else:
+                res[part] = day_part(rec, seed, key["quick"])
+            res[part]["wall_s"] = time.perf_counter() - t0
+            write_json(path, res)
+        res.pop("error", None)
+    except Exception as exc:  # one record's failure is recorded, the cohort continues
+        res["error"] = f"{type(exc).__name__}: {exc}"
+    write_json(path, res)
+    return res
+
+
+# ------------------------------------------------------------------------------ statistics
+def cliffs_delta(x, y) -> float:
+    """P(X > Y) - P(X < Y) for independent draws from samples x and y."""
+    x = np.asarray(x)[:, None]
+    y = np.asarray(y)[None, :]
+    return float(np.mean(np.sign(x - y)))
+
+
+def hedges_g(x, y) -> float:
+    nx, ny = len(x), len(y)
+    sp = np.sqrt(((nx - 1) * np.var(x, ddof=1) + (ny - 1) * np.var(y, ddof=1)) / (nx + ny - 2))
+    j = 1 - 3 / (4 * (nx + ny) - 9)
+    return float(j * (np.mean(x) - np.mean(y)) / sp)
+
+
+def group_effects(df: pd.DataFrame, window: str, n_boot: int) -> list[dict]:
+    from scipy.stats import mannwhitneyu
+
+    rows = []
+    for col, label, expected in QUANTITIES:
+        if col not in df:
+            continue
+        sub = df[["group", col]].replace([np.inf, -np.inf], np.nan).dropna()
+        h = sub.loc[sub.group == "healthy", col].to_numpy(float)
+        c = sub.loc[sub.group == "CHF", col].to_numpy(float)
+        if len(h) < 2 or len(c) < 2:
+            continue
+        d, dlo, dhi = bootstrap_ci(cliffs_delta, h, c, n_boot=n_boot, rng=SEED)
+        g, glo, ghi = bootstrap_ci(hedges_g, h, c, n_boot=n_boot, rng=SEED)
+        p = float(mannwhitneyu(h, c).pvalue)
+        sep = "higher in healthy" if dlo > 0 else "higher in CHF" if dhi < 0 else "no separation"
+        rows.append(
+            {
+                "window": window,
+                "quantity": col,
+                "label": label,
+                "n_healthy": len(h),
+                "n_chf": len(c),
+                "median_healthy": float(np.median(h)),
+                "median_chf": float(np.median(c)),
+                "cliff": d,
+                "cliff_lo": dlo,
+                "cliff_hi": dhi,
+                "hedges_g": g,
+                "g_lo": glo,
+                "g_hi": ghi,
+                "auc": (1 + d) / 2,
+                "auc_lo": (1 + dlo) / 2,
+                "auc_hi": (1 + dhi) / 2,
+                "mannwhitney_p": p,
+                "separation": sep,
+                "paper_direction": {1: "higher in healthy", -1: "higher in CHF", 0: "-"}[expected],
+            }
+        )
+    return rows
+
+
+def verdict(effects: list[dict]) -> tuple[str, str]:
+    """Combine the window results for the paper's premises into one verdict and sentence."""
+    by = {(r["window"], r["quantity"]): r for r in effects}
+    checks = []
+    for q in ("P_vag", "lam_vag", "sym_vag_ratio", "dfa_alpha1", "hurst_rs"):
+        r = by.get(("window", q))
+        if r is None:
+            continue
+        agree = r["separation"] == r["paper_direction"]
+        opposite = r["separation"] not in ("no separation", r["paper_direction"])
+        checks.append((q, agree, opposite, r["separation"]))
+    if not checks:
+        return "cannot be decided", "no window results"
+    text = "; ".join(f"{q}: {s}" for q, _, _, s in checks)
+    if all(a for _, a, _, _ in checks):
+        v = "holds"
+    elif any(o for _, _, o, _ in checks):
+        v = "does not hold"
+    else:
+        v = "cannot be decided"
+    return v, (
+        "Expected by the paper's premise: more vagal tone, less sympathovagal ratio and higher "
+        f"exponents in health. Found (window, bootstrap 95% CI of Cliff's delta): {text}."
+    )
+
+
+def plot(df_by_window: dict[str, pd.DataFrame], out: Path):
+    cols = [q for q, _, _ in QUANTITIES if any(q in d for d in df_by_window.values())]
+    fig, axes = figure(
+        len(df_by_window), len(cols), size=(2.0 * len(cols), 2.6 * len(df_by_window))
+    )
+    rng = np.random.default_rng(SEED)
+    for i, (wname, df) in enumerate(df_by_window.items()):
+        for j, col in enumerate(cols):
+            ax = axes[i][j]
+            if col not in df:
+                ax.set_axis_off()
+                continue
+            for k, grp in enumerate(("healthy", "CHF")):
+                v = df.loc[df.group == grp, col].replace([np.inf, -np.inf], np.nan).dropna()
+                ax.scatter(k + rng.uniform(-0.15, 0.15, len(v)), v, s=6, color=f"C{k}")
+                if len(v):
+                    ax.hlines(np.median(v), k - 0.3, k + 0.3, color="k")
+            ax.set_xticks([0, 1], ["NSR", "CHF"], fontsize=7)
+            ax.set_title(f"{col}\n({wname})", fontsize=7)
+            if col == "sym_vag_ratio":
+                ax.set_yscale("log")
+    save_figure(fig, out, "groups")
+
+
+def main(argv=None):
+    def extra(p):
+        p.add_argument("--jobs", type=int, default=2, help="worker processes")
+        p.add_argument("--records", nargs="*", help="only these records")
+        p.add_argument("--parts", nargs="*", default=["window", "24h"], help="window and/or 24h")
+        p.add_argument("--no-feedback", action="store_true", help="skip the feedback fits")
+
+    args = parse(STEM, __doc__.splitlines()[0], argv, extra)
+    import cardiotone
+
+    if args.records:
+        names = list(args.records)
+    elif args.quick:
+        names = list(QUICK_RECORDS)
+    else:
+        names = [*cardiotone.list_records("nsr2db"), *cardiotone.list_records("chf2db")]
+    key = settings_key(args.quick, not args.no_feedback)
+    folder = args.out / "records"
+    folder.mkdir(exist_ok=True)
+    jobs = [(n, str(folder), key, tuple(args.parts)) for n in names]
+    t0 = time.perf_counter()
+    if args.jobs > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(args.jobs) as pool:
+            results = list(pool.imap_unordered(record_job, jobs))
+    else:
+        results = [record_job(j) for j in jobs]
+    wall = time.perf_counter() - t0
+    summarise(results, args, wall)
+
+
+def summarise(results, args, wall):
+    n_boot = 200 if args.quick else 2000
+    rows_by_window, effects = {}, []
+    for part in args.parts:
+        rows = []
+        for r in results:
+            if part in r:
+                rows.append({"record": r["record"], "group": r["group"], **r[part]})
+        if not rows:
+            continue
+        df = pd.DataFrame(rows).sort_values("record")
+        rows_by_window[part] = df
+        keep = ["record", "group"] + [q for q, _, _ in QUANTITIES if q in df]
+        keep += [c for c in ("loo_winner", "loo_elpd_diff", "loo_dse", "wall_s") if c in df]
+        write_table(
+            df[keep],
+            args.out,
+            f"records_{part}",
+            f"Per-record posterior medians and fractal exponents ({part}: "
+            + ("1000 NN intervals from 2 h after start" if part == "window" else "whole record")
+            + ").",
+        )
+        effects += group_effects(df, part, n_boot)
+    etab = pd.DataFrame(effects)
+    if len(etab):
+        write_table(
+            etab.drop(columns=["label"]),
+            args.out,
+            "group_effects",
+            "Healthy (nsr2db) vs CHF (chf2db): group medians, Cliff's delta (P(healthy > CHF) - "
+            f"P(healthy < CHF)) and Hedges g with percentile-bootstrap 95% intervals ({n_boot} "
+            "resamples), AUC = (1 + delta)/2 (probability a healthy record exceeds a CHF one) and "
+            "the Mann-Whitney p-value. Quantities: "
+            + "; ".join(f"{q} = {lab}" for q, lab, _ in QUANTITIES),
+        )
+        plot(rows_by_window, args.out)
+    loo = {}
+    w = rows_by_window.get("window")
+    if w is not None and "loo_winner" in w:
+        vc = w["loo_winner"].value_counts().to_dict()
+        clear = w[np.abs(w["loo_elpd_diff"]) > 2 * w["loo_dse"]]
+        loo = {
+            "winner_counts": vc,
+            "clear_winner_counts": clear["loo_winner"].value_counts().to_dict(),
+            "by_group": w.groupby("group")["loo_winner"]
+            .value_counts()
+            .unstack()
+            .fillna(0)
+            .to_dict(),
+        }
+        lt = w.groupby("group")["loo_winner"].value_counts().rename("records").reset_index()
+        write_table(
+            lt,
+            args.out,
+            "loo_winners",
+            "Which model wins by PSIS-LOO on the window, per group (constant vs feedback, "
+            "beats delays (8, 2)); a clear win means |elpd difference| > 2 SE: "
+            + str(loo["clear_winner_counts"]),
+        )
+    failed = [r["record"] + ": " + r["error"] for r in results if r.get("error")]
+    v, vtext = verdict(effects)
+    times = {
+        part: float(sum(r[part].get("wall_s", 0) for r in results if part in r))
+        for part in args.parts
+    }
+    write_json(
+        args.out / "summary.json",
+        {
+            "n_nsr": sum(r.get("group") == "healthy" for r in results),
+            "n_chf": sum(r.get("group") == "CHF" for r in results),
+            "settings": (
+                "window = 1000 NN intervals from 2 h after start, constant (censored, free T) "
+                "and feedback (beats delays 8/2) fits; 24 h = whole record, constant fit"
+                + (" [QUICK: tiny fits, 4 records]" if args.quick else "")
+            ),
+            "effects": [r for r in effects if r["window"] == "window"] or effects,
+            "all_effects": effects,
+            "loo": loo,
+            "failed": failed,
+            "verdict": v,
+            "verdict_text": vtext,
+            "wall_s_this_run": wall,
+            "cpu_s_per_part_total": times,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()
