@@ -35,7 +35,7 @@ def _rows(kind: str, m: int, t_min: float) -> np.ndarray:
     return th
 
 
-def _pair(kind: str, likelihood: str, data, m: int, target: float | None, repeat: int):
+def _pair(kind, likelihood, data, m: int, target: float | None, repeat: int, repeat_direct=2):
     from cardiotone.models import ConstantRates
 
     model = ConstantRates(kind, likelihood)
@@ -44,7 +44,9 @@ def _pair(kind: str, likelihood: str, data, m: int, target: float | None, repeat
     direct_val = model.log_likelihood(th, data, method="direct")
     rel = float(np.max(np.abs(fast_val - direct_val) / np.abs(direct_val)))
     fast = best_time(lambda: model.log_likelihood(th, data), repeat=repeat, number=3)
-    direct = best_time(lambda: model.log_likelihood(th, data, method="direct"), repeat=2)
+    direct = best_time(
+        lambda: model.log_likelihood(th, data, method="direct"), repeat=repeat_direct
+    )
     ratio = direct / fast
     return Figure(
         name=f"loglik {kind}/{likelihood}, nsr001 (N={len(data)}), {m} theta rows",
@@ -86,9 +88,9 @@ def figures(quick: bool) -> list[Figure]:
         _single("fixed", "density", data, 20e-6),
         _single("fixed", "censored", data, None),
     ]
-    m_rand = 2 if quick else 8  # direct quadrature per interval is slow
+    m_rand = 1 if quick else 2  # direct quadrature per interval is slow (~10 s per row)
     figs += [
-        _pair("inverse_gaussian", "censored", data, m_rand, None, rep),
-        _pair("pareto", "censored", data, m_rand, None, rep),
+        _pair("inverse_gaussian", "censored", data, m_rand, None, rep, 1),
+        _pair("pareto", "censored", data, m_rand, None, rep, 1),
     ]
     return figs

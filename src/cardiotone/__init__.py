@@ -37,6 +37,7 @@ _LAZY = {
     "goodness": "checks.goodness",
     "fit_cohort": "cohort",
     "write_report": "report",
+    "simulate_constant": "simulate",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]

@@ -187,7 +187,8 @@ class HistogramEstimate:
     lam : ndarray (3,)
         Rates (1/s) solving the three equations; NaN if there is no solution.
     heights : ndarray (3,)
-        The RR density just above each T_i (1/s) used in the equations.
+        Mean RR density (1/s) over the bins [T_1, T_2), [T_2, T_3), [T_3, 2 T_3 - T_2) from
+        which the heights p(T_i+) of the equations are estimated (see Notes).
     positive : bool
         True when three thresholds were available and a solution with every lambda_i >= 0
         exists.
@@ -316,10 +317,15 @@ def histogram_estimate(rr, *, T=None, bins=None, resolution=None) -> HistogramEs
 
     Notes
     -----
-    H_{T_i} is the empirical density in the bin [T_i, T_i + width): under [16] p jumps up at
-    each T_i, so the right-hand limit is the height the equations need. With T from the
-    maxima, T_i is the lower edge of the i-th peak bin (the grid value inside it for
-    quantised data). Both are resolution-limited: the method is a quick look, the likelihood
+    Under [16] p jumps up at each T_i and then decays as exp(-Lam (r - T_i)) until the next
+    threshold, so the height H_{T_i} the equations need is the right-hand limit p(T_i+). It is
+    estimated from the whole bin [T_i, T_{i+1}) (the last one as wide as [T_2, T_3)): the mean
+    density there times Lam w / (1 - e^{-Lam w}), exact under [16]; as this depends on Lam,
+    the heights and the rates are solved together. (The bare height of one narrow histogram
+    bin at T_i, read literally from the paper, is noisier and biased low by the decay.) With T
+    from the maxima, T_i is the lower edge of the i-th peak bin (the grid value inside it for
+    quantised data). Quantisation at 1/128 s biases the rates by 10-30 % (the rates are small
+    differences of heights): the method is a quick look; the likelihood
     (:class:`cardiotone.models.ConstantRates`) is the estimator.
 
     Raises
@@ -363,9 +369,14 @@ def histogram_estimate(rr, *, T=None, bins=None, resolution=None) -> HistogramEs
         note += " (the one with the smallest Lam is reported)." if len(ok) > 1 else "."
     else:
         lam, positive = nan3, False
+        why = (
+            f"{len(sols)} real solution(s), each with a negative rate"
+            if sols
+            else "the equations have no real solution"
+        )
         note += (
-            f"no solution with every rate >= 0 ({len(sols)} real solution(s), each with a "
-            "negative rate): these thresholds and heights are not those of Eq. 16."
+            f"no solution with every rate >= 0 ({why}): these thresholds and heights are not "
+            "those of Eq. 16."
         )
     return HistogramEstimate(
         T=np.asarray(T, dtype=float),
