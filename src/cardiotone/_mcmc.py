@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,8 +63,28 @@ class LogPosterior:
         out[np.isnan(out)] = -np.inf
         return out
 
-    def log_jacobian(self, z) -> np.ndarray:
-        return self.priors.from_unconstrained(z)[1]
+    def __reduce__(self):
+        # RRSeries holds mapping proxies, which do not pickle: send its fields instead
+        d = self.data
+        fields = {f: getattr(d, f) for f in ("times", "rr", "symbols", "fs", "resolution", "db")}
+        cleaning = None if d.cleaning is None else d.cleaning.to_dict()
+        fields |= {"record": d.record, "meta": _plain(d.meta), "cleaning": cleaning}
+        return (_rebuild_posterior, (self.model, fields, self.priors))
+
+
+def _plain(obj):
+    """Mapping proxies (nested) as dicts."""
+    if isinstance(obj, Mapping):
+        return {k: _plain(v) for k, v in obj.items()}
+    return obj
+
+
+def _rebuild_posterior(model, fields, priors):
+    from .records import CleaningReport, RRSeries
+
+    if fields["cleaning"] is not None:
+        fields = fields | {"cleaning": CleaningReport(**fields["cleaning"])}
+    return LogPosterior(model, RRSeries(**fields), priors)
 
 
 def find_mode(post: LogPosterior, rng, *, candidates: int = 4096, starts: int = 3):
@@ -201,10 +222,19 @@ def walker_major(a: np.ndarray) -> np.ndarray:
 
 
 def integrated_time(z: np.ndarray) -> np.ndarray:
-    """tau per parameter of chains z (C, L, W, ndim), autocorrelation averaged over walkers."""
+    """tau per parameter of chains z (C, L, W, ndim), autocorrelation averaged over walkers;
+    inf where it is undefined (a walker that never moved)."""
     c, n, w, d = z.shape
     flat = np.swapaxes(z, 0, 1).reshape(n, c * w, d)
-    return emcee.autocorr.integrated_time(flat, quiet=True, tol=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau = emcee.autocorr.integrated_time(flat, quiet=True, tol=0)
+    return np.where(np.isfinite(tau), tau, np.inf)
+
+
+def _steps(tau: np.ndarray, n: int, factor: float) -> int:
+    """ceil(factor * max tau), or n when tau is infinite."""
+    t = float(np.max(tau))
+    return int(np.ceil(factor * t)) if np.isfinite(t) else n
 
 
 def diagnose(z: np.ndarray, priors: Priors, names) -> Diagnostics:
@@ -213,11 +243,12 @@ def diagnose(z: np.ndarray, priors: Priors, names) -> Diagnostics:
 
     n = z.shape[1]
     tau_all = integrated_time(z)
-    burn = int(np.ceil(2.0 * np.max(tau_all)))
+    burn = min(_steps(tau_all, n, 2.0), n // 2)
     tau = integrated_time(z[:, burn:]) if n - burn >= 8 else tau_all
-    burn = max(burn, int(np.ceil(2.0 * np.max(tau))))
-    burn = min(burn, n // 2)  # a too-short chain keeps half (and fails the length test)
-    thin = max(1, int(np.max(tau) // 2))
+    # a too-short chain keeps half (and fails the length test)
+    burn = min(max(burn, _steps(tau, n, 2.0)), n // 2)
+    t = float(np.max(tau))
+    thin = max(1, min(int(t // 2) if np.isfinite(t) else n, (n - burn) // 8))  # >= 8 per walker
     x = walker_major(priors.from_unconstrained(z[:, burn::thin])[0])
     rhat = np.asarray(azs.rhat(x, chain_axis=0, draw_axis=1))
     ess_b = np.asarray(azs.ess(x, method="bulk", chain_axis=0, draw_axis=1))
@@ -243,7 +274,7 @@ def next_length(diag: Diagnostics, max_steps: int) -> int:
     """Total chain length to aim for next: enough for 50 tau after a 2 tau burn-in with a 20%
     margin (tau estimates from short chains run low), else half as long again."""
     n = diag.n_steps
-    want = int(np.ceil(1.2 * (TAU_FACTOR + 2) * np.max(diag.tau)))
+    want = _steps(diag.tau, max_steps, 1.2 * (TAU_FACTOR + 2))
     return min(max_steps, max(want, n + max(100, n // 2)))
 
 

@@ -1,0 +1,191 @@
+"""Simulation-based calibration of :func:`cardiotone.fit` (Talts, Betancourt, Simpson, Vehtari
+and Gelman 2018, arXiv:1804.06788).
+
+Repeat: draw theta from the prior (restricted to the model's support), simulate a data set of
+``n`` intervals from the model at theta, fit it, and record the rank of each true parameter
+among ``draws`` posterior draws. If the sampler and the likelihood are right, every rank is
+uniform on 0..draws; :class:`SBCResult` tests this with a chi-square test on the rank
+histogram of each parameter.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.stats
+
+from .._validate import as_rng
+from ..errors import BadInput
+from ..records import RRSeries
+
+__all__ = ["SBCResult", "sbc"]
+
+
+@dataclass(frozen=True)
+class SBCResult:
+    """Ranks of the true parameters among the posterior draws, one row per simulation.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Parameter names (columns of ``ranks`` and ``truths``).
+    ranks : ndarray of int, shape (n_sims, ndim)
+        Number of posterior draws below the truth, in 0..``draws``.
+    truths : ndarray, shape (n_sims, ndim)
+    draws : int
+        Posterior draws each rank is taken among.
+    bins : int
+        Histogram bins for the chi-square test (they divide draws + 1).
+    unconverged : int
+        Fits that stopped at ``max_steps`` before meeting every convergence criterion.
+    settings : dict
+        The settings of the run (n, model, sampler options, seed).
+    """
+
+    names: tuple[str, ...]
+    ranks: np.ndarray
+    truths: np.ndarray
+    draws: int
+    bins: int
+    unconverged: int
+    settings: dict
+
+    def histogram(self) -> np.ndarray:
+        """Rank counts, shape (ndim, bins); each bin holds (draws + 1) / bins rank values."""
+        width = (self.draws + 1) // self.bins
+        return np.stack(
+            [np.bincount(r // width, minlength=self.bins) for r in self.ranks.T], axis=0
+        )
+
+    def table(self):
+        """pandas DataFrame per parameter: chi-square statistic, degrees of freedom and
+        p-value of uniformity of the rank histogram, and the mean rank over ``draws``
+        (0.5 expected)."""
+        import pandas as pd
+
+        hist = self.histogram()
+        rows = []
+        for j, name in enumerate(self.names):
+            stat, p = scipy.stats.chisquare(hist[j])
+            rows.append(
+                {
+                    "parameter": name,
+                    "chi2": float(stat),
+                    "dof": self.bins - 1,
+                    "p_value": float(p),
+                    "mean_rank": float(self.ranks[:, j].mean() / self.draws),
+                }
+            )
+        return pd.DataFrame(rows).set_index("parameter")
+
+    def min_p(self) -> float:
+        """The smallest per-parameter p-value, Bonferroni-corrected (times ndim, capped at 1)."""
+        return float(min(1.0, self.table()["p_value"].min() * len(self.names)))
+
+
+def sbc(
+    model,
+    *,
+    n_sims: int = 100,
+    n: int = 500,
+    draws: int = 99,
+    bins: int = 10,
+    priors=None,
+    resolution: float | None = 1 / 128,
+    nwalkers: int | None = None,
+    chains: int = 2,
+    max_steps: int = 2000,
+    rng=None,
+    progress: bool = False,
+) -> SBCResult:
+    """Run simulation-based calibration of ``fit(model, ...)``.
+
+    Parameters
+    ----------
+    model : cardiotone.models.Model
+    n_sims : int
+        Prior draws (simulated data sets).
+    n : int
+        Intervals per simulated data set.
+    draws : int
+        Posterior draws each rank is taken among, spread evenly over the fit's thinned draws
+        (so they are close to independent); ``draws + 1`` must be divisible by ``bins``.
+    bins : int
+        Bins of the rank histogram.
+    priors : mapping, optional
+        Prior overrides, used both to draw the truths and to fit.
+    resolution : float or None
+        Each simulated interval is rounded to a multiple of ``resolution`` (1/128 s as
+        nsr2db), i.e. censored to its bin, which is what the censored likelihood describes;
+        None keeps exact intervals (for the density likelihood). (Rounding beat times
+        instead would make each interval's error triangular on (-resolution, resolution).)
+    nwalkers, chains, max_steps : int
+        Sampler settings of every fit; short runs are allowed (a fit stopping at
+        ``max_steps`` is counted in ``unconverged`` instead of warning).
+    rng : None, int or Generator
+    progress : bool
+        A progress bar over the simulations.
+
+    Returns
+    -------
+    SBCResult
+    """
+    from .. import priors as _priors
+    from ..inference import ConvergenceWarning, fit
+
+    if (draws + 1) % bins:
+        raise BadInput(f"draws + 1 = {draws + 1} must be divisible by bins = {bins}")
+    if n_sims < 1:
+        raise BadInput(f"n_sims={n_sims!r} must be >= 1")
+    gen = as_rng(rng)
+    pri = _priors.resolve(model, priors)
+    truths = _priors.draw_in_support(model, pri, None, n_sims, gen)
+    seeds = gen.integers(0, 2**63, size=(n_sims, 2))
+    ranks = np.empty((n_sims, model.ndim), dtype=int)
+    unconverged = 0
+    from tqdm.auto import tqdm
+
+    for i in tqdm(range(n_sims), disable=not progress, desc="SBC", unit="fit"):
+        data = model.simulate(truths[i], n, rng=int(seeds[i, 0]))
+        if resolution is not None:
+            rr = np.maximum(np.round(data.rr / resolution), 1) * resolution
+            data = RRSeries.from_rr(rr, resolution=resolution)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            result = fit(
+                model,
+                data,
+                priors=priors,
+                nwalkers=nwalkers,
+                chains=chains,
+                max_steps=max_steps,
+                rng=int(seeds[i, 1]),
+                progress=False,
+                max_loglik_bytes=8 * n * chains,
+            )
+        unconverged += not result.convergence.converged
+        post = result.draws()
+        pick = np.linspace(0, post.shape[0] - 1, draws).round().astype(int)
+        ranks[i] = np.sum(post[pick] < truths[i], axis=0)
+    settings = {
+        "model": model.config(),
+        "n_sims": n_sims,
+        "n": n,
+        "draws": draws,
+        "resolution": resolution,
+        "nwalkers": nwalkers,
+        "chains": chains,
+        "max_steps": max_steps,
+        "priors": pri.describe(),
+    }
+    return SBCResult(
+        names=tuple(model.param_names),
+        ranks=ranks,
+        truths=truths,
+        draws=draws,
+        bins=bins,
+        unconverged=unconverged,
+        settings=settings,
+    )

@@ -1,0 +1,351 @@
+"""cardiotone.fit: recovery of known parameters, the DataTree against independent recomputation,
+save/load, PSIS-LOO comparison, resume after SIGKILL, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.stats as st
+from scipy.special import logsumexp
+
+import cardiotone
+from cardiotone.errors import BadInput, OutputExists, TooFewIntervals
+from cardiotone.inference import ConvergenceWarning, LooWarning, compare, fit, load_fit
+from cardiotone.models import ConstantRates
+from cardiotone.records import RRSeries
+
+# thresholds at bin centres (multiples of RES), so that no truth sits on a bin edge
+TRUTH = {
+    "lam_sym": 3.0,
+    "lam_int": 2.0,
+    "lam_vag": 1.5,
+    "T_sym": 58 / 128,
+    "T_int": 77 / 128,
+    "T_vag": 96 / 128,
+}
+RES = 1 / 128
+
+
+def _simulate(model, theta, n, seed):
+    """n intervals, each rounded to its bin of width RES: the data the censored likelihood
+    describes. (Rounding beat times instead, as sample-index annotations do, makes the RR
+    error triangular on (-RES, RES), which that likelihood does not model.)"""
+    rr = model.simulate(model.as_theta(theta), n, rng=seed).rr
+    return RRSeries.from_rr(np.round(rr / RES) * RES, resolution=RES)
+
+
+def _covers(f, truth):
+    s = f.summary()
+    return {p: bool(s.loc[p, "hdi94_lb"] <= v <= s.loc[p, "hdi94_ub"]) for p, v in truth.items()}
+
+
+@pytest.fixture(scope="module")
+def small():
+    """One converged fit of 1000 simulated intervals (fixed thresholds, censored)."""
+    model = ConstantRates()
+    data = _simulate(model, TRUTH, 1000, 101)
+    return fit(model, data, rng=7, nwalkers=16, chains=2, progress=False)
+
+
+# ------------------------------------------------------------------ recovery
+def test_recovers_truth_n1000(small):
+    assert small.convergence.converged, small.convergence.failed
+    assert all(_covers(small, TRUTH).values()), small.summary()
+    assert max(small.convergence.rhat.values()) < 1.01
+    assert min(small.convergence.ess_bulk.values()) >= 400
+    c = small.convergence
+    assert c.n_steps - c.burn > 50 * max(c.tau.values())
+    assert c.burn >= 2 * max(c.tau.values()) - 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("thresholds", "n"),
+    [("fixed", 20_000), ("inverse_gaussian", 1000), ("inverse_gaussian", 20_000)],
+)
+def test_recovers_truth_slow(thresholds, n):
+    model = ConstantRates(thresholds=thresholds)
+    truth = dict(TRUTH)
+    if thresholds == "inverse_gaussian":
+        truth |= {"kappa_sym": 200.0, "kappa_int": 300.0, "kappa_vag": 400.0}
+    f = fit(model, _simulate(model, truth, n, 202), rng=8, nwalkers=24, chains=4, progress=False)
+    assert f.convergence.converged, f.convergence.failed
+    assert all(_covers(f, truth).values()), f.summary()
+    assert max(f.convergence.rhat.values()) < 1.01
+
+
+# ------------------------------------------------------------------ DataTree
+def test_datatree_groups_and_layout(small):
+    tree = small.posterior
+    assert {"posterior", "log_likelihood", "sample_stats", "observed_data"} <= set(tree.children)
+    post = tree["posterior"]
+    names = set(small.model.param_names) | {"P_sym", "P_int", "P_vag", "mean_rr", "mean_hr"}
+    assert names <= set(post.data_vars)
+    c = small.convergence
+    assert post.sizes["chain"] == c.chains == 2
+    assert post.sizes["draw"] == c.n_draws
+    assert c.n_draws == c.nwalkers * len(range(c.burn, c.n_steps, c.thin))
+    np.testing.assert_array_equal(tree["observed_data"]["rr"].values, small.data.rr)
+    p = post["P_sym"] + post["P_int"] + post["P_vag"]
+    np.testing.assert_allclose(p.values, 1.0, rtol=1e-12)
+    acc = tree["sample_stats"]["acceptance"].values
+    assert np.all((acc >= 0) & (acc <= 1)) and 0.05 < acc.mean() < 0.9
+
+
+def test_posterior_mean_rr_matches_sample_mean(small):
+    """The model's mean RR [30] under the posterior against the data's own mean."""
+    rr = small.data.rr
+    post_mean = float(small.posterior["posterior"]["mean_rr"].mean())
+    assert abs(post_mean - rr.mean()) < 3 * rr.std() / np.sqrt(rr.size)
+
+
+def test_stored_lp_and_pointwise_loglik_recomputed(small):
+    """sample_stats.lp = log prior + log likelihood and the pointwise group, recomputed."""
+    tree = small.posterior
+    ll = tree["log_likelihood"]["rr"]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        ch = int(rng.integers(ll.sizes["chain"]))
+        dr = int(rng.choice(ll["draw"].values))
+        x = np.array([float(tree["posterior"][p][ch, dr]) for p in small.model.param_names])
+        total = small.model.log_likelihood(x, small.data)
+        want_lp = total + small.priors.logpdf(x)
+        np.testing.assert_allclose(float(tree["sample_stats"]["lp"][ch, dr]), want_lp, rtol=1e-9)
+        point = ll.sel(chain=ch, draw=dr).values
+        np.testing.assert_allclose(point.sum(), total, rtol=1e-9)
+
+
+def test_provenance(small):
+    prov = small.provenance
+    assert prov["model"]["class"] == "cardiotone.models.constant.ConstantRates"
+    assert prov["model"]["config"] == small.model.config()
+    assert prov["likelihood"]["likelihood"] == "censored"
+    assert prov["priors"]["lam_vag"] == "loguniform(0.01, 50)"
+    assert prov["data"]["sha256"] == small.data.sha256
+    assert prov["sampler"]["seed_entropy"] == "7"
+    assert prov["sampler"]["chain_layout"].startswith("chain = ensemble")
+    assert {"numpy", "emcee", "arviz", "cardiotone"} <= set(prov["versions"])
+    assert prov["convergence"]["converged"] is True
+    assert prov["wall_time_s"] > 0
+
+
+def test_summary_columns(small):
+    s = small.summary()
+    assert list(s.columns) == [
+        "mean",
+        "median",
+        "sd",
+        "hdi94_lb",
+        "hdi94_ub",
+        "ess_bulk",
+        "ess_tail",
+        "r_hat",
+        "mcse_mean",
+        "tau",
+    ]
+    assert np.all(s["hdi94_lb"] < s["median"]) and np.all(s["median"] < s["hdi94_ub"])
+    assert np.all(s.loc[list(small.model.param_names), "tau"] > 0)
+    assert s.loc["P_sym", "tau"] != s.loc["P_sym", "tau"]  # NaN for derived quantities
+
+
+# ------------------------------------------------------------------ save / load
+def test_save_load_round_trip(small, tmp_path):
+    path = small.save(tmp_path / "fit.nc")
+    back = load_fit(path)
+    pd.testing.assert_frame_equal(back.summary(), small.summary())
+    assert back.data.sha256 == small.data.sha256
+    assert back.model.config() == small.model.config()
+    assert back.priors.describe() == small.priors.describe()
+    assert back.convergence == small.convergence
+    with pytest.raises(OutputExists, match="fit.nc exists"):
+        small.save(path)
+    small.save(path, overwrite=True)
+    assert [p.name for p in tmp_path.iterdir()] == ["fit.nc"]  # no temporary left behind
+
+
+def test_save_unwritable_and_load_garbage(small, tmp_path):
+    with pytest.raises(BadInput, match="does not exist"):
+        small.save(tmp_path / "missing" / "fit.nc")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(BadInput):
+        small.save(tmp_path / "file" / "fit.nc")
+    with pytest.raises(BadInput, match="cannot read"):
+        load_fit(tmp_path / "file")
+    with pytest.raises(BadInput, match="no fit file"):
+        load_fit(tmp_path / "nothing.nc")
+
+
+# ------------------------------------------------------------------ LOO comparison
+class _Conditioned(ConstantRates):
+    """ConstantRates conditioning on its first 3 intervals (as history-dependent models do)."""
+
+    @property
+    def n_conditioning(self) -> int:
+        return 3
+
+    def log_likelihood(self, theta, data, *, pointwise=False, method="auto"):
+        terms = super().log_likelihood(theta, data, pointwise=True, method=method)[..., 3:]
+        return terms if pointwise else terms.sum(axis=-1)
+
+
+def test_compare_aligns_intervals_and_warns_on_short_runs(small):
+    with pytest.warns(ConvergenceWarning, match="did not converge in max_steps=300"):
+        short = fit(
+            _Conditioned(),
+            small.data,
+            rng=3,
+            nwalkers=12,
+            chains=2,
+            max_steps=300,
+            progress=False,
+            max_loglik_bytes=8 * 997 * 2 * 40,
+        )
+    ll = short.posterior["log_likelihood"]["rr"]
+    assert ll.sizes["interval"] == len(small.data) - 3
+    assert ll.sizes["draw"] == 40 and ll.nbytes <= 8 * 997 * 2 * 40
+    assert small.posterior["log_likelihood"]["rr"].nbytes <= 2**30
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LooWarning)
+        table = compare({"constant": small, "conditioned": short})
+    n_bad = table["k_bad"] + table["k_very_bad"]
+    warned = [w for w in caught if issubclass(w.category, LooWarning)]
+    assert bool(warned) == bool((n_bad > 0.01 * (len(small.data) - 3)).any())
+    assert set(table.index) == {"constant", "conditioned"}
+    assert {"elpd", "se", "dse", "k_good", "k_bad", "k_very_bad"} <= set(table.columns)
+    n = len(small.data) - 3
+    assert (table["n_intervals"] == n).all()
+    assert (table[["k_good", "k_bad", "k_very_bad"]].sum(axis=1) == n).all()
+    # PSIS-LOO against plain importance-sampling LOO (harmonic mean of the likelihood)
+    ll = small.posterior["log_likelihood"]["rr"].sel(interval=np.arange(3, len(small.data)))
+    a = ll.values.reshape(-1, n)
+    is_loo = np.sum(-(logsumexp(-a, axis=0) - np.log(a.shape[0])))
+    assert abs(table.loc["constant", "elpd"] - is_loo) < 1.0
+    assert 3 < table.loc["constant", "p"] < 10  # ~6 parameters
+
+
+def test_compare_refuses_other_data_or_likelihood(small):
+    other = dataclasses.replace(small, data=RRSeries.from_rr(small.data.rr[::-1], resolution=RES))
+    with pytest.raises(BadInput, match="same data"):
+        compare({"a": small, "b": other})
+    tree = small.posterior.copy()
+    tree.attrs["likelihood"] = "density"
+    with pytest.raises(BadInput, match="same kind of likelihood"):
+        compare({"a": small, "b": dataclasses.replace(small, posterior=tree)})
+    with pytest.raises(BadInput, match="at least two"):
+        compare({"a": small})
+    assert issubclass(LooWarning, UserWarning)
+
+
+# ------------------------------------------------------------------ resume after SIGKILL
+_SCRIPT = """
+import sys
+import numpy as np
+from cardiotone.inference import fit
+from cardiotone.models import ConstantRates
+from cardiotone.records import RRSeries
+m = ConstantRates()
+theta = m.as_theta({truth!r})
+rr = m.simulate(theta, 400, rng=5).rr
+data = RRSeries.from_rr(np.round(rr / {res!r}) * {res!r}, resolution={res!r})
+f = fit(m, data, rng=11, nwalkers=12, chains=2, progress=False, backend=sys.argv[1])
+np.save(sys.argv[2], f.draws())
+print(f.provenance["sampler"].get("resumed_at_step", 0), f.convergence.converged)
+"""
+
+
+def _iterations(path):
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return min(int(f[g].attrs["iteration"]) for g in f if g.startswith("ensemble_"))
+    except (OSError, ValueError):
+        return 0
+
+
+def test_resume_after_sigkill(tmp_path):
+    script = tmp_path / "run.py"
+    script.write_text(textwrap.dedent(_SCRIPT.format(truth=TRUTH, res=RES)))
+    h5 = tmp_path / "run.h5"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(h5), str(tmp_path / "a.npy")],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    while _iterations(h5) == 0 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = _iterations(h5)
+    assert killed_at > 0
+    done = subprocess.run(
+        [sys.executable, str(script), str(h5), str(tmp_path / "a.npy")],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    resumed_at, converged = done.stdout.split()
+    assert int(resumed_at) == killed_at and converged == "True"
+    assert _iterations(h5) > killed_at
+    # the same run uninterrupted (ensembles in a process pool) draws exactly the same numbers
+    import multiprocessing
+
+    model = ConstantRates()
+    data = _simulate(model, TRUTH, 400, 5)
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        ref = fit(model, data, rng=11, nwalkers=12, chains=2, progress=False, pool=pool)
+    np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), ref.draws())
+    # a backend holding another run is refused
+    with pytest.raises(BadInput, match="holds a different run"):
+        fit(model, data, rng=11, nwalkers=14, chains=2, progress=False, backend=h5)
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.fixture(scope="module")
+def tiny():
+    return RRSeries.from_rr(np.random.default_rng(3).uniform(0.5, 1.0, 40), resolution=RES)
+
+
+def test_too_few_intervals():
+    with pytest.raises(TooFewIntervals, match="at least 10"):
+        fit(ConstantRates(), RRSeries.from_rr(np.full(9, 0.8), resolution=RES))
+    with pytest.raises(BadInput):
+        fit(ConstantRates(), RRSeries.from_rr(np.array([]), resolution=RES))
+
+
+def test_bad_arguments(tiny, tmp_path):
+    m = ConstantRates()
+    with pytest.raises(BadInput, match="RRSeries"):
+        fit(m, np.full(100, 0.8))
+    with pytest.raises(BadInput, match="not parameters"):
+        fit(m, tiny, priors={"lam_x": st.uniform(0, 1)})
+    with pytest.raises(BadInput, match="no mass inside the support"):
+        fit(ConstantRates(likelihood="density"), tiny, priors={"T_sym": st.uniform(1.2, 0.1)})
+    with pytest.raises(BadInput, match="nwalkers=4"):
+        fit(m, tiny, nwalkers=4)
+    with pytest.raises(BadInput, match="chains=1"):
+        fit(m, tiny, chains=1)
+    with pytest.raises(BadInput, match="max_steps=10"):
+        fit(m, tiny, max_steps=10)
+    with pytest.raises(BadInput, match="does not exist"):
+        fit(m, tiny, backend=tmp_path / "missing" / "run.h5")
+
+
+def test_public_names():
+    assert cardiotone.fit is fit and cardiotone.load_fit is load_fit
+    assert cardiotone.compare is compare and cardiotone.Fit.__name__ == "Fit"

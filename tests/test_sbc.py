@@ -1,0 +1,56 @@
+"""Simulation-based calibration: the rank statistics, a test that fails on miscalibrated ranks,
+and a small SBC of fit() itself (the full one with >= 100 draws is analyses/06_calibration.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cardiotone.checks.sbc import SBCResult, sbc
+from cardiotone.errors import BadInput
+from cardiotone.models import ConstantRates
+
+
+def _result(ranks, draws=19, bins=4):
+    ranks = np.asarray(ranks)
+    return SBCResult(("a", "b"), ranks, np.zeros(ranks.shape), draws, bins, 0, {})
+
+
+def test_rank_histogram_and_chi_square(rng):
+    uniform = rng.integers(0, 20, size=(400, 2))
+    res = _result(uniform)
+    hist = res.histogram()
+    assert hist.shape == (2, 4) and hist.sum() == 800
+    np.testing.assert_array_equal(hist[0], np.bincount(uniform[:, 0] // 5, minlength=4))
+    assert res.min_p() > 0.01
+    # an overconfident posterior puts the truth in the tails: ranks pile at 0 and 19
+    tails = np.where(rng.uniform(size=(400, 2)) < 0.5, rng.integers(0, 3, (400, 2)), 19)
+    assert _result(tails).min_p() < 1e-6
+    # a biased posterior shifts the mean rank
+    biased = rng.integers(10, 20, size=(400, 2))
+    table = _result(biased).table()
+    assert (table["p_value"] < 1e-6).all() and (table["mean_rank"] > 0.7).all()
+
+
+def test_bins_must_divide_ranks():
+    with pytest.raises(BadInput, match="divisible"):
+        sbc(ConstantRates(), draws=20, bins=4)
+
+
+def test_small_sbc_is_uniform():
+    """12 prior draws, N = 300, short runs: ranks of every parameter pass the chi-square test
+    (Bonferroni over the 6 parameters) at a fixed seed."""
+    res = sbc(
+        ConstantRates(),
+        n_sims=12,
+        n=300,
+        draws=19,
+        bins=4,
+        nwalkers=12,
+        chains=2,
+        max_steps=400,
+        rng=2026,
+    )
+    assert res.ranks.shape == (12, 6)
+    assert np.all((res.ranks >= 0) & (res.ranks <= 19))
+    assert res.min_p() > 0.01, res.table()
