@@ -166,3 +166,16 @@ def test_paper_nsr001_example(request):
     c = analytic.counts(rr, [0.508, 0.65, 0.80])
     got = (c.n, c.l, c.m, round(rr.min(), 3), round(rr.max(), 3))
     assert got == (589, 409, 2, 0.531, 0.852)
+
+
+def test_histogram_estimate_on_quantised_series_is_rougher():
+    """At 1/128 s the thresholds stay within 10 % but the rates (small differences of heights)
+    are biased by up to ~30 % (documented in histogram_estimate's Notes)."""
+    from cardiotone.models import ConstantRates
+
+    data = ConstantRates().simulate(np.concatenate([LAM, T]), 100_000, rng=0, resolution=1 / 128)
+    est = analytic.histogram_estimate(data)
+    assert est.positive, est.note
+    assert est.bin_width == pytest.approx(1 / 128)
+    np.testing.assert_allclose(est.T, T, rtol=0.10)
+    np.testing.assert_allclose(est.lam, LAM, rtol=0.35)

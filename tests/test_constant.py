@@ -373,3 +373,17 @@ def test_fast_equals_direct_on_nsr001(request):
 @pytest.mark.parametrize("kind", ["inverse_gaussian", "pareto"])
 def test_fast_equals_direct_on_whole_nsr001_random_thresholds(request, kind):
     _check_nsr001(_nsr001(request), kind, 2)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_pdf_cdf_shapes_and_off_support(kind):
+    m = ConstantRates(kind)
+    th = np.stack([THETA[kind], THETA[kind]])
+    th[1, 3] = th[1, 5] + 0.1  # thresholds not increasing
+    r = np.linspace(0.3, 2.0, 5)
+    for f in (m.pdf, m.cdf, m.logpdf):
+        out = f(r, th)
+        assert out.shape == (2, 5)
+        assert not np.any(np.isnan(out[0])) and np.all(np.isnan(out[1]))
+    assert m.pdf(0.1, THETA[kind]) < 1e-200 and m.cdf(0.1, THETA[kind]) < 1e-200  # IG: > 0
+    assert m.cdf(np.array([[0.6], [50.0]]), THETA[kind]).shape == (2, 1)
