@@ -224,7 +224,8 @@ class FeedbackRates(PartialModel):
     @staticmethod
     def _lam(p, sensed_s, sensed_v, extra_dims: int):
         """Rates (B, ..., 3) for sensed RR arrays (...) and parameter rows (B,)."""
-        col = {k: v.reshape(v.shape + (1,) * extra_dims) for k, v in p.items()}
+        keys = ("sym", "parasym", "lam_int", "rrref_sym", "beta_sym", "rrref_vag", "beta_vag")
+        col = {k: p[k].reshape(p[k].shape + (1,) * extra_dims) for k in keys}
         ls = col["sym"] * sigmoid_sym(sensed_s, col["rrref_sym"], col["beta_sym"])
         lv = col["parasym"] * sigmoid_vag(sensed_v, col["rrref_vag"], col["beta_vag"])
         li = np.broadcast_to(col["lam_int"], ls.shape)
