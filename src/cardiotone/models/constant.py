@@ -106,9 +106,14 @@ class ConstantRates(Model):
     Parameters, in ``param_names`` order: ``lam_sym, lam_int, lam_vag`` (1/s), ``T_sym, T_int,
     T_vag`` (s), then ``kappa_*`` (s) or ``alpha_*`` (dimensionless) for random thresholds.
     Support: every rate >= 0 with Lam = sum > 0 (a rate of exactly 0 is denervation),
-    0 < T_sym < T_int < T_vag, shapes > 0, all finite; with fixed thresholds under ``density``
-    also T_sym <= min RR (below that the likelihood is 0). Off the support the log-likelihood
-    is -inf.
+    0 < T_sym < T_int < T_vag, shapes > 0, all finite; with data, also T_sym <= min RR (fixed
+    thresholds, ``density``), T_sym < min RR (Pareto, ``density``) or T_sym < min RR + d/2
+    (``censored``): below these the likelihood is 0. Off the support the log-likelihood is
+    -inf, never an exception; a malformed theta (shape, NaN) raises BadInput naming the
+    parameter.
+
+    ``log_likelihood`` caches the sorted data and its distinct values per RRSeries object
+    (RRSeries is immutable), so repeated calls (MCMC) do not redo them.
     """
 
     def __init__(self, thresholds: str = "fixed", likelihood: str = "censored"):
@@ -210,11 +215,14 @@ class ConstantRates(Model):
         return self._eval("logpdf", r, theta)
 
     # ----------------------------------------------------------------- likelihood
+    def _likelihood_name(self, resolution) -> str:
+        return self.likelihood if resolution is not None else "density"
+
     def likelihood_for(self, data) -> LikelihoodChoice:
         """Which likelihood is used for ``data`` and why (``censored`` needs a resolution)."""
-        if self.likelihood == "density":
-            return LikelihoodChoice("density", "Eq. 16 density, as configured")
-        if data.resolution is None:
+        if self._likelihood_name(data.resolution) == "density":
+            if self.likelihood == "density":
+                return LikelihoodChoice("density", "Eq. 16 density, as configured")
             return LikelihoodChoice(
                 "density",
                 "data.resolution is unknown, so the censored likelihood falls back to the "
@@ -250,7 +258,7 @@ class ConstantRates(Model):
         self.check_data(data)
         arr = self.as_theta(theta)
         prep = _prepare(data)
-        lik = self.likelihood if prep.resolution is not None else "density"
+        lik = self._likelihood_name(prep.resolution)
         fast_eq16 = lik == "density" and self.thresholds == "fixed" and method != "direct"
         if fast_eq16 and arr.ndim == 1 and not pointwise:
             return _eq16_sufficient_row(arr, prep)
