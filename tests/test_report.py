@@ -179,7 +179,7 @@ def test_band_median_matches_exact_bin_probability(fit, rng):
     sims = fit.model.simulate(np.tile(theta, (200, 1)), 2000, rng=rng, resolution=1 / 128)
     series = np.stack([s.rr for s in sims])
     edges = _histogram_edges(series[0], 1 / 128)
-    band = _rr_band(series[0], edges, series)
+    band = _rr_band(edges, series)
     exact = np.diff(fit.model.cdf(edges, theta)) / np.diff(edges)
     big = exact > 0.2
     assert np.all(band[0] <= band[2])

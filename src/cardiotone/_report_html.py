@@ -183,7 +183,9 @@ def _posterior(post: Mapping[str, Any], origin: Mapping[str, Any] | None) -> str
             row += [r.get("truth"), r.get("truth_in_hdi")]
         rows.append(row)
     out = _table("tones", header, rows, post["note"])
-    if origin:
+    if not origin:
+        out += "\n<p>Per-beat origin probabilities: not available for this model.</p>"
+    else:
         share = origin["mean_share"]
         out += (
             "\n<p>Mean per-beat origin probability: "

@@ -235,8 +235,10 @@ def _posterior_section(fit, truth: Mapping[str, float] | None) -> dict[str, Any]
         "rows": rows,
         "note": f"posterior median, {HDI_PROB:.0%} highest-density interval (HDI), mean and sd "
         f"over {n} draws after burn-in and thinning (Fit.summary, arviz-stats); rates (tones) "
-        "in spikes/s, thresholds and mean RR in ms, P_i = lambda_i / Lambda [21], mean HR = "
-        "60 / <RR> [30] in beats/min.",
+        "in spikes/s, thresholds and mean RR in ms"
+        + (", P_i = lambda_i / Lambda [21]" if "P_sym" in rows else "")
+        + (", mean HR = 60 / <RR> [30] in beats/min" if "mean_hr" in rows else "")
+        + ".",
     }
 
 
@@ -309,6 +311,7 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
     """Time-rescaling KS distances over ``m`` posterior draws, and the KS plot and ACF of the
     rescaled intervals at one random posterior draw (:mod:`cardiotone.checks.goodness`)."""
     from .checks.goodness import autocorrelation, goodness, ks_test, rescaled
+    from .models import ConstantRates
 
     over = goodness(fit, draws=m, rng=rng)
     u = rescaled(fit.model, _theta_draws(fit, 1, rng)[0], fit.data, rng=rng)
@@ -327,6 +330,7 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         "fraction of lags 1-20 outside the ACF band, one draw": acf.fraction_outside,
     }
     ks_ok = summ["fraction_inside"] >= 0.5
+    iid = isinstance(fit.model, ConstantRates)  # Case I: iid intervals [16]
     acf_ok = abs(summ["acf1_median"]) <= summ["acf_band"]
     verdict = (
         f"Distribution: the rescaled intervals {'are' if ks_ok else 'are NOT'} consistent with "
@@ -335,7 +339,8 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         f"dependence: the lag-1 autocorrelation of Phi^-1(u) is {summ['acf1_median']:.3f} "
         f"against +-{summ['acf_band']:.3f}, so the model "
         + ("explains the beat-to-beat dependence." if acf_ok else "leaves beat-to-beat "
-           "correlation unexplained (an iid model cannot produce it).")
+           "correlation unexplained"
+           + (" (its intervals are iid, so it cannot produce any)." if iid else "."))
     )  # fmt: skip
     return {
         "u": u,
@@ -405,7 +410,7 @@ def _histogram_edges(rr: np.ndarray, resolution: float | None, bins: int = 60) -
     return np.linspace(lo, hi, bins + 1)
 
 
-def _rr_band(rr, edges, predictive) -> np.ndarray:
+def _rr_band(edges, predictive) -> np.ndarray:
     """Quantiles (3%, 50%, 97%) over predictive series of their histogram density per bin."""
     width = np.diff(edges)
     dens = np.stack([np.histogram(x, bins=edges)[0] / (x.size * width) for x in predictive])
@@ -425,7 +430,7 @@ def _figures(fit, probs, ppc, good, truth, rng) -> dict[str, Any]:
         "rr_histogram": plotting.rr_histogram(
             data.rr,
             edges,
-            _rr_band(data.rr, edges, ppc["series"]),
+            _rr_band(edges, ppc["series"]),
             band_label=f"94% band over {len(ppc['series'])} posterior-predictive records",
         ),
         "trace": plotting.trace_plot(draws, truth=truth),
