@@ -7,7 +7,7 @@ import pytest
 from scipy import integrate
 
 from cardiotone.checks.goodness import autocorrelation, ks_test
-from cardiotone.errors import BadInput
+from cardiotone.errors import BadInput, TooFewIntervals
 from cardiotone.models import ConstantRates, _eq16, _pieces
 from cardiotone.models.feedback import FeedbackRates, delay_grid, sigmoid_sym, sigmoid_vag
 from cardiotone.records import RRSeries
@@ -49,6 +49,8 @@ def test_parameters_free_fixed_and_config():
         FeedbackRates(fixed={"tau_sym": 2.5})
     with pytest.raises(BadInput, match="unknown"):
         FeedbackRates(fixed={"tau": 2})
+    with pytest.raises(TooFewIntervals, match="first 8"):
+        m.log_likelihood(TH, RRSeries.from_rr(np.full(8, 0.8), fs=128))
 
 
 def test_denervated_equals_constant_rates(rng):

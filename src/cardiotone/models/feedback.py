@@ -287,6 +287,7 @@ class FeedbackRates(PartialModel):
             )
         rr, times = data.rr, data.times
         n0 = self.n_conditioning
+        data.require(n0 + 1, f"FeedbackRates (it conditions on the first {n0} intervals)")
         half = 0.5 * data.resolution if kind == "censored" else 0.0
         if self.delay_unit == "beats":
             tmax = max(self.tau_sym, self.tau_vag)
