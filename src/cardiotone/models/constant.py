@@ -183,15 +183,28 @@ class ConstantRates(Model):
         return (lam, T) if shape is None else (lam, T, shape)
 
     def _eval(self, fn_name: str, r, theta):
-        """Evaluate kernel ``fn_name`` at ``r`` for every theta row; off-support rows NaN."""
+        """Evaluate kernel ``fn_name`` at ``r`` for every theta row (result theta.shape[:-1] +
+        r.shape, + (3,) for origin weights), in chunks of r; off-support rows NaN."""
         arr = self.as_theta(theta)
         ok = self._admissible(arr)
         r = np.asarray(r, dtype=np.float64)
         safe = np.where(ok[..., None], arr, self._reference_theta())
-        batch = self._batch(safe[(..., *([None] * r.ndim), slice(None))])
-        out = getattr(self._kernels(), fn_name)(r, *batch)
+        batch = self._batch(safe[..., None, :])
+        fn = getattr(self._kernels(), fn_name)
+        flat = r.ravel()
+        step = self._chunk_size(max(ok.size, 1))
+        axis = -2 if fn_name == "origin_weights" else -1
+        out = np.concatenate(
+            [fn(flat[i : i + step], *batch) for i in range(0, max(flat.size, 1), step)], axis=axis
+        )
+        out = out.reshape(ok.shape + r.shape + out.shape[ok.ndim + 1 :])
         mask = ok.reshape(ok.shape + (1,) * (out.ndim - ok.ndim))
         return np.where(mask, out, np.nan)
+
+    def _chunk_size(self, n_rows: int) -> int:
+        """Values per chunk so that the largest temporary stays near _CHUNK elements."""
+        per_value = n_rows * 3 * (1 if self.thresholds == "fixed" else thresholds.N_QUAD)
+        return max(1, _CHUNK // per_value)
 
     def _reference_theta(self) -> np.ndarray:
         """An admissible placeholder row substituted for off-support rows before evaluation."""
@@ -290,12 +303,10 @@ class ConstantRates(Model):
         holds distinct sorted values, so random-threshold bins may share their edges."""
         kern = self._kernels()
         batch = self._batch(rows[:, None, :])
-        fixed = self.thresholds == "fixed"
-        per_value = rows.shape[0] * 3 * (1 if fixed else thresholds.N_QUAD)
-        step = max(1, _CHUNK // max(per_value, 1))
+        step = self._chunk_size(max(rows.shape[0], 1))
         out = np.empty((rows.shape[0], r.size))
         half = None if lik == "density" else 0.5 * prep.resolution
-        kw = {} if fixed else {"shared_edges": distinct}
+        kw = {} if self.thresholds == "fixed" else {"shared_edges": distinct}
         for i in range(0, r.size, step):
             x = r[i : i + step]
             if half is None:
