@@ -155,14 +155,10 @@ def test_histogram_estimate_says_when_it_fails():
         analytic.histogram_estimate(rr, bins=-1.0)
 
 
-def test_paper_nsr001_example(request):
+def test_paper_nsr001_example(nsr001):
     """The paper's nsr001 figures: first 1000 intervals, T = (.508, .65, .80) gives
     n, l, m = 589, 409, 2 and RRmin = .531, RRmax = .852."""
-    try:
-        data = request.getfixturevalue("nsr001")
-    except Exception as exc:  # the loader (another issue) has not landed yet
-        pytest.skip(f"cardiotone.load_record is not available yet: {exc}")
-    rr = data.rr[:1000]
+    rr = nsr001.rr[:1000]
     c = analytic.counts(rr, [0.508, 0.65, 0.80])
     got = (c.n, c.l, c.m, round(rr.min(), 3), round(rr.max(), 3))
     assert got == (589, 409, 2, 0.531, 0.852)

@@ -337,13 +337,6 @@ def test_additivity_over_concatenation(a, b, kind):
 
 
 # ----------------------------------------------------------------- the real record
-def _nsr001(request):
-    try:
-        return request.getfixturevalue("nsr001")
-    except Exception as exc:  # the loader (another issue) has not landed yet
-        pytest.skip(f"cardiotone.load_record is not available yet: {exc}")
-
-
 def _check_nsr001(data, kind, n_rows):
     rng = np.random.default_rng(3)
     t_min = data.rr.min()
@@ -359,10 +352,10 @@ def _check_nsr001(data, kind, n_rows):
         np.testing.assert_allclose(fast, m.log_likelihood(th, data, method="direct"), rtol=1e-9)
 
 
-def test_fast_equals_direct_on_nsr001(request):
+def test_fast_equals_direct_on_nsr001(nsr001):
     """Fixed thresholds on the whole record (~106k intervals, 128 Hz); random thresholds on its
     first 10,000 intervals (the whole record for them is the slow test below)."""
-    data = _nsr001(request)
+    data = nsr001
     assert len(data) > 100_000
     _check_nsr001(data, "fixed", 16)
     for kind in ("inverse_gaussian", "pareto"):
@@ -371,8 +364,8 @@ def test_fast_equals_direct_on_nsr001(request):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["inverse_gaussian", "pareto"])
-def test_fast_equals_direct_on_whole_nsr001_random_thresholds(request, kind):
-    _check_nsr001(_nsr001(request), kind, 2)
+def test_fast_equals_direct_on_whole_nsr001_random_thresholds(nsr001, kind):
+    _check_nsr001(nsr001, kind, 2)
 
 
 @pytest.mark.parametrize("kind", KINDS)
