@@ -16,11 +16,14 @@ import pytest
 from _reportfit import TRUTH, small_fit
 from cardiotone import plotting
 from cardiotone.report import (
+    _goodness,
     _histogram_edges,
+    _jsonable,
+    _origin,
+    _ppc,
     _rr_band,
     atomic_write,
     display_unit,
-    report_content,
     write_report,
 )
 
@@ -210,11 +213,14 @@ def test_plot_functions_render_nonblank(rng):
         assert img.std() > 0.01
 
 
-def test_report_content_is_deterministic_given_rng(fit):
-    a, _ = report_content(fit, ppc_draws=20, rng=11)
-    b, _ = report_content(fit, ppc_draws=20, rng=11)
-    a.pop("created"), b.pop("created")
-    assert json.dumps(a, default=str, sort_keys=True) == json.dumps(b, default=str, sort_keys=True)
+def test_report_numbers_are_deterministic_given_rng(fit):
+    """The seeded parts of a report (predictive checks, goodness of fit, origin
+    probabilities) repeat exactly for the same rng."""
+    for part in (_ppc, _goodness, _origin):
+        a = json.dumps(_jsonable(part(fit, 20, np.random.default_rng(11))))
+        b = json.dumps(_jsonable(part(fit, 20, np.random.default_rng(11))))
+        c = json.dumps(_jsonable(part(fit, 20, np.random.default_rng(12))))
+        assert a == b and a != c, part.__name__
 
 
 def test_atomic_write_leaves_nothing_on_failure(tmp_path):
