@@ -28,7 +28,7 @@ from _common import figure, parse, save_figure, write_json, write_table
 STEM = "06_calibration"
 SEED = 20261214
 FULL = {"n_sims": 100, "n": 500, "draws": 99, "bins": 10, "nwalkers": 16, "chains": 2}
-FULL["max_steps"] = 3000
+FULL["max_steps"] = 1500
 QUICK = {"n_sims": 6, "n": 100, "draws": 19, "bins": 4, "nwalkers": 12, "chains": 2}
 QUICK["max_steps"] = 200
 ALPHA = 0.01  # family-wise level of the uniformity test

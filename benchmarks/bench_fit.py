@@ -2,7 +2,7 @@
 with fixed thresholds and the censored likelihood, :func:`cardiotone.fit` with its defaults
 (4 ensembles x 32 walkers, DE moves, blocks until chain length > 50 tau, R-hat < 1.01 and bulk
 ESS >= 400). Target: <= 30 s wall on the 2-core machine. The wall time is the whole fit() call:
-mode search, sampling, diagnostics and the pointwise log-likelihood group (capped at 1 GiB).
+mode search, sampling, diagnostics and the pointwise log-likelihood group (capped at 512 MiB).
 The note carries the convergence figures and the smallest bulk ESS per second.
 
 ``quick`` fits the first 2000 intervals with 2 ensembles instead (a smoke run; no target).

@@ -213,7 +213,7 @@ def test_compare_aligns_intervals_and_warns_on_short_runs(small):
     ll = short.posterior["log_likelihood"]["rr"]
     assert ll.sizes["interval"] == len(small.data) - 3
     assert ll.sizes["draw"] == 40 and ll.nbytes <= 8 * 997 * 2 * 40
-    assert small.posterior["log_likelihood"]["rr"].nbytes <= 2**30
+    assert small.posterior["log_likelihood"]["rr"].nbytes <= 2**29
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", LooWarning)
         table = compare({"constant": small, "conditioned": short})
@@ -332,6 +332,8 @@ def test_bad_arguments(tiny, tmp_path):
     m = ConstantRates()
     with pytest.raises(BadInput, match="RRSeries"):
         fit(m, np.full(100, 0.8))
+    with pytest.raises(BadInput, match="must be in seconds"):
+        fit(m, RRSeries.from_rr(tiny.rr * 1000, resolution=1.0))
     with pytest.raises(BadInput, match="not parameters"):
         fit(m, tiny, priors={"lam_x": st.uniform(0, 1)})
     with pytest.raises(BadInput, match="no mass inside the support"):

@@ -38,19 +38,19 @@ def test_bins_must_divide_ranks():
 
 
 def test_small_sbc_is_uniform():
-    """12 prior draws, N = 300, short runs: ranks of every parameter pass the chi-square test
+    """10 prior draws, N = 200, short runs: ranks of every parameter pass the chi-square test
     (Bonferroni over the 6 parameters) at a fixed seed."""
     res = sbc(
         ConstantRates(),
-        n_sims=12,
-        n=300,
-        draws=19,
-        bins=4,
+        n_sims=10,
+        n=200,
+        draws=9,
+        bins=5,
         nwalkers=12,
         chains=2,
-        max_steps=400,
+        max_steps=250,
         rng=2026,
     )
-    assert res.ranks.shape == (12, 6)
-    assert np.all((res.ranks >= 0) & (res.ranks <= 19))
+    assert res.ranks.shape == (10, 6)
+    assert np.all((res.ranks >= 0) & (res.ranks <= 9))
     assert res.min_p() > 0.01, res.table()

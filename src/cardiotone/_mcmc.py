@@ -87,7 +87,7 @@ def _rebuild_posterior(model, fields, priors):
     return LogPosterior(model, RRSeries(**fields), priors)
 
 
-def find_mode(post: LogPosterior, rng, *, candidates: int = 4096, starts: int = 3):
+def find_mode(post: LogPosterior, rng, *, candidates: int = 4096, starts: int = 2):
     """Posterior mode in ``z`` by Nelder-Mead from the best ``starts`` of ``candidates`` prior
     draws inside the support (one vectorised evaluation), then one restart from the best
     optimum. Tolerances are loose (1e-4 in z, 1e-3 in log density): the mode only places the
@@ -115,9 +115,10 @@ def find_mode(post: LogPosterior, rng, *, candidates: int = 4096, starts: int = 
         return -val if np.isfinite(val) else 1e300
 
     ndim = z.shape[1]
-    opts = {"maxfev": 300 * ndim, "xatol": 1e-4, "fatol": 1e-3, "adaptive": True}
+    opts = {"maxfev": 200 * ndim, "xatol": 1e-4, "fatol": 1e-3, "adaptive": True}
     runs = [minimize(objective, z[i], method="Nelder-Mead", options=opts) for i in order]
     best = min(runs, key=lambda r: r.fun)
+    opts["maxfev"] = 100 * ndim
     again = minimize(objective, best.x, method="Nelder-Mead", options=opts)
     best = min((best, again), key=lambda r: r.fun)
     return best.x, -float(best.fun)

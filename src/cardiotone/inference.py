@@ -244,7 +244,7 @@ def fit(
     progress: bool = True,
     backend=None,
     pool=None,
-    max_loglik_bytes: int = 2**30,
+    max_loglik_bytes: int = 2**29,
 ) -> Fit:
     """Sample the posterior of ``model``'s parameters given ``data`` (see the module notes).
 
@@ -273,8 +273,9 @@ def fit(
     pool : object with ``map``, optional
         Runs the ensembles' blocks in parallel (set OMP_NUM_THREADS=1 for its workers).
     max_loglik_bytes : int
-        Cap on the size of the pointwise log-likelihood group (float64), reached by using a
-        thinned subset of the draws.
+        Cap on the size of the pointwise log-likelihood group (float64), reached by using an
+        evenly spaced subset of the draws: 512 MiB holds ~630 draws of a 24 h record (~1e5
+        intervals), enough for PSIS-LOO, and keeps a saved fit well under 2 GB.
 
     Returns
     -------
@@ -298,6 +299,12 @@ def fit(
         raise TooFewIntervals(
             f"fitting {model.name} needs at least {MIN_INTERVALS} intervals beyond the "
             f"{model.n_conditioning} it conditions on; {data!r} has {len(data)}"
+        )
+    median = float(np.median(data.rr))
+    if not 0.05 < median < 10.0:
+        raise BadInput(
+            f"the median RR of {data!r} is {median:g}; RR intervals must be in seconds "
+            "(a value this size suggests milliseconds or samples)"
         )
     pri = _priors.resolve(model, priors)
     ndim = model.ndim
