@@ -99,6 +99,9 @@ def test_json_numbers_match_the_draws(fit, written):
         if name in TRUTH:
             assert row["truth"] == pytest.approx(f * TRUTH[name])
             assert row["truth_in_hdi"] == (row["hdi94_lb"] <= f * TRUTH[name] <= row["hdi94_ub"])
+    rows = content["posterior"]["rows"]
+    inside = sum(rows[k]["truth_in_hdi"] for k in TRUTH)
+    assert content["posterior"]["recovery"].startswith(f"Truth against posterior: {inside} of 6")
     # thresholds are reported in ms, rates in spikes/s
     assert content["posterior"]["rows"]["T_sym"]["unit"] == "ms"
     assert 500 < content["posterior"]["rows"]["T_sym"]["median"] < 600

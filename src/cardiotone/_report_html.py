@@ -183,6 +183,9 @@ def _posterior(post: Mapping[str, Any], origin: Mapping[str, Any] | None) -> str
             row += [r.get("truth"), r.get("truth_in_hdi")]
         rows.append(row)
     out = _table("tones", header, rows, post["note"])
+    if post.get("recovery"):
+        cls = "bad" if "outside" in post["recovery"] else "ok"
+        out = f'<p class="verdict {cls}" id="recovery">{_e(post["recovery"])}</p>\n' + out
     if not origin:
         out += "\n<p>Per-beat origin probabilities: not available for this model.</p>"
     else:

@@ -231,8 +231,18 @@ def _posterior_section(fit, truth: Mapping[str, float] | None) -> dict[str, Any]
         rows[name] = row
     post = fit.posterior["posterior"]
     n = post.sizes["chain"] * post.sizes["draw"]
+    checked = [k for k, r in rows.items() if "truth_in_hdi" in r]
+    missed = [k for k in checked if not rows[k]["truth_in_hdi"]]
+    recovery = None
+    if checked:
+        recovery = (
+            f"Truth against posterior: {len(checked) - len(missed)} of {len(checked)} true "
+            f"values lie inside their {HDI_PROB:.0%} HDI"
+            + (f"; outside: {', '.join(missed)}." if missed else ".")
+        )
     return {
         "rows": rows,
+        "recovery": recovery,
         "note": f"posterior median, {HDI_PROB:.0%} highest-density interval (HDI), mean and sd "
         f"over {n} draws after burn-in and thinning (Fit.summary, arviz-stats); rates (tones) "
         "in spikes/s, thresholds and mean RR in ms"
@@ -338,7 +348,7 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         f"{summ['band']:.3f}; {summ['fraction_inside']:.0%} of draws inside). Serial "
         f"dependence: the lag-1 autocorrelation of Phi^-1(u) is {summ['acf1_median']:.3f} "
         f"against +-{summ['acf_band']:.3f}, so the model "
-        + ("explains the beat-to-beat dependence." if acf_ok else "leaves beat-to-beat "
+        + ("leaves no beat-to-beat dependence unexplained." if acf_ok else "leaves beat-to-beat "
            "correlation unexplained"
            + (" (its intervals are iid, so it cannot produce any)." if iid else "."))
     )  # fmt: skip
