@@ -7,16 +7,7 @@ from __future__ import annotations
 
 import warnings
 
-import numpy as np
-
-TRUTH = {
-    "lam_sym": 2.0,
-    "lam_int": 3.0,
-    "lam_vag": 1.5,
-    "T_sym": 0.55,
-    "T_int": 0.70,
-    "T_vag": 0.85,
-}
+from cardiotone.workflow import DEMO_TRUTH as TRUTH
 
 
 def small_fit(n: int = 400, seed: int = 7):
@@ -30,7 +21,3 @@ def small_fit(n: int = 400, seed: int = 7):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         return fit(model, data, nwalkers=12, chains=2, max_steps=300, rng=seed, progress=False)
-
-
-def truth_array():
-    return np.array(list(TRUTH.values()))

@@ -36,6 +36,18 @@ def _figure(width: float, height: float, *, layout: str | None = "constrained"):
     return Figure(figsize=(width, height), layout=layout)
 
 
+def _panels(n: int, width: float, height: float):
+    """A figure with ``n`` panels of ``width`` x ``height`` inches, three per row (the axes
+    beyond ``n`` switched off); returns (figure, flat array of the ``n`` axes)."""
+    ncols = min(3, n)
+    nrows = -(-n // ncols)
+    fig = _figure(width * ncols, height * nrows + 0.5)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    for ax in axes[n:]:
+        ax.set_axis_off()
+    return fig, axes[:n]
+
+
 def png_bytes(fig, *, dpi: int = 100) -> bytes:
     """Render ``fig`` to PNG bytes with the Agg canvas (no display needed)."""
     import io
@@ -157,11 +169,8 @@ def rank_plot(draws: Mapping[str, np.ndarray], *, bins: int = 20):
     first = np.asarray(draws[names[0]])
     n_chain = first.shape[0]
     colors = _chain_colors(n_chain)
-    ncols = min(3, len(names))
-    nrows = -(-len(names) // ncols)
-    fig = _figure(3.2 * ncols, 2.2 * nrows + 0.5)
-    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
-    for ax, name in zip(axes, names, strict=False):
+    fig, axes = _panels(len(names), 3.2, 2.2)
+    for ax, name in zip(axes, names, strict=True):
         x = np.asarray(draws[name], dtype=float)
         ranks = rankdata(x, axis=None).reshape(x.shape)
         edges = np.linspace(0.5, x.size + 0.5, bins + 1)
@@ -173,8 +182,6 @@ def rank_plot(draws: Mapping[str, np.ndarray], *, bins: int = 20):
         ax.set_ylim(0, None)
         ax.set_title(name, fontsize=9)
         ax.set_yticks([])
-    for ax in axes[len(names) :]:
-        ax.set_axis_off()
     fig.suptitle(f"Rank plots ({bins} bins; dotted: uniform expectation)")
     return fig
 
@@ -341,22 +348,20 @@ def ppc_plot(predicted: Mapping[str, np.ndarray], observed: Mapping[str, float])
     maps the same names to the record's value.
     """
     names = list(predicted)
-    ncols = min(3, len(names))
-    nrows = -(-len(names) // ncols)
-    fig = _figure(3.3 * ncols, 2.5 * nrows + 0.5)
-    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
-    for ax, name in zip(axes, names, strict=False):
+    fig, axes = _panels(len(names), 3.3, 2.5)
+    for ax, name in zip(axes, names, strict=True):
         x = np.asarray(predicted[name], dtype=float)
         x = x[np.isfinite(x)]
         obs = float(observed[name])
+        ax.set_title(name, fontsize=9)
+        ax.set_yticks([])
+        if x.size == 0 or not np.isfinite(obs):
+            ax.text(0.5, 0.5, "no finite values", ha="center", transform=ax.transAxes)
+            continue
         lo, hi = min(x.min(), obs), max(x.max(), obs)
         pad = 0.05 * (hi - lo) if hi > lo else 0.5 * abs(hi) + 1e-3
         ax.stairs(*np.histogram(x, bins=30, range=(lo - pad, hi + pad)), fill=True, color="0.6")
         ax.axvline(obs, color="#c0392b", lw=2, label="observed")
-        ax.set_title(name, fontsize=9)
-        ax.set_yticks([])
     axes[0].legend(fontsize=8, frameon=False)
-    for ax in axes[len(names) :]:
-        ax.set_axis_off()
     fig.suptitle("Posterior-predictive checks (grey: simulated records; red: observed)")
     return fig
