@@ -4,9 +4,10 @@ Each fit runs in a fresh Python process started by a small wrapper process, whic
 ``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` once the fit has exited: the peak resident
 set size of that one fit, with the interpreter and every import included. Targets: <= 2 GB for
 the constant model (fitted to convergence), <= 4 GB for the feedback model. The feedback fit
-is capped at ``FEEDBACK_STEPS`` steps (its cost is linear in N, see bench_scaling.py): memory
-is set by the data, the pointwise log-likelihood kept for LOO and the chain, not by how long
-the sampler runs once the chain is stored in thinned form.
+is capped at ``FEEDBACK_STEPS`` steps per walker (to convergence it takes far longer than a
+benchmark run on this machine): its memory is set by the data, the chain and the pointwise
+log-likelihood kept for LOO, which :func:`cardiotone.fit` caps at ``max_loglik_bytes`` (1 GiB)
+by thinning the draws, a cap already reached at this chain length (the note gives the size).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import sys
 from _harness import Figure
 
 GB = 1024**3
-FEEDBACK_STEPS = 2000
+FEEDBACK_STEPS = 300
 
 _FIT = """
 import json, time
@@ -27,8 +28,10 @@ from cardiotone.models import {cls}
 data = cardiotone.load_record("nsr001", download=False)
 t0 = time.perf_counter()
 fit = cardiotone.fit({cls}(), data, rng=1, progress=False{options})
+ll = fit.posterior["log_likelihood"]["rr"]
 print(json.dumps({{"wall_s": time.perf_counter() - t0, "n": len(data),
-                  "hours": float(data.rr.sum() / 3600)}}))
+                  "hours": float(data.rr.sum() / 3600), "loglik_bytes": int(ll.nbytes),
+                  "steps": fit.convergence.n_steps, "converged": fit.convergence.converged}}))
 """
 
 _WRAPPER = """
@@ -57,7 +60,7 @@ def measure(cls: str, options: str = "") -> dict:
 
 def figures(quick: bool) -> list[Figure]:
     """Peak RSS of the 24 h constant and feedback fits against their limits."""
-    steps = 300 if quick else FEEDBACK_STEPS
+    steps = 100 if quick else FEEDBACK_STEPS
     runs = [
         ("constant", "ConstantRates", "", 2),
         ("feedback", "FeedbackRates", f", max_steps={steps}", 4),
@@ -66,7 +69,7 @@ def figures(quick: bool) -> list[Figure]:
     for label, cls, options, limit_gb in runs:
         m = measure(cls, options)
         peak_gb = m["peak_bytes"] / GB
-        capped = f", capped at {steps} steps" if options else ", to convergence"
+        how = "converged" if m["converged"] else "not converged"
         figs.append(
             Figure(
                 name=f"memory: 24 h {label} fit (nsr001, N={m['n']}, {m['hours']:.1f} h)",
@@ -75,8 +78,9 @@ def figures(quick: bool) -> list[Figure]:
                 baseline_s=None,
                 target=f"peak RSS <= {limit_gb} GB",
                 passed=peak_gb <= limit_gb,
-                note=f"peak RSS {peak_gb:.2f} GB ({m['peak_bytes'] / 2**20:.0f} MiB); "
-                f"time is the fit's wall time{capped}",
+                note=f"peak RSS {peak_gb:.2f} GB ({m['peak_bytes'] / 2**20:.0f} MiB); time is "
+                f"the fit's wall time, {m['steps']} steps ({how}); pointwise log-lik "
+                f"{m['loglik_bytes'] / 2**20:.0f} MiB",
             )
         )
     return figs
