@@ -158,6 +158,13 @@ def test_piecewise_density_integrates_and_cdf_matches(rng):
         assert np.exp(_pieces.log_bin_prob(np.array(lo), np.array(hi), starts, lam, T)) == (
             pytest.approx(float(diff), rel=1e-9)
         )
+    # bins straddling piece boundaries (0.3 + 0.13, 0.45 + 0.31) and one spanning all pieces
+    lo = np.array([0.426, 0.756, 0.35, 0.2])
+    hi = np.array([0.434, 0.764, 1.9, 0.62])
+    diff = _pieces.cdf(hi, starts, lam, T) - _pieces.cdf(lo, starts, lam, T)
+    np.testing.assert_allclose(
+        np.exp(_pieces.log_bin_prob(lo, hi, starts, lam, T)), diff, rtol=1e-10
+    )
     # one piece is Eq. 16
     one = np.array([0.0, np.inf])
     r = np.array([0.35, 0.5, 0.9])
@@ -274,9 +281,15 @@ def test_grouped_fast_path_equals_direct_on_nsr001(nsr001, lik, rng):
     data = nsr001.window(0, beats=20000)
     m = FeedbackRates(likelihood=lik, fixed={"tau_sym": 6, "tau_vag": 3})
     th = np.column_stack(
-        [rng.uniform(0, 20, 16), rng.uniform(0.2, 3, 16), rng.uniform(0, 20, 16),
-         rng.uniform(0.3, 0.5, 16), rng.uniform(0.52, 0.7, 16), rng.uniform(0.72, 1.0, 16)]
-    )  # fmt: skip
+        [
+            rng.uniform(0, 20, 16),
+            rng.uniform(0.2, 3, 16),
+            rng.uniform(0, 20, 16),
+            rng.uniform(0.3, 0.5, 16),
+            rng.uniform(0.52, 0.7, 16),
+            rng.uniform(0.72, 1.0, 16),
+        ]
+    )
     th[:3, 0] = 0.0
     th[3:6, 2] = 0.0
     th[6] = [4.0, 1.0, 6.0, 0.4, 0.4 + 1 / 512, 0.6]  # two thresholds inside one bin

@@ -80,9 +80,38 @@ def _piece_terms(x_lo, x_hi, starts, lam, T):
 
 
 def log_bin_prob(lo, hi, starts, lam, T):
-    """log(F(hi) - F(lo)) without cancellation (each piece's share computed directly)."""
-    lt = _piece_terms(lo, hi, starts, lam, T)
-    return _logsumexp(lt.reshape(*lt.shape[:-2], -1), axis=-1)
+    """log(F(hi) - F(lo)) without cancellation: each channel's share of the bin, summed over
+    the (usually one or two) pieces that its spike-time range [lo - T_i, hi - T_i] meets."""
+    Lam = lam.sum(axis=-1)
+    C = cumulative(starts, Lam)
+    ends, _ = _lengths(starts)
+    batch = np.broadcast_shapes(C.shape[:-1], np.shape(lo), np.shape(hi), T.shape[:-1])
+    shape = (*batch, C.shape[-1])
+    C = np.broadcast_to(C, shape)
+    st, en = np.broadcast_to(starts, shape), np.broadcast_to(ends, shape)
+    lam_b = np.broadcast_to(lam, (*shape, 3))
+    a = np.maximum(lo[..., None] - T, 0.0)  # (..., 3)
+    b = np.maximum(hi[..., None] - T, 0.0)
+    qa = np.sum(starts[..., None, :] <= a[..., :, None], axis=-1) - 1
+    qb = np.sum(starts[..., None, :] < b[..., :, None], axis=-1) - 1
+    qb = np.maximum(qb, qa)
+    take = np.take_along_axis
+    terms = []
+    for k in range(int(np.max(qb - qa)) + 1):
+        q = np.minimum(qa + k, shape[-1] - 1)
+        s_q, e_q, c_q, L_q = (take(x, q, axis=-1) for x in (st, en, C, np.broadcast_to(Lam, shape)))
+        lam_q = take(lam_b, q[..., None, :], axis=-2)[..., 0, :]
+        x_lo = np.minimum(np.maximum(a, s_q), e_q)
+        x_hi = np.minimum(np.maximum(b, s_q), e_q)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lt = (
+                np.log(lam_q / L_q)
+                - (c_q + L_q * (x_lo - s_q))
+                + np.log(-np.expm1(-L_q * (x_hi - x_lo)))
+            )
+        terms.append(np.where((qa + k <= qb) & (x_hi > x_lo), lt, -np.inf))
+    lt = np.concatenate(terms, axis=-1)
+    return _logsumexp(lt, axis=-1)
 
 
 def cdf(x, starts, lam, T):
