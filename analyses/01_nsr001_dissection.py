@@ -259,11 +259,10 @@ def plot(window, lam_cf, post, out):
     ax.hist(window.rr, bins=edges, density=True, color="0.8", label="nsr001, 1000 NN intervals")
     r = np.linspace(0.45, 0.9, 900)
     ax.plot(r, np.exp(_eq16.logpdf(r, lam_cf, T_PAPER)), "C3", label="[16] at MLE, paper's T")
-    med = post["table"].set_index("parameter")
-    if all(f"lam_{c}" in med.index for c in CHANNELS) and "median" in med.columns:
-        lam = [med.loc[f"lam_{c}", "median"] for c in CHANNELS]
-        T = [med.loc[f"T_{c}", "median"] for c in CHANNELS]
-        ax.plot(r, np.exp(_eq16.logpdf(r, lam, T)), "C0", label="[16] at posterior medians")
+    draws = post["fit"].draws()
+    pick = np.random.default_rng(SEED).choice(len(draws), size=min(400, len(draws)), replace=False)
+    dens = np.nanmean(post["fit"].model.pdf(r, draws[pick]), axis=0)
+    ax.plot(r, dens, "C0", label="[16] averaged over 400 posterior draws (free T)")
     for t in T_PAPER:
         ax.axvline(t, color="C3", ls=":", lw=1)
     ax.set_xlabel("RR (s)")

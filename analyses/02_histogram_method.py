@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np
 import pandas as pd
 from _common import (
+    OUTPUT,
     daytime_window,
     describe_fit,
     figure,
@@ -35,6 +36,8 @@ from _common import (
 )
 
 STEM = "02_histogram_method"
+#: run_all.py runs this script after 05_cohort, whose window fits it reuses.
+RUN_AFTER = "05_cohort"
 SEED = 20261214
 PAPER_LAM = (5.0, 5.481, 2.159)
 PAPER_T = (0.55, 0.63, 0.72)
@@ -97,27 +100,48 @@ def recovery(n: int, reps: int) -> tuple[pd.DataFrame, dict]:
     }
 
 
-def bayes_window(name: str, folder: Path, quick: bool) -> dict:
-    """Posterior medians of the constant model on the record's window (cached per record)."""
+def bayes_window(name: str, folder: Path, quick: bool, cohort: Path, *, fit: bool) -> dict | None:
+    """Posterior medians of the constant model on the record's window: taken from 05_cohort's
+    per-record result when it has the same window and sampler settings, else fitted here
+    (cached per record in ``folder``)."""
     import cardiotone
     from cardiotone.models.constant import ConstantRates
 
-    path = folder / f"{name}.json"
     key = {"quick": quick, "fit": fit_settings(quick), "seed": SEED}
+    shared = cohort / f"{name}.json"
+    if shared.is_file():
+        res = read_json(shared)
+        if res.get("settings", {}).get("fit") == key["fit"] and "window" in res:
+            return {**res["window"], "source": "05_cohort"}
+    path = folder / f"{name}.json"
     if path.is_file():
         cached = read_json(path)
         if cached.get("settings") == key:
             return cached["medians"]
+    if not fit:
+        return None
     win, _ = daytime_window(cardiotone.load_record(name, download=False))
     fit = run_fit(ConstantRates(), win, seed=SEED, quick=quick)
-    med = posterior_medians(fit)
+    med = {**posterior_medians(fit), "source": STEM}
     write_json(path, {"settings": key, "medians": med})
     return med
 
 
 def main(argv=None):
     def extra(p):
-        p.add_argument("--no-bayes", action="store_true", help="skip the posterior comparison")
+        p.add_argument(
+            "--bayes",
+            choices=("fit", "cached", "none"),
+            default="fit",
+            help="posterior comparison: reuse 05_cohort's window fits and fit the rest, only "
+            "reuse, or skip",
+        )
+        p.add_argument(
+            "--cohort",
+            type=Path,
+            default=OUTPUT / "05_cohort" / "records",
+            help="05_cohort's per-record results to reuse",
+        )
 
     args = parse(STEM, __doc__.splitlines()[0], argv, extra)
     import cardiotone
@@ -137,8 +161,10 @@ def main(argv=None):
             rows.append(
                 {"record": name, "db": rec.db, "data": part, "n": len(data), **estimate(data)}
             )
-        if not args.no_bayes:
-            med = bayes_window(name, cache, args.quick)
+        med = None
+        if args.bayes != "none":
+            med = bayes_window(name, cache, args.quick, args.cohort, fit=args.bayes == "fit")
+        if med is not None:
             rows.append(
                 {
                     "record": name,
@@ -176,7 +202,7 @@ def main(argv=None):
         "histogram maxima found and the solution positive).",
     )
 
-    comp = compare(df) if not args.no_bayes else pd.DataFrame()
+    comp = compare(df)
     if len(comp):
         write_table(
             comp,

@@ -1,24 +1,28 @@
 """Healthy (nsr2db, 54 records) against heart failure (chf2db, 29 records): posterior tones of
 the constant and feedback models, fractal exponents, effect sizes, LOO model choice and AUCs.
 
-Per record (NN-cleaned, 1/128 s resolution):
+Per record (NN-cleaned, 1/128 s resolution), in four separately cached parts:
 
-- window: 1000 NN intervals from the first interval starting >= 2 h after the recording start
-  ("daytime" rule: the headers hold no clock time, so the window is placed by elapsed time,
-  past the first hours of settling after the recorder is fitted); constant-rate fit (censored
-  likelihood, free T), feedback fit (delays in beats, (tau_sym, tau_vag) = (8, 2), sigmoids
-  fixed at the paper's values), PSIS-LOO comparison of the two, DFA alpha_1 (4-16 beats),
-  alpha_2 (16-64 beats), R/S Hurst (plain and corrected, nolds-compatible default windows);
-- 24 h: the whole record: constant-rate fit and the same fractal measures (no feedback fit on
-  24 h: see RESULTS.md for the time it would take).
+- ``fractal``: DFA alpha_1 (order 1, boxes 4-16 beats), alpha_2 (16-64 beats), R/S Hurst (plain
+  and Anis-Lloyd-Peters corrected, nolds-compatible default windows), mean RR and SDNN, on the
+  daytime window and on the whole record. Daytime window: 1000 NN intervals from the first
+  interval starting >= 2 h after the recording start (the headers hold no clock time, so the
+  window is placed by elapsed time, past the first hours after the recorder is fitted);
+- ``window``: constant-rate fit of the window (censored likelihood, free T, default priors);
+- ``feedback``: feedback fit of the window (delays in beats, (tau_sym, tau_vag) = (8, 2),
+  sigmoids fixed at the paper's values) and its PSIS-LOO comparison with the constant fit;
+- ``24h``: constant-rate fit of the whole record (no feedback fit on 24 h: too slow here).
 
-Per-record results are cached as ``records/<record>.json`` in the output folder (one file per
-record, written as each part completes), so an interrupted run resumes where it stopped;
-``--jobs`` worker processes share the records.
+Sampler budget: ``_common.FIT_SETTINGS["cohort"]`` (fixed, smaller than the package default;
+each record's R-hat and convergence flag are reported). Per-record results are cached as
+``records/<record>.json`` in the output folder (written as each part completes), so an
+interrupted run resumes where it stopped; ``--jobs`` worker processes share the records,
+alternating healthy and CHF records so that a partial run covers both groups.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import warnings
@@ -67,12 +71,11 @@ QUANTITIES = (
 )
 
 
-def settings_key(quick: bool, feedback: bool) -> dict:
+def settings_key(quick: bool) -> dict:
     return {
         "quick": quick,
         "window": WINDOW,
         "daytime_offset_s": DAYTIME_OFFSET_S,
-        "feedback": feedback,
         "fit": fit_settings(quick),
         "seed": SEED,
     }
@@ -92,72 +95,114 @@ def fractal(rr: np.ndarray) -> dict:
     }
 
 
-def _fit(model, data, seed, quick):
-    return run_fit(model, data, seed=seed, quick=quick)
-
-
-def window_part(rec, seed: int, quick: bool, feedback: bool) -> dict:
-    from cardiotone.models.constant import ConstantRates
-    from cardiotone.models.feedback import FeedbackRates
-
+def fractal_part(rec, seed: int, quick: bool, cache: Path) -> dict:
+    """Fractal exponents (and mean RR, SDNN) of the daytime window and of the whole record."""
     win, k = daytime_window(rec)
-    out = {
+    day = rec.window(0, beats=5000) if quick else rec
+    return {
         "start_index": k,
         "start_s": float(win.times[0] - win.rr[0]),
         "n": len(win),
-        "gaps": int(np.sum(~np.asarray(win.contiguous))),
+        "gaps": int(np.sum(~np.asarray(win.contiguous)[1:])),
+        "window": fractal(win.rr),
+        "24h": {"n": len(day), **fractal(day.rr)},
     }
-    out.update(fractal(win.rr))
+
+
+def window_part(rec, seed: int, quick: bool, cache: Path) -> dict:
+    """The constant-rate fit of the daytime window; the fit's pointwise PSIS-LOO terms go to
+    ``cache`` for the later comparison with the feedback fit."""
+    from cardiotone.models.constant import ConstantRates
+
+    win, _ = daytime_window(rec)
     t0 = time.perf_counter()
-    fc = _fit(ConstantRates(), win, seed, quick)
-    out["constant_fit_s"] = time.perf_counter() - t0
+    fc = run_fit(ConstantRates(), win, seed=seed, quick=quick)
+    out = {"constant_fit_s": time.perf_counter() - t0}
     out.update(posterior_medians(fc))
-    if feedback:
-        t0 = time.perf_counter()
-        ff = _fit(FeedbackRates(), win, seed + 1, quick)
-        out["feedback_fit_s"] = time.perf_counter() - t0
-        fb = posterior_medians(ff, prefix="fb_")
-        out.update(fb)
-        out.update(loo_compare({"constant": fc, "feedback": ff}))
+    iv, elpd = pointwise_loo(fc)
+    np.savez(cache / f"{rec.record}_constant_loo.npz", interval=iv, elpd=elpd)
     return out
 
 
-def loo_compare(fits: dict) -> dict:
-    """PSIS-LOO of two fits of the same window on the intervals both model: the winner, the
-    elpd difference (loser - winner) and its SE, sqrt(n) x SD of the pointwise differences."""
-    common = None
-    for f in fits.values():
-        iv = modelled_intervals(f)
-        common = iv if common is None else np.intersect1d(common, iv)
+def pointwise_loo(fit) -> tuple[np.ndarray, np.ndarray]:
+    """(interval indices, PSIS-LOO elpd_i) over the intervals the fit's model models."""
+    iv = modelled_intervals(fit)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        pw = {k: np.asarray(f.loo(intervals=common).elpd_i).ravel() for k, f in fits.items()}
-    (a, pa), (b, pb) = sorted(pw.items(), key=lambda kv: -kv[1].sum())
+        return iv, np.asarray(fit.loo(intervals=iv).elpd_i).ravel()
+
+
+def feedback_part(rec, seed: int, quick: bool, cache: Path) -> dict:
+    """The feedback fit of the daytime window and its PSIS-LOO comparison with the constant
+    fit on the intervals both model: the winner, the elpd difference (loser - winner) and
+    its SE, sqrt(n) x SD of the pointwise differences."""
+    from cardiotone.models.feedback import FeedbackRates
+
+    win, _ = daytime_window(rec)
+    t0 = time.perf_counter()
+    ff = run_fit(FeedbackRates(), win, seed=seed + 1, quick=quick)
+    out = {"fb_fit_s": time.perf_counter() - t0}
+    out.update(posterior_medians(ff, prefix="fb_"))
+    iv_f, e_f = pointwise_loo(ff)
+    stored = np.load(cache / f"{rec.record}_constant_loo.npz")
+    common, i_c, i_f = np.intersect1d(stored["interval"], iv_f, return_indices=True)
+    pw = {"constant": stored["elpd"][i_c], "feedback": e_f[i_f]}
+    (a, pa), (_, pb) = sorted(pw.items(), key=lambda kv: -kv[1].sum())
     d = pb - pa
-    return {
-        "loo_winner": a,
-        "loo_elpd_diff": float(d.sum()),
-        "loo_dse": float(np.sqrt(d.size) * d.std(ddof=1)),
-        "loo_intervals": int(d.size),
-    }
+    out.update(
+        loo_winner=a,
+        loo_elpd_diff=float(d.sum()),
+        loo_dse=float(np.sqrt(d.size) * d.std(ddof=1)),
+        loo_intervals=int(common.size),
+    )
+    return out
 
 
-def day_part(rec, seed: int, quick: bool) -> dict:
+def day_part(rec, seed: int, quick: bool, cache: Path) -> dict:
+    """The constant-rate fit of the whole record (its first 5000 intervals with --quick)."""
     from cardiotone.models.constant import ConstantRates
 
     data = rec.window(0, beats=5000) if quick else rec
-    out = {"n": len(data)}
-    out.update(fractal(data.rr))
     t0 = time.perf_counter()
-    fc = _fit(ConstantRates(), data, seed + 2, quick)
-    out["constant_fit_s"] = time.perf_counter() - t0
-    out.update(posterior_medians(fc))
+    fc = run_fit(ConstantRates(), data, seed=seed + 2, quick=quick, max_loglik_bytes=2**24)
+    out = {"n": len(data), "constant_fit_s": time.perf_counter() - t0}
+    out.update(posterior_medians(fc, loo=False))
     return out
+
+
+#: The parts of a record's result, in the order they are computed (each cached on its own).
+PARTS = {
+    "fractal": fractal_part,
+    "window": window_part,
+    "feedback": feedback_part,
+    "24h": day_part,
+}
+
+
+def claim(lock: Path) -> bool:
+    """Take ``lock`` (a file holding the owner's pid) unless a live process holds it, so that
+    concurrent runs of this script never compute the same part of a record twice."""
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        try:
+            os.kill(int(lock.read_text() or 0), 0)
+            return False  # the owner is alive
+        except (ProcessLookupError, ValueError):
+            lock.unlink(missing_ok=True)  # stale: its owner died
+            return claim(lock)
+        except PermissionError:
+            return False
+    os.write(fd, str(os.getpid()).encode())
+    os.close(fd)
+    return True
 
 
 def record_job(job) -> dict:
     """Compute (or resume) one record's results; never raises."""
-    name, folder, key, parts = job
+    name, folder, key, parts, cache = job
+    cache = Path(cache)
+    cache.mkdir(parents=True, exist_ok=True)
     import cardiotone
 
     path = Path(folder) / f"{name}.json"
@@ -170,19 +215,25 @@ def record_job(job) -> dict:
         res.update(age=rec.meta.get("age"), sex=rec.meta.get("sex"), n_total=len(rec))
         seed = SEED + sum(map(ord, name)) * 7
         for part in parts:
-            if part in res:
+            if part in res or (part == "feedback" and "window" not in res):
                 continue
-            t0 = time.perf_counter()
-            if part == "window":
-                res[part] = window_part(rec, seed, key["quick"], key["feedback"])
-            else:
-                res[part] = day_part(rec, seed, key["quick"])
-            res[part]["wall_s"] = time.perf_counter() - t0
-            write_json(path, res)
+            lock = path.with_name(f"{name}.{part}.lock")
+            if not claim(lock):
+                continue  # another runner is computing this part
+            try:
+                t0 = time.perf_counter()
+                value = PARTS[part](rec, seed, key["quick"], cache)
+                value["wall_s"] = time.perf_counter() - t0
+                # merge into the file as it is now: other runners may have added parts
+                now = read_json(path) if path.is_file() else {}
+                res = {**res, **(now if now.get("settings") == key else {}), part: value}
+                write_json(path, res)
+            finally:
+                lock.unlink(missing_ok=True)
         res.pop("error", None)
     except Exception as exc:  # one record's failure is recorded, the cohort continues
         res["error"] = f"{type(exc).__name__}: {exc}"
-    write_json(path, res)
+        write_json(path, res)
     return res
 
 
@@ -270,35 +321,63 @@ def verdict(effects: list[dict]) -> tuple[str, str]:
 
 
 def plot(df_by_window: dict[str, pd.DataFrame], out: Path):
+    """One panel per quantity: healthy and CHF records (dots, median bar) for each window."""
     cols = [q for q, _, _ in QUANTITIES if any(q in d for d in df_by_window.values())]
-    fig, axes = figure(
-        len(df_by_window), len(cols), size=(2.0 * len(cols), 2.6 * len(df_by_window))
-    )
+    ncol = 4
+    nrow = -(-len(cols) // ncol)
+    fig, axes = figure(nrow, ncol, size=(10, 2.6 * nrow))
     rng = np.random.default_rng(SEED)
-    for i, (wname, df) in enumerate(df_by_window.items()):
-        for j, col in enumerate(cols):
-            ax = axes[i][j]
-            if col not in df:
-                ax.set_axis_off()
-                continue
+    for j, col in enumerate(cols):
+        ax = axes[j // ncol][j % ncol]
+        ticks, names = [], []
+        for i, (wname, df) in enumerate(df_by_window.items()):
             for k, grp in enumerate(("healthy", "CHF")):
+                x = 2 * i + k
+                ticks.append(x)
+                names.append(f"{'NSR' if k == 0 else 'CHF'}\n{wname}")
+                if col not in df:
+                    continue
                 v = df.loc[df.group == grp, col].replace([np.inf, -np.inf], np.nan).dropna()
-                ax.scatter(k + rng.uniform(-0.15, 0.15, len(v)), v, s=6, color=f"C{k}")
+                ax.scatter(x + rng.uniform(-0.15, 0.15, len(v)), v, s=5, color=f"C{k}")
                 if len(v):
-                    ax.hlines(np.median(v), k - 0.3, k + 0.3, color="k")
-            ax.set_xticks([0, 1], ["NSR", "CHF"], fontsize=7)
-            ax.set_title(f"{col}\n({wname})", fontsize=7)
-            if col == "sym_vag_ratio":
-                ax.set_yscale("log")
+                    ax.hlines(np.median(v), x - 0.3, x + 0.3, color="k")
+        ax.set_xticks(ticks, names, fontsize=6)
+        ax.set_title(col, fontsize=8)
+        if col == "sym_vag_ratio":
+            ax.set_yscale("log")
+    for j in range(len(cols), nrow * ncol):
+        axes[j // ncol][j % ncol].set_axis_off()
     save_figure(fig, out, "groups")
+
+
+def interleave(a, b) -> list[str]:
+    """Records of the two groups alternated (a partial run then covers both groups evenly)."""
+    out = []
+    for i in range(max(len(a), len(b))):
+        out += [x[i] for x in (a, b) if i < len(x)]
+    return out
 
 
 def main(argv=None):
     def extra(p):
         p.add_argument("--jobs", type=int, default=2, help="worker processes")
         p.add_argument("--records", nargs="*", help="only these records")
-        p.add_argument("--parts", nargs="*", default=["window", "24h"], help="window and/or 24h")
-        p.add_argument("--no-feedback", action="store_true", help="skip the feedback fits")
+        p.add_argument(
+            "--parts",
+            nargs="*",
+            default=list(PARTS),
+            choices=list(PARTS),
+            help="fractal (window and 24 h), window (constant fit), feedback (fit + LOO), "
+            "24h (constant fit)",
+        )
+        p.add_argument("--no-summary", action="store_true", help="only compute the records")
+        p.add_argument(
+            "--cache",
+            type=Path,
+            default=None,
+            help="folder of pointwise LOO terms (default ~/.cache/cardiotone/analyses/05_cohort,"
+            " or <out>/_cache with --quick)",
+        )
 
     args = parse(STEM, __doc__.splitlines()[0], argv, extra)
     import cardiotone
@@ -308,11 +387,16 @@ def main(argv=None):
     elif args.quick:
         names = list(QUICK_RECORDS)
     else:
-        names = [*cardiotone.list_records("nsr2db"), *cardiotone.list_records("chf2db")]
-    key = settings_key(args.quick, not args.no_feedback)
+        names = interleave(cardiotone.list_records("nsr2db"), cardiotone.list_records("chf2db"))
+    key = settings_key(args.quick)
+    cache = args.cache or (
+        args.out / "_cache"
+        if args.quick
+        else Path.home() / ".cache" / "cardiotone" / "analyses" / STEM
+    )
     folder = args.out / "records"
     folder.mkdir(exist_ok=True)
-    jobs = [(n, str(folder), key, tuple(args.parts)) for n in names]
+    jobs = [(n, str(folder), key, tuple(args.parts), str(cache)) for n in names]
     t0 = time.perf_counter()
     if args.jobs > 1 and len(jobs) > 1:
         import multiprocessing as mp
@@ -322,17 +406,25 @@ def main(argv=None):
     else:
         results = [record_job(j) for j in jobs]
     wall = time.perf_counter() - t0
-    summarise(results, args, wall)
+    # re-read: concurrent runs of this script may have added parts to the same records
+    results = [read_json(folder / f"{n}.json") for n in names if (folder / f"{n}.json").is_file()]
+    if not args.no_summary:
+        summarise(results, args, wall)
 
 
 def summarise(results, args, wall):
     n_boot = 200 if args.quick else 2000
     rows_by_window, effects = {}, []
-    for part in args.parts:
+    for part in ("window", "24h"):
         rows = []
         for r in results:
-            if part in r:
-                rows.append({"record": r["record"], "group": r["group"], **r[part]})
+            if "fractal" not in r:
+                continue
+            row = {"record": r["record"], "group": r["group"], **r["fractal"][part]}
+            row.update(r.get(part, {}))
+            if part == "window":
+                row.update(r.get("feedback", {}))
+            rows.append(row)
         if not rows:
             continue
         df = pd.DataFrame(rows).sort_values("record")
@@ -387,9 +479,9 @@ def summarise(results, args, wall):
     failed = [r["record"] + ": " + r["error"] for r in results if r.get("error")]
     v, vtext = verdict(effects)
     times = {
-        part: float(sum(r[part].get("wall_s", 0) for r in results if part in r))
-        for part in args.parts
+        part: float(sum(r[part].get("wall_s", 0) for r in results if part in r)) for part in PARTS
     }
+    done = {part: sum(part in r for r in results) for part in PARTS}
     write_json(
         args.out / "summary.json",
         {
@@ -407,6 +499,7 @@ def summarise(results, args, wall):
             "verdict": v,
             "verdict_text": vtext,
             "wall_s_this_run": wall,
+            "records_done": done,
             "cpu_s_per_part_total": times,
         },
     )

@@ -182,9 +182,9 @@ def modelled_intervals(fit) -> np.ndarray:
 #: 20 000 steps) took ~470 s for one 1000-interval constant fit on the shared, loaded 2-core machine
 #: the cohort (83 records x 3 fits) uses a fixed, smaller budget and records convergence.
 FIT_SETTINGS = {
-    "quick": {"nwalkers": 16, "chains": 2, "max_steps": 200},
-    "cohort": {"nwalkers": 32, "chains": 2, "max_steps": 2000},
-    "single": {"nwalkers": 32, "chains": 4, "max_steps": 8000},
+    "quick": {"nwalkers": 12, "chains": 2, "max_steps": 50},
+    "cohort": {"nwalkers": 32, "chains": 2, "max_steps": 1000},
+    "single": {"nwalkers": 32, "chains": 4, "max_steps": 4000},
 }
 
 
@@ -196,7 +196,7 @@ def fit_settings(mode) -> dict:
     return dict(FIT_SETTINGS[mode])
 
 
-def run_fit(model, data, *, seed: int, quick):
+def run_fit(model, data, *, seed: int, quick, max_loglik_bytes: int = 2**30):
     """:func:`cardiotone.fit` with :func:`fit_settings`, silent; convergence and PSIS warnings
     are caught (the fit's own ``convergence`` and the Pareto-k counts record them)."""
     import warnings
@@ -205,7 +205,14 @@ def run_fit(model, data, *, seed: int, quick):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        return fit(model, data, rng=seed, progress=False, **fit_settings(quick))
+        return fit(
+            model,
+            data,
+            rng=seed,
+            progress=False,
+            max_loglik_bytes=max_loglik_bytes,
+            **fit_settings(quick),
+        )
 
 
 def describe_fit(quick) -> str:
@@ -215,7 +222,7 @@ def describe_fit(quick) -> str:
     return f"cardiotone.fit (emcee, {text}; stops early at R-hat < 1.01, bulk ESS > 400, 50 tau)"
 
 
-def posterior_medians(fit, prefix: str = "") -> dict:
+def posterior_medians(fit, prefix: str = "", *, loo: bool = True) -> dict:
     """Posterior medians of every parameter and derived quantity (and of lam_sym/lam_vag
     per draw), worst R-hat, smallest bulk ESS, convergence flag and PSIS-LOO of one fit."""
     import warnings
@@ -231,6 +238,8 @@ def posterior_medians(fit, prefix: str = "") -> dict:
     out[prefix + "rhat_max"] = float(table.loc[params, "r_hat"].max())
     out[prefix + "ess_bulk_min"] = float(table.loc[params, "ess_bulk"].min())
     out[prefix + "converged"] = bool(fit.convergence.converged)
+    if not loo:
+        return out
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         loo = fit.loo(intervals=modelled_intervals(fit))

@@ -31,8 +31,23 @@ from _common import OUTPUT, write_json  # noqa: E402
 
 
 def scripts() -> list[Path]:
-    """The analysis scripts, in order: ``analyses/NN_*.py``."""
+    """The analysis scripts ``analyses/NN_*.py`` in numeric order (the order of RESULTS.md)."""
     return sorted(p for p in HERE.glob("[0-9][0-9]_*.py"))
+
+
+def run_order(paths: list[Path]) -> list[Path]:
+    """Numeric order, except that a script declaring ``RUN_AFTER = "<stem>"`` (a module-level
+    line) runs right after that script, whose outputs it reads."""
+    after = {}
+    for p in paths:
+        for line in p.read_text().splitlines():
+            if line.startswith("RUN_AFTER = "):
+                after[p] = line.split("=", 1)[1].strip().strip("\"'")
+    order = [p for p in paths if p not in after]
+    for p, stem in after.items():
+        idx = next((i for i, q in enumerate(order) if q.stem == stem), len(order) - 1)
+        order.insert(idx + 1, p)
+    return order
 
 
 def load(path: Path):
@@ -70,6 +85,7 @@ def _summary(root: Path, stem: str):
 
 
 HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "cannot be decided"
+MAX_INLINE_ROWS = 40
 
 
 def claim_counts(root: Path):
@@ -222,9 +238,16 @@ def claim_cohort(root: Path):
         f"{r['auc_hi']:.2f}], Cliff's delta {r['cliff']:+.2f}"
         for r in rows
     ]
+    done = s.get("records_done", {})
+    wall = s.get("cpu_s_per_part_total", {})
     text = (
         f"{s.get('n_nsr', '?')} nsr2db vs {s.get('n_chf', '?')} chf2db records "
-        f"({s.get('settings', '')}): " + "; ".join(parts) + ". " + s.get("verdict_text", "")
+        f"({s.get('settings', '')}; records done per part: "
+        + ", ".join(f"{k} {v} ({wall.get(k, 0) / 60:.0f} worker-min)" for k, v in done.items())
+        + "): "
+        + "; ".join(parts)
+        + ". "
+        + s.get("verdict_text", "")
     )
     return title, s.get("verdict", UNDECIDED), text
 
@@ -281,7 +304,13 @@ def write_results(root: Path, results: Path, log: list[dict]) -> str:
             lines += ["_No outputs yet._", ""]
             continue
         for table in sorted(folder.glob("*.md")):
-            lines += [f"### {table.stem}", "", table.read_text().strip(), ""]
+            text = table.read_text().strip()
+            rows = sum(line.startswith("|") for line in text.splitlines()) - 2
+            link = (rel / path.stem / table.name).as_posix()
+            if rows > MAX_INLINE_ROWS:  # long per-record tables: caption and a link
+                caption = text.split("\n|", 1)[0].strip()
+                text = f"{caption}\n\n{rows} rows: [{table.name}]({link})"
+            lines += [f"### {table.stem}", "", text, ""]
             csv = table.with_suffix(".csv")
             if csv.is_file():
                 lines += [f"CSV: [{csv.name}]({(rel / path.stem / csv.name).as_posix()})", ""]
@@ -305,7 +334,7 @@ def main(argv=None):
     log_path = root / "run_log.json"
     log = {r["script"]: r for r in (json.loads(log_path.read_text()) if log_path.is_file() else [])}
     if not args.report_only:
-        for path in scripts():
+        for path in run_order(scripts()):
             if args.only and not any(path.stem.startswith(o) for o in args.only):
                 continue
             print(f"== {path.name}", flush=True)

@@ -1,0 +1,64 @@
+"""Smoke test of the analyses: every ``analyses/NN_*.py`` runs with ``--quick`` and writes its
+tables and figures; ``run_all.py --report-only`` then composes RESULTS.md from those outputs.
+
+The quick settings are tiny (the whole file should take well under a minute); the numbers they
+produce are not meaningful, only that every script runs end to end.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+ANALYSES = Path(__file__).resolve().parents[1] / "analyses"
+SCRIPTS = sorted(ANALYSES.glob("[0-9][0-9]_*.py"))
+
+
+def _load(path: Path):
+    spec = importlib.util.spec_from_file_location(f"smoke_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(ANALYSES))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(ANALYSES))
+    return module
+
+
+@pytest.fixture(scope="module")
+def out_root(tmp_path_factory):
+    return tmp_path_factory.mktemp("analyses")
+
+
+def test_scripts_found():
+    stems = {p.stem[:2] for p in SCRIPTS}
+    assert {"01", "02", "03", "05"} <= stems
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=[p.stem for p in SCRIPTS])
+def test_quick_run(script, out_root):
+    out = out_root / script.stem
+    _load(script).main(["--quick", "--out", str(out)])
+    produced = {p.suffix for p in out.iterdir()}
+    assert ".csv" in produced and ".md" in produced, f"{script.name} wrote {sorted(produced)}"
+
+
+def test_report_from_outputs(out_root):
+    run_all = _load(ANALYSES / "run_all.py")
+    results = out_root / "RESULTS.md"
+    assert run_all.main(["--report-only", "--out-root", str(out_root), "--results", str(results)]) == 0
+    text = results.read_text()
+    assert "## Claims of the paper" in text
+    for fn in run_all.CLAIMS:
+        title, verdict, _ = fn(out_root)
+        assert f"**{title}** -- **{verdict}**" in text
+    for script in SCRIPTS:
+        assert f"## {script.stem}" in text
+    # every figure link resolves relative to RESULTS.md
+    for line in text.splitlines():
+        if line.startswith("![") and "](" in line:
+            target = line.split("](", 1)[1].rstrip(")")
+            assert (results.parent / target).is_file(), target
