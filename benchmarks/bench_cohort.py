@@ -7,7 +7,8 @@ The issue asks for the whole cohort (83 records). One record costs a fit to conv
 its full report (about 2-4 minutes of wall time on this shared 2-core machine), so the whole
 cohort twice does not fit in a benchmark run here: full mode fits the first ``PER_DB`` records
 of each database and the note extrapolates to 83 records from the measured time per record;
-quick mode fits one record of each. ``fit_cohort`` itself has no such limit.
+quick mode fits one record of each. The machine is shared, so the note gives the load average
+of each run (the two runs need not see the same load). ``fit_cohort`` itself has no such limit.
 
 Every record writes its full result folder (fit.nc, summary, report with figures), so the
 figure is the wall time of the product, not of the sampler alone.
@@ -23,7 +24,7 @@ from _harness import Figure
 
 BEATS = 1000
 DBS = ("nsr2db", "chf2db")
-PER_DB = 3
+PER_DB = 2
 
 
 def _records(quick: bool) -> list[str]:
@@ -40,14 +41,14 @@ def _run(records: list[str], jobs: int):
     with tempfile.TemporaryDirectory(prefix="bench_cohort.") as out:
         t0 = time.perf_counter()
         res = fit_cohort(records, out=out, beats=BEATS, jobs=jobs, progress=False)
-        return time.perf_counter() - t0, res
+        return time.perf_counter() - t0, res, os.getloadavg()[1]  # 5-minute load average
 
 
 def figures(quick: bool) -> list[Figure]:
     """Wall time of the cohort fit, --jobs 2 against sequential."""
     records = _records(quick)
-    seq_s, seq = _run(records, jobs=1)
-    par_s, par = _run(records, jobs=2)
+    seq_s, seq, seq_load = _run(records, jobs=1)
+    par_s, par, par_load = _run(records, jobs=2)
     cores = os.cpu_count() or 1
     ok = par.n_failed == 0 and seq.n_failed == 0
     converged = int(seq.table["converged"].eq(True).sum())
@@ -65,6 +66,7 @@ def figures(quick: bool) -> list[Figure]:
             f"s/record with 2 jobs (83 records: ~{83 * seq_s / len(records) / 60:.0f} min vs "
             f"~{83 * par_s / len(records) / 60:.0f} min, extrapolated); failed {seq.n_failed} "
             f"(seq) / {par.n_failed} (jobs 2); converged {converged}/{len(records)}; "
-            f"{cores} cores shared with other sessions{first_error}",
+            f"{cores} cores shared with other sessions, 5-min load average {seq_load:.1f} "
+            f"(seq) / {par_load:.1f} (jobs 2) at the end of each run{first_error}",
         )
     ]
