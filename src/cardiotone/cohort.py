@@ -323,7 +323,8 @@ def _single_threaded_env():
 
 
 def _error(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}"
+    """One line: the exception's type and message (for the table and the console)."""
+    return " ".join(f"{type(exc).__name__}: {exc}".split())
 
 
 def _failed(task: _Task, exc: BaseException) -> dict[str, Any]:
