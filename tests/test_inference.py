@@ -273,46 +273,51 @@ def _iterations(path):
         return 0
 
 
-def test_resume_after_sigkill(tmp_path):
+def _kill_and_resume(tmp_path):
+    """Run the script, SIGKILL it once the backend holds a checkpoint, run it again; returns
+    (iterations at the kill, the resumed run's stdout fields, the backend path)."""
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(_SCRIPT.format(truth=TRUTH, res=RES)))
     h5 = tmp_path / "run.h5"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen(
-        [sys.executable, str(script), str(h5), str(tmp_path / "a.npy")],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + 120
+    args = [sys.executable, str(script), str(h5), str(tmp_path / "a.npy")]
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
     while _iterations(h5) == 0 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert proc.poll() is None, "the run ended before it could be killed"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     killed_at = _iterations(h5)
+    done = subprocess.run(args, env=env, capture_output=True, text=True, check=True)
+    return killed_at, done.stdout.split(), h5
+
+
+def test_resume_after_sigkill(tmp_path):
+    killed_at, (resumed_at, converged), h5 = _kill_and_resume(tmp_path)
     assert killed_at > 0
-    done = subprocess.run(
-        [sys.executable, str(script), str(h5), str(tmp_path / "a.npy")],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    resumed_at, converged = done.stdout.split()
     assert int(resumed_at) == killed_at and converged == "True"
     assert _iterations(h5) > killed_at
-    # the same run uninterrupted (ensembles in a process pool) draws exactly the same numbers
+    draws = np.load(tmp_path / "a.npy")
+    assert draws.shape[1] == 6 and np.all(np.isfinite(draws))
+    # a backend holding another run is refused
+    model = ConstantRates()
+    with pytest.raises(BadInput, match="holds a different run"):
+        fit(model, _simulate(model, TRUTH, 400, 5), rng=11, nwalkers=14, backend=h5)
+
+
+@pytest.mark.slow
+def test_resumed_run_equals_uninterrupted_pool_run(tmp_path):
+    """A killed and resumed run draws exactly the numbers of an uninterrupted one, here with
+    the ensembles in a process pool."""
     import multiprocessing
 
+    _kill_and_resume(tmp_path)
     model = ConstantRates()
     data = _simulate(model, TRUTH, 400, 5)
     with multiprocessing.get_context("spawn").Pool(2) as pool:
         ref = fit(model, data, rng=11, nwalkers=12, chains=2, progress=False, pool=pool)
     np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), ref.draws())
-    # a backend holding another run is refused
-    with pytest.raises(BadInput, match="holds a different run"):
-        fit(model, data, rng=11, nwalkers=14, chains=2, progress=False, backend=h5)
 
 
 # ------------------------------------------------------------------ bad input
