@@ -306,17 +306,33 @@ def test_grouped_fast_path_equals_direct_on_nsr001(nsr001, lik, rng):
     )
 
 
+def _sim_observed(theta, n, seed, burn=200, taus=(8, 2), d=1 / 128):
+    """Feedback data at resolution d from the model the censored likelihood describes: the
+    rates follow the observed (quantised) intervals. A plain loop, independent of simulate."""
+    sym, lam_int, parasym, *T = theta
+    rng = np.random.default_rng(seed)
+    rr = [0.7] * max(taus)
+    for _ in range(n + burn):
+        lam = np.array(
+            [sym * sigmoid_sym(rr[-taus[0]]), lam_int, parasym * sigmoid_vag(rr[-taus[1]])]
+        )
+        w = rng.exponential(1.0 / lam)
+        i = int(np.argmin(w))
+        rr.append(np.round((w[i] + T[i]) / d) * d)
+    return RRSeries.from_rr(np.array(rr[max(taus) + burn :]), resolution=d)
+
+
 @pytest.mark.slow
 def test_posterior_covers_truth_on_simulated_feedback_data():
     """cardiotone.fit on N = 2000 simulated intervals (128 Hz): the 94% HDIs cover the true
-    SYM, lam_int, PARASYM and T's, R-hat < 1.01 (a few minutes on 2 busy cores)."""
+    SYM, lam_int, PARASYM and T's, R-hat < 1.01 (about 6 minutes on 2 busy cores)."""
     import warnings
 
     from cardiotone.inference import fit
 
     m = FeedbackRates()
     truth = np.array([6.0, 1.2, 12.0, 0.32, 0.48, 0.66])
-    data = _sim(m, truth, 2000, seed=123, resolution=1 / 128)
+    data = _sim_observed(truth, 2000, seed=123)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         f = fit(m, data, rng=1, progress=False)

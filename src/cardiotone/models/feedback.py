@@ -24,6 +24,13 @@ start of the data or across a gap left by cleaning (``RRSeries.contiguous`` Fals
 beats are missing, so the sensed interval would be wrong. They contribute 0 to the pointwise
 log-likelihood (see :meth:`FeedbackRates.modelled`) and are left out of :meth:`pit`.
 
+Quantised records: the rates are computed from the recorded intervals, so under ``censored``
+the model is one whose baroreflex senses the recorded (rounded) RR. A heart sensing the exact
+RR differs by up to half the resolution in every sensed interval; integrating over the
+unrecorded exact values is not done. On data simulated with exact sensing and 128 Hz rounding
+this moved the T_vag profile maximum by 2.8 ms on one of eight N = 2000 series (the others
+within 0.7 ms); on data simulated with sensing of the rounded RR all eight were within 0.2 ms.
+
 Delays are integers in ``beats`` and cannot be free parameters: fit one model per delay
 (:func:`delay_grid`) and compare or weight the fits by PSIS-LOO (``cardiotone.compare``). A
 discrete delay has no gradient and a random-walk move over integers mixes badly against the
