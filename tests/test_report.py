@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import subprocess
 import sys
 from html.parser import HTMLParser
@@ -233,6 +234,9 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
         atomic_write(target, 123)  # not bytes or str
     assert target.read_text() == "first"
     assert [p.name for p in tmp_path.iterdir()] == ["x.txt"]
+    mask = os.umask(0)
+    os.umask(mask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask  # not mkstemp's 0600
 
 
 def test_import_does_not_load_matplotlib():
