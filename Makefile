@@ -36,7 +36,8 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/cardiotone info nsr001
+	$(VENV)/bin/cardiotone info nsr001 --beats 1000
+	$(VENV)/bin/cardiotone fit nsr001 --beats 1000 --out results/nsr001 --force
 
 test: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
