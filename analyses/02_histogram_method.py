@@ -210,8 +210,8 @@ def main(argv=None):
             "vs_bayes",
             "Histogram method (window) against the posterior median on the same window: "
             "median over records of the ratio histogram/posterior and Spearman rank "
-            "correlation across records, per parameter (records with a positive "
-            "solution only).",
+            "correlation across records, per parameter (T: records with three histogram "
+            "maxima; lambda: records with a positive solution).",
         )
 
     rec_df, rec_sum = recovery(2000 if args.quick else PAPER_N, 3 if args.quick else 50)
@@ -239,7 +239,8 @@ def main(argv=None):
             "Against the constant model's posterior medians on the window: "
             + (
                 "; ".join(
-                    f"{r.parameter} ratio {r.median_ratio:.2f}, rank correlation {r.spearman:.2f}"
+                    f"{r.parameter} ratio {r.median_ratio:.2f}, rank correlation {r.spearman:.2f} "
+                    f"({r.records} records)"
                     for r in comp.itertuples()
                 )
             )
@@ -255,21 +256,27 @@ def _bayes_label(quick: bool) -> str:
 
 
 def compare(df: pd.DataFrame) -> pd.DataFrame:
+    """Histogram method (window) against the posterior median on the same window, per
+    parameter, over the records where the method gave that parameter (T: three maxima found;
+    lambda: a positive solution)."""
     from scipy.stats import spearmanr
 
-    h = df[(df.data == "window") & df.positive].set_index("record")
+    h = df[df.data == "window"].set_index("record")
     b = df[df.data == "window, posterior median"].set_index("record")
-    common = h.index.intersection(b.index)
     rows = []
     for c in CHANNELS:
         for key in (f"T_{c}", f"lam_{c}"):
-            if key not in h or len(common) == 0:
+            if key not in h or key not in b:
                 continue
-            x = h.loc[common, key].astype(float)
+            x = h[key].astype(float).dropna()
+            common = x.index.intersection(b.index)
+            if len(common) == 0:
+                continue
+            x = x.loc[common]
             y = b.loc[common, key].astype(float)
             with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = np.nanmedian(x / y)
-            rho = spearmanr(x, y).statistic if len(common) > 2 else np.nan
+                ratio = float(np.nanmedian(x / y))
+            rho = float(spearmanr(x, y).statistic) if len(common) > 2 else np.nan
             rows.append(
                 {"parameter": key, "records": len(common), "median_ratio": ratio, "spearman": rho}
             )

@@ -37,6 +37,7 @@ from _common import (
     WINDOW,
     bootstrap_ci,
     daytime_window,
+    describe_fit,
     figure,
     fit_settings,
     modelled_intervals,
@@ -52,6 +53,8 @@ from _common import (
 STEM = "05_cohort"
 SEED = 20261214
 QUICK_RECORDS = ("nsr001", "nsr002", "chf201", "chf202")
+#: With --quick only these get the feedback and 24 h fits (the smoke run must stay short).
+QUICK_ALL_PARTS = ("nsr001", "chf201")
 GROUP = {"nsr2db": "healthy", "chf2db": "CHF"}
 #: Quantities compared between groups: (column, label, direction expected by the paper's
 #: premise: +1 higher in health, -1 higher in heart failure, 0 no stated direction).
@@ -372,6 +375,9 @@ def main(argv=None):
         )
         p.add_argument("--no-summary", action="store_true", help="only compute the records")
         p.add_argument(
+            "--summary-only", action="store_true", help="only summarise the cached records"
+        )
+        p.add_argument(
             "--cache",
             type=Path,
             default=None,
@@ -396,15 +402,25 @@ def main(argv=None):
     )
     folder = args.out / "records"
     folder.mkdir(exist_ok=True)
-    jobs = [(n, str(folder), key, tuple(args.parts), str(cache)) for n in names]
+
+    def parts_of(name):
+        if args.quick and name not in QUICK_ALL_PARTS:
+            return tuple(p for p in args.parts if p in ("fractal", "window"))
+        return tuple(args.parts)
+
+    jobs = [(n, str(folder), key, parts_of(n), str(cache)) for n in names]
     t0 = time.perf_counter()
-    if args.jobs > 1 and len(jobs) > 1:
+    if args.summary_only:
+        pass
+    elif args.jobs > 1 and len(jobs) > 1:
         import multiprocessing as mp
 
         with mp.get_context("fork").Pool(args.jobs) as pool:
-            results = list(pool.imap_unordered(record_job, jobs))
+            for _ in pool.imap_unordered(record_job, jobs):
+                pass
     else:
-        results = [record_job(j) for j in jobs]
+        for j in jobs:
+            record_job(j)
     wall = time.perf_counter() - t0
     # re-read: concurrent runs of this script may have added parts to the same records
     results = [read_json(folder / f"{n}.json") for n in names if (folder / f"{n}.json").is_file()]
@@ -488,8 +504,9 @@ def summarise(results, args, wall):
             "n_nsr": sum(r.get("group") == "healthy" for r in results),
             "n_chf": sum(r.get("group") == "CHF" for r in results),
             "settings": (
-                "window = 1000 NN intervals from 2 h after start, constant (censored, free T) "
-                "and feedback (beats delays 8/2) fits; 24 h = whole record, constant fit"
+                "window = 1000 NN intervals from 2 h after start; constant fits censored, free T;"
+                " feedback fits beats delays (8, 2); sampler "
+                + describe_fit(args.quick or "cohort")
                 + (" [QUICK: tiny fits, 4 records]" if args.quick else "")
             ),
             "effects": [r for r in effects if r["window"] == "window"] or effects,

@@ -54,6 +54,7 @@ def load(path: Path):
     """Import a script (its name starts with a digit) as a module."""
     spec = importlib.util.spec_from_file_location(f"analysis_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # so that worker processes can unpickle its functions
     spec.loader.exec_module(module)
     return module
 
@@ -98,7 +99,8 @@ def claim_counts(root: Path):
     ours = {r["quantity"]: r["ours"] for r in rows}
     ok = all(r["agrees"] for r in rows)
     text = (
-        f"we count n, l, m = {ours['n']}, {ours['l']}, {ours['m']} and RRmin, RRmax = "
+        f"we count n, l, m = {int(ours['n'])}, {int(ours['l'])}, {int(ours['m'])} and "
+        "RRmin, RRmax = "
         f"{ours['RRmin']:.4f}, {ours['RRmax']:.4f} s on the NN-cleaned record (raw intervals: "
         f"{'same' if all(r['agrees'] for r in s['counts']) else 'different, see table'})."
     )
@@ -230,7 +232,7 @@ def claim_cohort(root: Path):
     )
     if s is None:
         return title, UNDECIDED, "05_cohort has not been run."
-    rows = s.get("effects", [])
+    rows = s.get("all_effects") or s.get("effects", [])
     if not rows:
         return title, UNDECIDED, "05_cohort produced no group comparison."
     parts = [
@@ -249,6 +251,12 @@ def claim_cohort(root: Path):
         + ". "
         + s.get("verdict_text", "")
     )
+    loo = s.get("loo") or {}
+    if loo:
+        text += (
+            f" PSIS-LOO on the window (constant vs feedback): wins {loo.get('winner_counts')}, "
+            f"clear wins (|elpd diff| > 2 SE) {loo.get('clear_winner_counts')}."
+        )
     return title, s.get("verdict", UNDECIDED), text
 
 

@@ -20,6 +20,7 @@ SCRIPTS = sorted(ANALYSES.glob("[0-9][0-9]_*.py"))
 def _load(path: Path):
     spec = importlib.util.spec_from_file_location(f"smoke_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # so that worker processes can unpickle its functions
     sys.path.insert(0, str(ANALYSES))
     try:
         spec.loader.exec_module(module)
@@ -49,7 +50,9 @@ def test_quick_run(script, out_root):
 def test_report_from_outputs(out_root):
     run_all = _load(ANALYSES / "run_all.py")
     results = out_root / "RESULTS.md"
-    assert run_all.main(["--report-only", "--out-root", str(out_root), "--results", str(results)]) == 0
+    assert (
+        run_all.main(["--report-only", "--out-root", str(out_root), "--results", str(results)]) == 0
+    )
     text = results.read_text()
     assert "## Claims of the paper" in text
     for fn in run_all.CLAIMS:
