@@ -62,6 +62,7 @@ def main(argv=None) -> int:
     frame = pd.DataFrame(res.truths, columns=[f"true_{n}" for n in res.names])
     for j, name in enumerate(res.names):
         frame[f"rank_{name}"] = res.ranks[:, j]
+    frame["converged"] = res.converged
     frame.to_csv(args.out / "ranks.csv", index=False)
     table = res.table().reset_index()
     table["p_bonferroni"] = np.minimum(1.0, table["p_value"] * len(res.names))
@@ -72,6 +73,15 @@ def main(argv=None) -> int:
         f"Chi-square tests of uniform SBC ranks ({res.ranks.shape[0]} simulations, "
         f"{res.bins} bins, {res.draws} posterior draws each; seed {SEED}).",
     )
+    conv = res.subset(res.converged)
+    if conv.ranks.shape[0] >= 2 * res.bins:
+        table_c = conv.table().reset_index()
+        write_table(
+            table_c,
+            args.out,
+            "chi_square_converged",
+            f"The same tests on the {conv.ranks.shape[0]} converged fits only.",
+        )
     _plot(res, args.out)
     uniform = res.min_p() > ALPHA
     verdict = "cannot be decided" if args.quick else ("holds" if uniform else "does not hold")
@@ -83,6 +93,9 @@ def main(argv=None) -> int:
             "min_p_bonferroni": res.min_p(),
             "p_values": dict(zip(table["parameter"], table["p_value"], strict=True)),
             "unconverged_fits": res.unconverged,
+            "min_p_bonferroni_converged_only": (
+                conv.min_p() if conv.ranks.shape[0] >= 2 * res.bins else None
+            ),
             "settings": res.settings | {"seed": SEED},
             "wall_time_s": wall,
         },

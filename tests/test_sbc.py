@@ -13,7 +13,8 @@ from cardiotone.models import ConstantRates
 
 def _result(ranks, draws=19, bins=4):
     ranks = np.asarray(ranks)
-    return SBCResult(("a", "b"), ranks, np.zeros(ranks.shape), draws, bins, 0, {})
+    ok = np.ones(ranks.shape[0], dtype=bool)
+    return SBCResult(("a", "b"), ranks, np.zeros(ranks.shape), draws, bins, ok, {})
 
 
 def test_rank_histogram_and_chi_square(rng):
@@ -23,6 +24,7 @@ def test_rank_histogram_and_chi_square(rng):
     assert hist.shape == (2, 4) and hist.sum() == 800
     np.testing.assert_array_equal(hist[0], np.bincount(uniform[:, 0] // 5, minlength=4))
     assert res.min_p() > 0.01
+    assert res.unconverged == 0 and res.subset(np.arange(400) < 100).ranks.shape == (100, 2)
     # an overconfident posterior puts the truth in the tails: ranks pile at 0 and 19
     tails = np.where(rng.uniform(size=(400, 2)) < 0.5, rng.integers(0, 3, (400, 2)), 19)
     assert _result(tails).min_p() < 1e-6

@@ -38,8 +38,8 @@ class SBCResult:
         Posterior draws each rank is taken among.
     bins : int
         Histogram bins for the chi-square test (they divide draws + 1).
-    unconverged : int
-        Fits that stopped at ``max_steps`` before meeting every convergence criterion.
+    converged : ndarray of bool, shape (n_sims,)
+        Whether each fit met every convergence criterion before ``max_steps``.
     settings : dict
         The settings of the run (n, model, sampler options, seed).
     """
@@ -49,8 +49,21 @@ class SBCResult:
     truths: np.ndarray
     draws: int
     bins: int
-    unconverged: int
+    converged: np.ndarray
     settings: dict
+
+    @property
+    def unconverged(self) -> int:
+        """Fits that stopped at ``max_steps`` before meeting every convergence criterion."""
+        return int(np.sum(~self.converged))
+
+    def subset(self, mask) -> SBCResult:
+        """The simulations where ``mask`` is True (e.g. ``result.converged``)."""
+        mask = np.asarray(mask, dtype=bool)
+        return SBCResult(
+            self.names, self.ranks[mask], self.truths[mask], self.draws, self.bins,
+            self.converged[mask], self.settings,
+        )  # fmt: skip
 
     def histogram(self) -> np.ndarray:
         """Rank counts, shape (ndim, bins); each bin holds (draws + 1) / bins rank values."""
@@ -123,7 +136,7 @@ def sbc(
         instead would make each interval's error triangular on (-resolution, resolution).)
     nwalkers, chains, max_steps : int
         Sampler settings of every fit; short runs are allowed (a fit stopping at
-        ``max_steps`` is counted in ``unconverged`` instead of warning).
+        ``max_steps`` is flagged in ``converged`` instead of warning).
     rng : None, int or Generator
     progress : bool
         A progress bar over the simulations.
@@ -144,7 +157,7 @@ def sbc(
     truths = _priors.draw_in_support(model, pri, None, n_sims, gen)
     seeds = gen.integers(0, 2**63, size=(n_sims, 2))
     ranks = np.empty((n_sims, model.ndim), dtype=int)
-    unconverged = 0
+    converged = np.zeros(n_sims, dtype=bool)
     from tqdm.auto import tqdm
 
     for i in tqdm(range(n_sims), disable=not progress, desc="SBC", unit="fit"):
@@ -165,7 +178,7 @@ def sbc(
                 progress=False,
                 max_loglik_bytes=8 * n * chains,
             )
-        unconverged += not result.convergence.converged
+        converged[i] = result.convergence.converged
         post = result.draws()
         pick = np.linspace(0, post.shape[0] - 1, draws).round().astype(int)
         ranks[i] = np.sum(post[pick] < truths[i], axis=0)
@@ -186,6 +199,6 @@ def sbc(
         truths=truths,
         draws=draws,
         bins=bins,
-        unconverged=unconverged,
+        converged=converged,
         settings=settings,
     )
