@@ -8,13 +8,21 @@ direct O(N) per-interval evaluation, timed in the same run. Case III (FeedbackRa
 sufficient statistic: its cost is linear in N, and the figure checks the log-log slope.
 
 "One evaluation" is one theta row. "Full fit" is :func:`cardiotone.fit` with a fixed budget
-(one chain, ``FIT_STEPS`` steps, no convergence loop) so that the figures compare cost per N
-rather than how many steps a given data set happens to need.
+(2 ensembles, ``FIT_STEPS`` steps per walker, stopping there unconverged) so that the figures
+compare cost per N rather than how many steps a given data set happens to need. Each fit runs
+in its own process with its address space capped at ``FIT_MEMORY_CAP``: a fit that needs more
+fails with MemoryError, and that is reported as the figure, instead of the machine's
+out-of-memory killer ending the benchmark (or another process).
 """
 
 from __future__ import annotations
 
+import json
+import resource
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from _harness import Figure, best_time
@@ -25,6 +33,7 @@ THETA_CONSTANT = np.array([1.2, 1.6, 0.6, 0.52, 0.64, 0.80])
 THETA_FEEDBACK = np.array([2.0, 1.5, 3.0, 0.50, 0.64, 0.80])
 FEEDBACK_BLOCK = 100_000  # feedback data: independent simulated series of this length, joined
 FIT_STEPS = 200  # fixed budget per fit: steps per walker, 2 ensembles, default walkers
+FIT_MEMORY_CAP = 8 * 1024**3  # bytes of address space per fit process
 FLAT_FACTOR = 3.0  # "flat": cost at N within this factor of the cost at N = 1e3
 SLOPE_RANGE = (0.8, 1.2)  # "linear": log-log slope of cost against N
 
@@ -106,76 +115,116 @@ def _loglik_rows(label, model, theta, data_fn, baseline, quick, *, growth) -> li
     return figs
 
 
-def _fit_rows(label, model, data_fn, quick, *, growth) -> list[Figure]:
+_FIT = """
+import json, sys, time, warnings
+sys.path.insert(0, {here!r})
+import bench_scaling as b
+from cardiotone.inference import ConvergenceWarning, fit
+model, data = b.CASES[{label!r}][0](), b.CASES[{label!r}][1]({n}, seed={n} + 1)
+warnings.simplefilter("ignore", ConvergenceWarning)
+t0 = time.perf_counter()
+r = fit(model, data, chains=2, max_steps={steps}, rng={n}, progress=False)
+print(json.dumps({{"total": time.perf_counter() - t0, "sampling": r.convergence.wall_time_s,
+                  "nwalkers": r.convergence.nwalkers}}))
+"""
+
+
+def _cap_memory():
+    resource.setrlimit(resource.RLIMIT_AS, (FIT_MEMORY_CAP, FIT_MEMORY_CAP))
+
+
+def _fit_once(label: str, n: int, steps: int) -> dict:
+    """One fixed-budget fit in a capped subprocess: its times, or the error that ended it."""
+    code = _FIT.format(here=str(Path(__file__).resolve().parent), label=label, n=n, steps=steps)
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=False,
+        preexec_fn=_cap_memory,
+    )
+    if res.returncode:
+        lines = res.stderr.strip().splitlines() or [f"exit status {res.returncode}"]
+        return {"error": lines[-1][:160]}
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _fit_rows(label: str, quick: bool, *, growth: str) -> list[Figure]:
     """A fixed-budget fit per N (mode search + sampling); the baseline is the same fit at
     N = 1e3."""
-    import warnings
-
-    from cardiotone.inference import ConvergenceWarning, fit
-
     steps = 60 if quick else FIT_STEPS
     sizes = _sizes(quick)
     ns, ts, figs = [], [], []
     for n in sizes:
-        data = data_fn(n, seed=n + 1)
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            result = fit(model, data, chains=2, max_steps=steps, rng=n, progress=False)
-        total = time.perf_counter() - t0
+        m = _fit_once(label, n, steps)
+        name = f"scaling: {label} fit ({steps} steps x 2 ensembles), N={n:.0e}"
+        if "error" in m:
+            figs.append(
+                Figure(name, float("nan"), "same fit at N=1e3", ts[0] if ts else None,
+                       "completes", False, f"failed: {m['error']}")
+            )  # fmt: skip
+            continue
         ns.append(n)
-        ts.append(result.convergence.wall_time_s)  # mode search + sampling
+        ts.append(m["sampling"])  # mode search + sampling
         target, passed, extra = _verdict(growth, ns, ts, n == sizes[-1])
         figs.append(
             Figure(
-                name=f"scaling: {label} fit ({steps} steps x 2 x {result.convergence.nwalkers}"
-                f" walkers), N={n:.0e}",
+                name=name,
                 ours_s=ts[-1],
                 baseline="same fit at N=1e3",
                 baseline_s=ts[0],
                 target=target,
                 passed=passed,
-                note=f"mode search + sampling; whole fit() with the pointwise log-likelihood "
-                f"for LOO and the DataTree {total:.1f} s{extra}",
+                note=f"mode search + sampling, {m['nwalkers']} walkers; whole fit() with the "
+                f"pointwise log-likelihood for LOO and the DataTree {m['total']:.1f} s{extra}",
             )
         )
     return figs
 
 
+def _constant_censored():
+    from cardiotone.models import ConstantRates
+
+    return ConstantRates(likelihood="censored")
+
+
+def _constant_density():
+    from cardiotone.models import ConstantRates
+
+    return ConstantRates(likelihood="density")
+
+
+def _feedback():
+    from cardiotone.models import FeedbackRates
+
+    return FeedbackRates()
+
+
+#: label -> (model factory, data factory, theta, baseline name, growth)
+CASES = {
+    "constant censored": (
+        _constant_censored,
+        _constant_data,
+        THETA_CONSTANT,
+        "direct O(N)",
+        "flat",
+    ),
+    "constant density": (_constant_density, _constant_data, THETA_CONSTANT, "direct O(N)", "flat"),
+    "feedback censored": (
+        _feedback,
+        _feedback_data,
+        THETA_FEEDBACK,
+        "method='direct' (per distinct RR/sensed triple)",
+        "linear",
+    ),
+}
+
+
 def figures(quick: bool) -> list[Figure]:
     """The scaling table (see the module docstring)."""
-    from cardiotone.models import ConstantRates, FeedbackRates
-
-    direct = "direct O(N)"
-    per_triple = "method='direct' (per distinct RR/sensed triple)"
-    return [
-        *_loglik_rows(
-            "constant censored",
-            ConstantRates(likelihood="censored"),
-            THETA_CONSTANT,
-            _constant_data,
-            direct,
-            quick,
-            growth="flat",
-        ),
-        *_loglik_rows(
-            "constant density",
-            ConstantRates(likelihood="density"),
-            THETA_CONSTANT,
-            _constant_data,
-            direct,
-            quick,
-            growth="flat",
-        ),
-        *_loglik_rows(
-            "feedback censored",
-            FeedbackRates(),
-            THETA_FEEDBACK,
-            _feedback_data,
-            per_triple,
-            quick,
-            growth="linear",
-        ),
-        *_fit_rows("constant", ConstantRates(), _constant_data, quick, growth="flat"),
-        *_fit_rows("feedback", FeedbackRates(), _feedback_data, quick, growth="linear"),
-    ]
+    figs = []
+    for label, (model, data, theta, baseline, growth) in CASES.items():
+        figs += _loglik_rows(label, model(), theta, data, baseline, quick, growth=growth)
+    for label in ("constant censored", "feedback censored"):
+        figs += _fit_rows(label, quick, growth=CASES[label][4])
+    return figs
