@@ -493,6 +493,17 @@ def summarise(results, args, wall):
             + str(loo["clear_winner_counts"]),
         )
     failed = [r["record"] + ": " + r["error"] for r in results if r.get("error")]
+    convergence = {}
+    for part, prefix in (("window", ""), ("feedback", "fb_"), ("24h", "")):
+        fits = [r[part] for r in results if part in r and f"{prefix}rhat_max" in r[part]]
+        if fits:
+            rh = np.array([f[f"{prefix}rhat_max"] for f in fits])
+            convergence[part] = {
+                "fits": len(fits),
+                "converged": int(sum(bool(f[f"{prefix}converged"]) for f in fits)),
+                "rhat_max_median": float(np.median(rh)),
+                "rhat_over_1.1": int(np.sum(rh > 1.1)),
+            }
     v, vtext = verdict(effects)
     times = {
         part: float(sum(r[part].get("wall_s", 0) for r in results if part in r)) for part in PARTS
@@ -513,6 +524,7 @@ def summarise(results, args, wall):
             "all_effects": effects,
             "loo": loo,
             "failed": failed,
+            "convergence": convergence,
             "verdict": v,
             "verdict_text": vtext,
             "wall_s_this_run": wall,

@@ -251,6 +251,16 @@ def claim_cohort(root: Path):
         + ". "
         + s.get("verdict_text", "")
     )
+    conv = s.get("convergence") or {}
+    if conv:
+        text += (
+            " Sampler convergence (all criteria met / worst R-hat > 1.1, of fits): "
+            + ", ".join(
+                f"{k} {v['converged']} / {v['rhat_over_1.1']} of {v['fits']}"
+                for k, v in conv.items()
+            )
+            + "; tone medians of unconverged fits are indicative only."
+        )
     loo = s.get("loo") or {}
     if loo:
         text += (
@@ -308,9 +318,12 @@ def write_results(root: Path, results: Path, log: list[dict]) -> str:
     for path in scripts():
         folder = root / path.stem
         lines += [f"## {path.stem}", "", _first_paragraph(path), ""]
-        if not folder.is_dir():
+        files = [f for f in folder.iterdir() if f.is_file()] if folder.is_dir() else []
+        if not files:
             lines += ["_No outputs yet._", ""]
             continue
+        newest = datetime.fromtimestamp(max(f.stat().st_mtime for f in files), UTC)
+        lines += [f"_Outputs last written {newest:%Y-%m-%d %H:%M} UTC._", ""]
         for table in sorted(folder.glob("*.md")):
             text = table.read_text().strip()
             rows = sum(line.startswith("|") for line in text.splitlines()) - 2
