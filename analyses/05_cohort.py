@@ -220,7 +220,7 @@ def record_job(job) -> dict:
         for part in parts:
             if part in res or (part == "feedback" and "window" not in res):
                 continue
-            lock = path.with_name(f"{name}.{part}.lock")
+            lock = cache / f"{name}.{part}.lock"  # beside the cache, not the committed output
             if not claim(lock):
                 continue  # another runner is computing this part
             try:
