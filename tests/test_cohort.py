@@ -185,6 +185,32 @@ def test_dask_local_cluster(tmp_path, sequential, pooled):
         )
     assert (tmp_path / "chf2db" / "chf201" / "fit.nc").is_file()
 
+    # --scheduler: a running cluster (here one the test owns); the records are now complete,
+    # so its workers rebuild the same rows from the folders
+    import logging
+
+    from distributed import LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    try:
+        again = fit_cohort(
+            ["nsr001", "nsr002", "chf201"],
+            out=tmp_path,
+            executor="dask",
+            scheduler=cluster.scheduler_address,
+            **TINY,
+        )
+    finally:
+        cluster.close()
+    assert (again.n_fitted, again.n_skipped, again.n_failed) == (0, 3, 0)
+    np.testing.assert_array_equal(again.table[cols].astype(float), res.table[cols].astype(float))
+
 
 def test_cli_cohort(sequential, capsys):
     from cardiotone.cli import main
