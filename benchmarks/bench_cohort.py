@@ -7,7 +7,7 @@ The issue asks for the whole cohort (83 records). One record costs a fit to conv
 its full report (about 2-4 minutes of wall time on this shared 2-core machine), so the whole
 cohort twice does not fit in a benchmark run here: full mode fits the first ``PER_DB`` records
 of each database and the note extrapolates to 83 records from the measured time per record;
-quick mode fits one record of each. The machine is shared, so the note gives the load average
+quick mode fits one record (of nsr2db). The machine is shared, so the note gives the load average
 of each run (the two runs need not see the same load). ``fit_cohort`` itself has no such limit.
 
 Every record writes its full result folder (fit.nc, summary, report with figures), so the
@@ -24,15 +24,15 @@ from _harness import Figure
 
 BEATS = 1000
 DBS = ("nsr2db", "chf2db")
-PER_DB = 2
+PER_DB = 1
 
 
 def _records(quick: bool) -> list[str]:
     from cardiotone.cohort import cohort_records
 
     names = cohort_records(DBS)
-    per_db = 1 if quick else PER_DB
-    return [n for db in DBS for n in [m for m in names if m.startswith(f"{db}/")][:per_db]]
+    dbs = DBS[:1] if quick else DBS
+    return [n for db in dbs for n in [m for m in names if m.startswith(f"{db}/")][:PER_DB]]
 
 
 def _run(records: list[str], jobs: int):
