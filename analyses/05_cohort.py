@@ -54,7 +54,7 @@ STEM = "05_cohort"
 SEED = 20261214
 QUICK_RECORDS = ("nsr001", "nsr002", "chf201", "chf202")
 #: With --quick only these get the feedback and 24 h fits (the smoke run must stay short).
-QUICK_ALL_PARTS = ("nsr001", "chf201")
+QUICK_ALL_PARTS = ("chf201",)
 GROUP = {"nsr2db": "healthy", "chf2db": "CHF"}
 #: Quantities compared between groups: (column, label, direction expected by the paper's
 #: premise: +1 higher in health, -1 higher in heart failure, 0 no stated direction).
@@ -101,7 +101,7 @@ def fractal(rr: np.ndarray) -> dict:
 def fractal_part(rec, seed: int, quick: bool, cache: Path) -> dict:
     """Fractal exponents (and mean RR, SDNN) of the daytime window and of the whole record."""
     win, k = daytime_window(rec)
-    day = rec.window(0, beats=5000) if quick else rec
+    day = rec.window(0, beats=2000) if quick else rec
     return {
         "start_index": k,
         "start_s": float(win.times[0] - win.rr[0]),
@@ -162,10 +162,10 @@ def feedback_part(rec, seed: int, quick: bool, cache: Path) -> dict:
 
 
 def day_part(rec, seed: int, quick: bool, cache: Path) -> dict:
-    """The constant-rate fit of the whole record (its first 5000 intervals with --quick)."""
+    """The constant-rate fit of the whole record (its first 2000 intervals with --quick)."""
     from cardiotone.models.constant import ConstantRates
 
-    data = rec.window(0, beats=5000) if quick else rec
+    data = rec.window(0, beats=2000) if quick else rec
     t0 = time.perf_counter()
     fc = run_fit(ConstantRates(), data, seed=seed + 2, quick=quick, max_loglik_bytes=2**24)
     out = {"n": len(data), "constant_fit_s": time.perf_counter() - t0}
