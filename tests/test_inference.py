@@ -231,11 +231,19 @@ def test_compare_aligns_intervals_and_warns_on_short_runs(small):
     n = len(small.data) - 3
     assert (table["n_intervals"] == n).all()
     assert (table[["k_good", "k_bad", "k_very_bad"]].sum(axis=1) == n).all()
-    # PSIS-LOO against plain importance-sampling LOO (harmonic mean of the likelihood)
+    # PSIS-LOO against plain importance-sampling LOO (harmonic mean of the likelihood), interval
+    # by interval where the importance weights are reliable (Pareto k < 0.5: there the
+    # smoothing changes little); intervals at the support's edge (RR next to T_sym) have
+    # heavy-tailed weights, where the two are expected to differ.
     ll = small.posterior["log_likelihood"]["rr"].sel(interval=np.arange(3, len(small.data)))
     a = ll.values.reshape(-1, n)
-    is_loo = np.sum(-(logsumexp(-a, axis=0) - np.log(a.shape[0])))
-    assert abs(table.loc["constant", "elpd"] - is_loo) < 1.0
+    is_i = -(logsumexp(-a, axis=0) - np.log(a.shape[0]))
+    psis = small.loo(intervals=np.arange(3, len(small.data)))
+    k = np.asarray(psis.pareto_k).ravel()
+    psis_i = np.asarray(psis.elpd_i).ravel()
+    good = k < 0.5
+    assert good.mean() > 0.9
+    np.testing.assert_allclose(psis_i[good], is_i[good], atol=0.02)
     assert 3 < table.loc["constant", "p"] < 10  # ~6 parameters
 
 

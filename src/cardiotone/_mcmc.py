@@ -18,7 +18,7 @@ from pathlib import Path
 
 import emcee
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import differential_evolution, minimize
 
 from .errors import BadInput
 from .priors import Priors, draw_in_support
@@ -87,41 +87,79 @@ def _rebuild_posterior(model, fields, priors):
     return LogPosterior(model, RRSeries(**fields), priors)
 
 
-def find_mode(post: LogPosterior, rng, *, candidates: int = 4096, starts: int = 2):
-    """Posterior mode in ``z`` by Nelder-Mead from the best ``starts`` of ``candidates`` prior
-    draws inside the support (one vectorised evaluation), then one restart from the best
-    optimum. Tolerances are loose (1e-4 in z, 1e-3 in log density): the mode only places the
-    walkers, burn-in does the rest.
+def find_mode(
+    post: LogPosterior,
+    rng,
+    *,
+    candidates: int = 4096,
+    population: int = 64,
+    restarts: int = 3,
+    max_generations: int = 400,
+):
+    """Posterior mode in ``z``: a global search by differential evolution, then Nelder-Mead.
+
+    The likelihoods of the threshold models are multimodal: a channel can take another's role
+    (label switching under the ordering T_sym < T_int < T_vag) or fall silent with its
+    threshold anywhere above the data, and every such arrangement is a local optimum. A local
+    optimiser from a few prior draws settles in one of them (it did, on simulated data, 25 log
+    units below the truth). So each of ``restarts`` independent searches starts a population
+    of ``population`` points drawn from the priors inside the support, with the thresholds
+    placed where the data are (``model.start_candidates``), and evolves it with scipy's
+    vectorised differential evolution (strategy ``currenttobest1bin``: it found the best
+    optimum in 8 of 8 seeds on nsr001's first 1000 intervals, where ``best1bin`` did in 5 and
+    ``rand1bin`` in 5); the best end point is refined by Nelder-Mead. The mode only places the
+    walkers; burn-in does the rest.
 
     Returns
     -------
     z_mode : ndarray (ndim,)
     lp_mode : float
     """
-    x = draw_in_support(post.model, post.priors, post.data, candidates, rng)
-    z = post.priors.to_unconstrained(x)
+    x = draw_in_support(post.model, post.priors, post.data, candidates, rng)  # no mass: raises
+    x = np.concatenate([x, post.model.start_candidates(x, post.data, rng)])
+    z = post.priors.to_unconstrained(x[post.model.support(x, post.data)])
     z = z[np.all(np.isfinite(z), axis=1)]
-    lp = post(z)
-    order = np.argsort(-lp)[:starts]
-    order = order[np.isfinite(lp[order])]
-    if order.size == 0:
+    lp = post(z) if z.size else np.empty(0)
+    z = z[np.isfinite(lp)]
+    if z.shape[0] < 5:
         raise BadInput(
             f"no prior draw inside the support of {post.model.name} has a finite likelihood "
             f"for {post.data!r}; check the data and priors ({post.priors.describe()})"
         )
+    bounds = list(zip(z.min(axis=0) - 1.0, z.max(axis=0) + 1.0, strict=True))
+
+    def energies(zt):  # (ndim, S) -> (S,), vectorised over the population
+        val = post(np.ascontiguousarray(zt.T))
+        return np.where(np.isfinite(val), -val, 1e300)
 
     def objective(v):
-        val = post(v[None, :])[0]
-        return -val if np.isfinite(val) else 1e300
+        return energies(v[:, None])[0]
 
+    ends = []
+    for _ in range(restarts):
+        init = z[rng.choice(z.shape[0], min(population, z.shape[0]), replace=False)]
+        res = differential_evolution(
+            energies,
+            bounds,
+            init=init,
+            vectorized=True,
+            updating="deferred",
+            strategy="currenttobest1bin",
+            mutation=(0.5, 1.0),
+            recombination=0.7,
+            maxiter=max_generations,
+            tol=0.0,
+            atol=0.01,
+            polish=False,
+            rng=rng,
+        )
+        ends.append(res)
+    best = min(ends, key=lambda r: r.fun)
     ndim = z.shape[1]
-    opts = {"maxfev": 200 * ndim, "xatol": 1e-4, "fatol": 1e-3, "adaptive": True}
-    runs = [minimize(objective, z[i], method="Nelder-Mead", options=opts) for i in order]
-    best = min(runs, key=lambda r: r.fun)
-    opts["maxfev"] = 100 * ndim
-    again = minimize(objective, best.x, method="Nelder-Mead", options=opts)
-    best = min((best, again), key=lambda r: r.fun)
-    return best.x, -float(best.fun)
+    opts = {"maxfev": 300 * ndim, "xatol": 1e-5, "fatol": 1e-4, "adaptive": True}
+    refined = minimize(objective, best.x, method="Nelder-Mead", options=opts)
+    best = min((best, refined), key=lambda r: r.fun)
+    return np.asarray(best.x, dtype=np.float64), -float(best.fun)
 
 
 def initial_ball(post: LogPosterior, z_mode, nwalkers: int, rng, *, scale: float = 0.1):

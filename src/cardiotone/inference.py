@@ -477,7 +477,8 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
     )
 
     n0 = model.n_conditioning
-    n_ll = len(data) - n0
+    keep = np.asarray(model.modelled(data), dtype=bool)  # intervals the likelihood models
+    n_ll = int(keep.sum())
     per_chain = int(max(1, min(n_draws, max_loglik_bytes // (8 * n_ll * chains))))
     idx = np.unique(np.linspace(0, n_draws - 1, per_chain).round().astype(int))
     ll = np.empty((chains, idx.size, n_ll))
@@ -485,10 +486,15 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
     flat = ll.reshape(-1, n_ll)
     chunk = max(1, 2**25 // n_ll)
     for i in range(0, rows.shape[0], chunk):
-        flat[i : i + chunk] = model.log_likelihood(rows[i : i + chunk], data, pointwise=True)
+        pointwise = model.log_likelihood(rows[i : i + chunk], data, pointwise=True)
+        flat[i : i + chunk] = pointwise[..., keep]
     loglik = xr.Dataset(
         {"rr": (("chain", "draw", "interval"), ll)},
-        coords={"chain": np.arange(chains), "draw": idx, "interval": np.arange(n0, len(data))},
+        coords={
+            "chain": np.arange(chains),
+            "draw": idx,
+            "interval": np.arange(n0, len(data))[keep],
+        },
     )
     observed = xr.Dataset(
         {

@@ -120,6 +120,45 @@ class Model:
         """Time-rescaled (probability-integral-transformed) u_k, Uniform(0, 1) under the model."""
         raise NotImplementedError
 
+    def modelled(self, data) -> np.ndarray:
+        """Boolean mask over the ``len(data) - n_conditioning`` pointwise log-likelihood entries:
+        True where the likelihood models the interval. History-dependent models set False where
+        the needed history is cut by a cleaning gap (those entries are conditioned on, and are
+        left out of the stored pointwise log likelihood so PSIS-LOO does not count them)."""
+        return np.ones(len(data) - self.n_conditioning, dtype=bool)
+
+    def start_candidates(self, x: np.ndarray, data, rng: np.random.Generator) -> np.ndarray:
+        """Data-informed starting points for the posterior-mode search.
+
+        ``x`` (n, ndim) are prior draws; the thresholds among them (``T_sym < T_int < T_vag``,
+        those that are free) are replaced by points where the data put them: ``T_sym`` just
+        below the shortest interval (a threshold above it has zero likelihood, one far below
+        it wastes the sympathetic channel) and the later thresholds ordered uniformly between
+        it and the 99.5th percentile of RR. Prior draws alone put most candidates where a
+        channel sees no data, so the search would start in label-switched local optima
+        (a channel taking another's role) and the sampler could settle there.
+
+        Returns
+        -------
+        ndarray (n, ndim)
+            A modified copy of ``x``; rows may fall outside the support (the caller filters).
+        """
+        names = list(self.param_names)
+        if data is None or "T_sym" not in names:
+            return x
+        rr = np.asarray(data.rr)
+        lo, hi = float(rr.min()), float(np.quantile(rr, 0.995))
+        x = np.array(x, dtype=np.float64, copy=True)
+        n = x.shape[0]
+        t_sym = lo - (0.08 * rng.random(n)) * lo
+        x[:, names.index("T_sym")] = t_sym
+        later = [p for p in ("T_int", "T_vag") if p in names]
+        if later:
+            u = np.sort(rng.random((n, len(later))), axis=1)
+            for j, p in enumerate(later):
+                x[:, names.index(p)] = t_sym + u[:, j] * (hi - t_sym)
+        return x
+
     def derived(self, theta) -> dict[str, np.ndarray]:
         """Derived quantities stored beside the parameters in a posterior (may be empty)."""
         return {}

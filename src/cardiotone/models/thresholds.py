@@ -148,7 +148,9 @@ def _ig_log_conv_quad(r, Lam, mu, kappa):
             return u + log_g(t) - Lam[..., None] * (r[..., None] - t)
 
         lo = np.log(kappa) - 7.0
-        return _gl_logsum(log_f, lo, np.log(np.maximum(t_s, np.exp(lo))))
+        with np.errstate(divide="ignore"):  # log(exp(lo)) may round below lo; t_s may be 0
+            hi = np.maximum(np.log(t_s), lo)
+        return _gl_logsum(log_f, lo, hi)
 
     return _split_conv(r, Lam, 0.0, log_g, panel_a)
 
