@@ -91,7 +91,7 @@ def find_mode(
     post: LogPosterior,
     rng,
     *,
-    candidates: int = 4096,
+    candidates: int = 512,
     population: int = 64,
     restarts: int = 3,
     max_generations: int = 400,
@@ -119,7 +119,10 @@ def find_mode(
     x = np.concatenate([x, post.model.start_candidates(x, post.data, rng)])
     z = post.priors.to_unconstrained(x[post.model.support(x, post.data)])
     z = z[np.all(np.isfinite(z), axis=1)]
-    lp = post(z) if z.size else np.empty(0)
+    # in chunks of bounded size: a per-interval likelihood (feedback, 24 h) of thousands of
+    # rows at once would need rows x N floats
+    rows = max(1, 2**23 // max(len(post.data), 1))
+    lp = np.concatenate([post(z[k : k + rows]) for k in range(0, z.shape[0], rows)] or [[]])
     z = z[np.isfinite(lp)]
     if z.shape[0] < 5:
         raise BadInput(

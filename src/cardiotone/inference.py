@@ -79,6 +79,12 @@ _DEPENDENCIES = (
 )  # fmt: skip
 
 
+LOO_DRAWS = 4000
+"""Posterior draws on which the pointwise log likelihood is stored for PSIS-LOO (all draws
+stay in the posterior group): enough for stable Pareto-k estimates, and it keeps a
+1000-interval fit.nc near 30 MB instead of ~115 MB."""
+
+
 class ConvergenceWarning(UserWarning):
     """The sampler stopped at ``max_steps`` before every convergence criterion was met."""
 
@@ -479,7 +485,9 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
     n0 = model.n_conditioning
     keep = np.asarray(model.modelled(data), dtype=bool)  # intervals the likelihood models
     n_ll = int(keep.sum())
-    per_chain = int(max(1, min(n_draws, max_loglik_bytes // (8 * n_ll * chains))))
+    # at most LOO_DRAWS draws in all (PSIS-LOO needs no more) and max_loglik_bytes of memory
+    cap = min(n_draws, LOO_DRAWS // chains, max_loglik_bytes // (8 * n_ll * chains))
+    per_chain = int(max(1, cap))
     idx = np.unique(np.linspace(0, n_draws - 1, per_chain).round().astype(int))
     ll = np.empty((chains, idx.size, n_ll))
     rows = xw[:, idx].reshape(-1, model.ndim)
