@@ -31,6 +31,18 @@ FULL = {"n_sims": 100, "n": 500, "draws": 99, "bins": 10, "nwalkers": 16, "chain
 FULL["max_steps"] = 1500
 QUICK = {"n_sims": 3, "n": 80, "draws": 9, "bins": 5, "nwalkers": 12, "chains": 2}
 QUICK["max_steps"] = 100
+# SBC needs every prior draw's data to be fittable: under the default rate priors (0.01-50 /s)
+# a draw with all three rates near 0.01 /s gives RR of tens of seconds, which fit() refuses as
+# "not in seconds". So truths and fits share rates restricted to 0.3-30 /s (mean RR at most
+# ~3.5 s); thresholds keep their default prior.
+RATE_PRIOR = (0.3, 30.0)
+
+
+def priors():
+    """The rate priors of this calibration (the same for drawing truths and for fitting)."""
+    return {p: scipy.stats.loguniform(*RATE_PRIOR) for p in ("lam_sym", "lam_int", "lam_vag")}
+
+
 ALPHA = 0.01  # family-wise level of the uniformity test
 
 
@@ -57,7 +69,7 @@ def main(argv=None) -> int:
 
     settings = QUICK if args.quick else FULL
     t0 = time.perf_counter()
-    res = sbc(ConstantRates(), rng=SEED, progress=not args.quick, **settings)
+    res = sbc(ConstantRates(), priors=priors(), rng=SEED, progress=not args.quick, **settings)
     wall = time.perf_counter() - t0
     frame = pd.DataFrame(res.truths, columns=[f"true_{n}" for n in res.names])
     for j, name in enumerate(res.names):
@@ -96,7 +108,7 @@ def main(argv=None) -> int:
             "min_p_bonferroni_converged_only": (
                 conv.min_p() if conv.ranks.shape[0] >= 2 * res.bins else None
             ),
-            "settings": res.settings | {"seed": SEED},
+            "settings": res.settings | {"seed": SEED, "rate_prior_loguniform": list(RATE_PRIOR)},
             "wall_time_s": wall,
         },
     )
