@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ import emcee
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
+from ._io import atomic_path
 from .errors import BadInput
 from .priors import Priors, draw_in_support
 
@@ -379,9 +379,7 @@ class Checkpoint:
         import h5py
 
         c, n, w, d = z.shape
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=self.path.name, suffix=".tmp")
-        os.close(fd)
-        try:
+        with atomic_path(self.path) as tmp:
             for k in range(c):
                 backend = emcee.backends.HDFBackend(tmp, name=f"ensemble_{k}")
                 backend.reset(w, d)
@@ -396,7 +394,3 @@ class Checkpoint:
                 f.attrs["cardiotone_fingerprint"] = self.fingerprint
                 f.attrs["cardiotone_entropy"] = str(entropy)
                 f.attrs["cardiotone_run"] = json.dumps(meta)
-            os.replace(tmp, self.path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_write
 from .errors import BadInput, CardiotoneError, OutputExists
 
 __all__ = ["EXECUTORS", "CohortResult", "cohort_records", "fit_cohort"]
@@ -498,8 +499,8 @@ def fit_cohort(
     table = pd.DataFrame(list(rows.values()))
     table = table.reindex(columns=[*TABLE_COLUMNS, *[c for c in table if c not in TABLE_COLUMNS]])
     csv, page = out / "cohort.csv", out / "cohort.html"
-    _atomic_write(csv, table.to_csv(index=False))
-    _atomic_write(page, _html(table, settings, out))
+    atomic_write(csv, table.to_csv(index=False))
+    atomic_write(page, _html(table, settings, out))
     counts = table["status"].value_counts()
     return CohortResult(
         table=table,
@@ -516,12 +517,6 @@ def _progress(total: int, enabled: bool):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc="cohort", unit="record", disable=not enabled)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _html(table, settings: Mapping[str, Any], out: Path) -> str:

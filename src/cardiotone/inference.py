@@ -37,10 +37,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Mapping
@@ -54,6 +52,7 @@ import numpy as np
 
 from . import _mcmc
 from . import priors as _priors
+from ._io import atomic_path
 from ._validate import as_rng
 from .errors import BadInput, OutputExists, TooFewIntervals
 from .records import CleaningReport, RRSeries
@@ -224,16 +223,10 @@ class Fit:
         if not parent.is_dir():
             raise BadInput(f"cannot save the fit to {path}: folder {parent} does not exist")
         try:
-            fd, tmp = tempfile.mkstemp(dir=parent, prefix=path.name, suffix=".tmp")
+            with atomic_path(path) as tmp:
+                self.posterior.to_netcdf(tmp, engine="h5netcdf")
         except OSError as exc:
-            raise BadInput(f"cannot save the fit to {path}: {exc.strerror}") from None
-        os.close(fd)
-        try:
-            self.posterior.to_netcdf(tmp, engine="h5netcdf")
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+            raise BadInput(f"cannot save the fit to {path}: {exc.strerror or exc}") from None
         return path
 
 

@@ -281,7 +281,7 @@ def download_record(
     ChecksumMismatch
         A downloaded file's sha256 differs from the registry's (nothing is written).
     """
-    from .report import atomic_write  # temporary file + rename
+    from ._io import atomic_write  # temporary file + rename
 
     db, record = find_db(name, db)
     d = _database(db)
