@@ -200,3 +200,21 @@ def test_rr_range_filter_on_a_record(nsr001):
     r = load_record("nsr001", download=False, rr_range=(0.6, 1.0))
     assert r.rr.min() >= 0.6 and r.rr.max() <= 1.0
     assert r.cleaning.n_kept == int(((nsr001.rr >= 0.6) & (nsr001.rr <= 1.0)).sum())
+
+
+def test_series_pickles_for_process_pools(nsr001):
+    import pickle
+
+    part = nsr001.window(0, beats=500)
+    back = pickle.loads(pickle.dumps(part))
+    np.testing.assert_array_equal(back.rr, part.rr)
+    np.testing.assert_array_equal(back.times, part.times)
+    np.testing.assert_array_equal(back.symbols, part.symbols)
+    assert (back.db, back.record, back.resolution, back.fs) == (
+        part.db,
+        part.record,
+        part.resolution,
+        part.fs,
+    )
+    assert dict(back.meta) == dict(part.meta)
+    assert back.cleaning == part.cleaning and back.sha256 == part.sha256

@@ -51,6 +51,10 @@ class CleaningReport:
     def __post_init__(self):
         object.__setattr__(self, "removed", MappingProxyType(dict(self.removed)))
 
+    def __reduce__(self):  # mapping proxies do not pickle; rebuild from plain data
+        plain = (self.rule, self.n_annotations, self.n_beats, self.n_raw, self.n_kept)
+        return (type(self), (*plain, dict(self.removed)))
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (for JSON)."""
         return {
@@ -177,6 +181,22 @@ class RRSeries:
             fs=fs,
             resolution=resolution,
             **kwargs,
+        )
+
+    def __reduce__(self):  # mapping proxies do not pickle (process pools); rebuild from data
+        return (
+            type(self),
+            (
+                self.times,
+                self.rr,
+                self.symbols,
+                self.fs,
+                self.resolution,
+                self.db,
+                self.record,
+                dict(self.meta),
+                self.cleaning,
+            ),
         )
 
     def __len__(self) -> int:
