@@ -63,6 +63,19 @@ class PartialModel(Model):
         self.param_names = tuple(p for p in self.all_params if p in free)
         self.fixed = values
 
+    #: stand-in values of each parameter for rows outside the support (their result is -inf
+    #: anyway), so vectorised evaluation never sees invalid arithmetic; unnamed ones get 0
+    safe_values: dict[str, float] = {}
+
+    def _rows(self, theta):
+        """(batch shape, dict of (B,) full-parameter arrays with off-support rows replaced by
+        ``safe_values``, support mask (B,))."""
+        arr = self.as_theta(theta)
+        flat = arr.reshape(-1, self.ndim)
+        ok = self.support(flat)
+        p = {k: np.where(ok, v, self.safe_values.get(k, 0.0)) for k, v in self.full(flat).items()}
+        return arr.shape[:-1], p, ok
+
     def full(self, theta) -> dict[str, np.ndarray]:
         """Every parameter as an array of the batch shape of ``theta``."""
         free = self.unpack(theta)

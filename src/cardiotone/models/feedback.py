@@ -153,6 +153,7 @@ class FeedbackRates(PartialModel):
     """
 
     name = "feedback"
+    safe_values = _SAFE
     all_params = PARAMS
     defaults = DEFAULTS
     default_free = ("sym", "lam_int", "parasym", "T_sym", "T_int", "T_vag")
@@ -217,16 +218,6 @@ class FeedbackRates(PartialModel):
         if data is not None and self._kind(data) == "density" and not self._kappas:
             ok &= p["T_sym"] <= data.rr.min()
         return ok
-
-    def _rows(self, theta):
-        """(batch shape, dict of (B,) arrays with off-support rows replaced, ok mask (B,))."""
-        arr = self.as_theta(theta)
-        batch = arr.shape[:-1]
-        flat = arr.reshape(-1, self.ndim)
-        ok = self.support(flat)
-        p = self.full(flat)
-        p = {k: np.where(ok, v, _SAFE.get(k, 0.0)) for k, v in p.items()}
-        return batch, p, ok
 
     @staticmethod
     def _lam(p, sensed_s, sensed_v, extra_dims: int):

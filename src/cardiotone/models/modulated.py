@@ -88,6 +88,7 @@ class ModulatedRates(PartialModel):
     """
 
     name = "modulated"
+    safe_values = _SAFE
     all_params = PARAMS
     defaults = DEFAULTS
     default_free = (
@@ -114,14 +115,6 @@ class ModulatedRates(PartialModel):
             ok &= (p[f"amp_{c}"] >= 0) & (p[f"amp_{c}"] <= 1) & (p[f"freq_{c}"] > 0)
             ok &= (p[f"phase_{c}"] >= 0) & (p[f"phase_{c}"] <= 2 * np.pi)
         return ok
-
-    def _rows(self, theta):
-        arr = self.as_theta(theta)
-        batch = arr.shape[:-1]
-        flat = arr.reshape(-1, self.ndim)
-        ok = self.support(flat)
-        p = {k: np.where(ok, v, _SAFE[k]) for k, v in self.full(flat).items()}
-        return batch, p, ok
 
     def _kind(self, data):
         """(likelihood used, half bin width): censored needs a known resolution."""
