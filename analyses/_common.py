@@ -183,7 +183,7 @@ def modelled_intervals(fit) -> np.ndarray:
 #: the cohort (83 records x 3 fits) uses a fixed, smaller budget and records convergence.
 FIT_SETTINGS = {
     "quick": {"nwalkers": 12, "chains": 2, "max_steps": 50},
-    "cohort": {"nwalkers": 32, "chains": 2, "max_steps": 1000},
+    "cohort": {"nwalkers": 32, "chains": 2, "max_steps": 5000},
     "single": {"nwalkers": 32, "chains": 4, "max_steps": 4000},
 }
 
