@@ -170,12 +170,10 @@ def daytime_window(rec):
 
 
 def modelled_intervals(fit) -> np.ndarray:
-    """Interval indices whose log-likelihood the fit's model actually models (history-dependent
-    models condition on their first intervals and on those after a cleaning gap)."""
-    iv = fit.posterior["log_likelihood"]["interval"].values
-    if hasattr(fit.model, "modelled"):
-        iv = iv[np.asarray(fit.model.modelled(fit.data))]
-    return iv
+    """Interval indices of the fit's stored pointwise log likelihood: the intervals its model
+    models (history-dependent models condition on their first intervals and on those after a
+    cleaning gap; :func:`cardiotone.fit` stores only the modelled ones)."""
+    return fit.posterior["log_likelihood"]["interval"].values
 
 
 #: Sampler settings of the scripts. The package default (4 ensembles x 32 walkers, up to
