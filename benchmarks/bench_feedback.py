@@ -67,7 +67,7 @@ def figures(quick: bool) -> list[Figure]:
         m.log_likelihood(th, data)  # builds the cached tables
         fast = best_time(lambda m=m: m.log_likelihood(th, data), repeat=7)
         direct = best_time(lambda m=m: m.log_likelihood(th, data, method="direct"), repeat=2)
-        groups = m._prepare(data).groups.counts.shape[0]
+        groups = m._prepare(data).groups.n_groups
         figs.append(
             Figure(
                 f"feedback log-lik {lik}, beats (8, 2), {len(data)} intervals x 64 theta",

@@ -124,7 +124,7 @@ class _Prepared:
     sensed_v: np.ndarray
     starts: np.ndarray | None  # seconds: (M, P) piece starts
     groups: GroupTables | None = None  # beats: per sensed-pair tables (fast path)
-    log_s: np.ndarray | None = None  # beats: log sensed RR of each group (sigmoid argument)
+    log_s: np.ndarray | None = None  # beats: log of the distinct sensed RR (sigmoid argument)
     log_v: np.ndarray | None = None
 
 
@@ -294,8 +294,9 @@ class FeedbackRates(PartialModel):
             jm = j[ok]
             trip = np.stack([rr[jm], rr[jm - self.tau_sym], rr[jm - self.tau_vag]], axis=1)
             uniq, inverse, counts = np.unique(trip, axis=0, return_inverse=True, return_counts=True)
-            pairs, group = np.unique(trip[:, 1:], axis=0, return_inverse=True)
-            tables = GroupTables.build(trip[:, 0], group.ravel(), len(pairs), half)
+            sens_s, a = np.unique(trip[:, 1], return_inverse=True)
+            sens_v, b = np.unique(trip[:, 2], return_inverse=True)
+            tables = GroupTables.build(trip[:, 0], a, b, half)
             prep = _Prepared(
                 kind,
                 len(data) - n0,
@@ -308,8 +309,8 @@ class FeedbackRates(PartialModel):
                 uniq[:, 2],
                 None,
                 tables,
-                np.log(pairs[:, 0]),
-                np.log(pairs[:, 1]),
+                np.log(sens_s),
+                np.log(sens_v),
             )
         else:
             start = times - rr
