@@ -245,6 +245,8 @@ def test_compare_aligns_intervals_and_warns_on_short_runs(small):
     assert good.mean() > 0.9
     np.testing.assert_allclose(psis_i[good], is_i[good], atol=0.02)
     assert 3 < table.loc["constant", "p"] < 10  # ~6 parameters
+    # the table carries the full-precision elpd (ArviZ's default rounds to 2 digits)
+    np.testing.assert_allclose(table.loc["constant", "elpd"], psis_i.sum(), rtol=1e-12)
 
 
 def test_compare_refuses_other_data_or_likelihood(small):

@@ -624,7 +624,7 @@ def compare(fits: Mapping[str, Fit]):
     elpd = {name: f.loo(intervals=common) for name, f in fits.items()}
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*Pareto.*", category=UserWarning)
-        table = az.compare(elpd)
+        table = az.compare(elpd, round_to="none")  # "auto" rounds to 2 significant digits
     k = {name: np.asarray(e.pareto_k).ravel() for name, e in elpd.items()}
     table["n_intervals"] = common.size
     table["k_good"] = [int(np.sum(k[n] <= K_BAD)) for n in table.index]
