@@ -34,6 +34,9 @@ THETA_FEEDBACK = np.array([2.0, 1.5, 3.0, 0.50, 0.64, 0.80])
 FEEDBACK_BLOCK = 100_000  # feedback data: independent simulated series of this length, joined
 FIT_STEPS = 200  # fixed budget per fit: steps per walker, 2 ensembles, default walkers
 FIT_MEMORY_CAP = 8 * 1024**3  # bytes of address space per fit process
+#: Largest N fitted per case: a feedback fit costs O(N) per step, so at N = 1e6 the fixed budget
+#: would take about an hour here; that row gives the cost extrapolated from the measured slope.
+FIT_MAX_N = {"constant censored": 1_000_000, "feedback censored": 100_000}
 FLAT_FACTOR = 3.0  # "flat": cost at N within this factor of the cost at N = 1e3
 SLOPE_RANGE = (0.8, 1.2)  # "linear": log-log slope of cost against N
 
@@ -156,8 +159,17 @@ def _fit_rows(label: str, quick: bool, *, growth: str) -> list[Figure]:
     sizes = _sizes(quick)
     ns, ts, figs = [], [], []
     for n in sizes:
-        m = _fit_once(label, n, steps)
         name = f"scaling: {label} fit ({steps} steps x 2 ensembles), N={n:.0e}"
+        if n > FIT_MAX_N[label] and len(ns) >= 2:
+            slope = _slope(ns, ts)
+            guess = ts[-1] * (n / ns[-1]) ** slope
+            figs.append(
+                Figure(name, float("nan"), "same fit at N=1e3", ts[0], "-", None,
+                       f"not run (FIT_MAX_N); about {guess:.0f} s at the measured log-log "
+                       f"slope {slope:.2f}")
+            )  # fmt: skip
+            continue
+        m = _fit_once(label, n, steps)
         if "error" in m:
             figs.append(
                 Figure(name, float("nan"), "same fit at N=1e3", ts[0] if ts else None,
@@ -166,7 +178,8 @@ def _fit_rows(label: str, quick: bool, *, growth: str) -> list[Figure]:
             continue
         ns.append(n)
         ts.append(m["sampling"])  # mode search + sampling
-        target, passed, extra = _verdict(growth, ns, ts, n == sizes[-1])
+        last = n == max(k for k in sizes if k <= FIT_MAX_N[label])
+        target, passed, extra = _verdict(growth, ns, ts, last)
         figs.append(
             Figure(
                 name=name,
