@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from _common import (
     OUTPUT,
+    WINDOW,
     daytime_window,
     describe_fit,
     figure,
@@ -43,8 +44,17 @@ PAPER_LAM = (5.0, 5.481, 2.159)
 PAPER_T = (0.55, 0.63, 0.72)
 PAPER_N = 24400
 QUICK_RECORDS = ("nsr001", "chf201")
+#: With --quick the window is the daytime window's first QUICK_WINDOW intervals (as in
+#: 05_cohort's quick run, whose window fits this script reuses).
+QUICK_WINDOW = 300
 CHANNELS = ("sym", "int", "vag")
 RES = 1 / 128  # s, the sampling step of nsr2db/chf2db annotations
+
+
+def window_of(rec, quick: bool):
+    """The record's daytime window (with ``quick``, only its first QUICK_WINDOW intervals)."""
+    win, _ = daytime_window(rec)
+    return win.window(0, beats=QUICK_WINDOW) if quick else win
 
 
 def estimate(rr, **kw) -> dict:
@@ -108,6 +118,8 @@ def bayes_window(name: str, folder: Path, quick: bool, cohort: Path, *, fit: boo
     from cardiotone.models.constant import ConstantRates
 
     key = {"quick": quick, "fit": fit_settings(quick), "seed": SEED}
+    if quick:
+        key["window"] = QUICK_WINDOW
     shared = cohort / f"{name}.json"
     if shared.is_file():
         res = read_json(shared)
@@ -120,7 +132,7 @@ def bayes_window(name: str, folder: Path, quick: bool, cohort: Path, *, fit: boo
             return cached["medians"]
     if not fit:
         return None
-    win, _ = daytime_window(cardiotone.load_record(name, download=False))
+    win = window_of(cardiotone.load_record(name, download=False), quick)
     fit = run_fit(ConstantRates(), win, seed=SEED, quick=quick)
     med = {**posterior_medians(fit), "source": STEM}
     write_json(path, {"settings": key, "medians": med})
@@ -151,12 +163,13 @@ def main(argv=None):
         if args.quick
         else [*cardiotone.list_records("nsr2db"), *cardiotone.list_records("chf2db")]
     )
+    n_window = QUICK_WINDOW if args.quick else WINDOW
     cache = args.out / "bayes"
     cache.mkdir(exist_ok=True)
     rows = []
     for name in names:
         rec = cardiotone.load_record(name, download=False)
-        win, _ = daytime_window(rec)
+        win = window_of(rec, args.quick)
         for part, data in (("24h", rec), ("window", win)):
             rows.append(
                 {"record": name, "db": rec.db, "data": part, "n": len(data), **estimate(data)}
@@ -183,8 +196,8 @@ def main(argv=None):
         "records",
         "Histogram-method estimates (T in s read off the histogram maxima, lambda in 1/s from "
         "Appendix II's three equations) per record on the whole NN series (24h) and the daytime "
-        "window (1000 NN intervals from 2 h after start), with the constant model's posterior "
-        f"medians on that window ({_bayes_label(args.quick)}).",
+        f"window ({n_window} NN intervals from 2 h after start), with the constant model's "
+        f"posterior medians on that window ({_bayes_label(args.quick)}).",
     )
 
     pos = (
@@ -229,7 +242,7 @@ def main(argv=None):
     )
     summary = {
         "n_records": len(names),
-        "data": "24h = whole NN series; window = 1000 NN intervals from 2 h after start",
+        "data": f"24h = whole NN series; window = {n_window} NN intervals from 2 h after start",
         "positive_text": pos_text,
         "positive": pos.to_dict(orient="records"),
         "recovery": rec_sum,

@@ -55,6 +55,10 @@ SEED = 20261214
 QUICK_RECORDS = ("nsr001", "nsr002", "chf201", "chf202")
 #: With --quick only these get the feedback and 24 h fits (the smoke run must stay short).
 QUICK_ALL_PARTS = ("chf201",)
+#: With --quick the window is the daytime window's first QUICK_WINDOW intervals and the "24 h"
+#: data the record's first QUICK_DAY intervals (fit and PSIS-LOO times grow with the length).
+QUICK_WINDOW = 300
+QUICK_DAY = 1000
 GROUP = {"nsr2db": "healthy", "chf2db": "CHF"}
 #: Quantities compared between groups: (column, label, direction expected by the paper's
 #: premise: +1 higher in health, -1 higher in heart failure, 0 no stated direction).
@@ -77,7 +81,7 @@ QUANTITIES = (
 def settings_key(quick: bool) -> dict:
     return {
         "quick": quick,
-        "window": WINDOW,
+        "window": QUICK_WINDOW if quick else WINDOW,
         "daytime_offset_s": DAYTIME_OFFSET_S,
         "fit": fit_settings(quick),
         "seed": SEED,
@@ -85,6 +89,18 @@ def settings_key(quick: bool) -> dict:
 
 
 # ------------------------------------------------------------------------------ one record
+def window_of(rec, quick: bool):
+    """The daytime window and the index of its first interval (with ``quick``, only the
+    window's first QUICK_WINDOW intervals)."""
+    win, k = daytime_window(rec)
+    return (win.window(0, beats=QUICK_WINDOW) if quick else win), k
+
+
+def day_of(rec, quick: bool):
+    """The whole record (with ``quick``, its first QUICK_DAY intervals)."""
+    return rec.window(0, beats=QUICK_DAY) if quick else rec
+
+
 def fractal(rr: np.ndarray) -> dict:
     from cardiotone.checks.fractal import dfa_alpha1, dfa_alpha2, hurst_rs
 
@@ -100,8 +116,8 @@ def fractal(rr: np.ndarray) -> dict:
 
 def fractal_part(rec, seed: int, quick: bool, cache: Path) -> dict:
     """Fractal exponents (and mean RR, SDNN) of the daytime window and of the whole record."""
-    win, k = daytime_window(rec)
-    day = rec.window(0, beats=2000) if quick else rec
+    win, k = window_of(rec, quick)
+    day = day_of(rec, quick)
     return {
         "start_index": k,
         "start_s": float(win.times[0] - win.rr[0]),
@@ -117,7 +133,7 @@ def window_part(rec, seed: int, quick: bool, cache: Path) -> dict:
     ``cache`` for the later comparison with the feedback fit."""
     from cardiotone.models.constant import ConstantRates
 
-    win, _ = daytime_window(rec)
+    win, _ = window_of(rec, quick)
     t0 = time.perf_counter()
     fc = run_fit(ConstantRates(), win, seed=seed, quick=quick)
     out = {"constant_fit_s": time.perf_counter() - t0}
@@ -141,7 +157,7 @@ def feedback_part(rec, seed: int, quick: bool, cache: Path) -> dict:
     its SE, sqrt(n) x SD of the pointwise differences."""
     from cardiotone.models.feedback import FeedbackRates
 
-    win, _ = daytime_window(rec)
+    win, _ = window_of(rec, quick)
     t0 = time.perf_counter()
     ff = run_fit(FeedbackRates(), win, seed=seed + 1, quick=quick)
     out = {"fb_fit_s": time.perf_counter() - t0}
@@ -162,10 +178,10 @@ def feedback_part(rec, seed: int, quick: bool, cache: Path) -> dict:
 
 
 def day_part(rec, seed: int, quick: bool, cache: Path) -> dict:
-    """The constant-rate fit of the whole record (its first 2000 intervals with --quick)."""
+    """The constant-rate fit of the whole record (its first QUICK_DAY intervals with --quick)."""
     from cardiotone.models.constant import ConstantRates
 
-    data = rec.window(0, beats=2000) if quick else rec
+    data = day_of(rec, quick)
     t0 = time.perf_counter()
     fc = run_fit(ConstantRates(), data, seed=seed + 2, quick=quick, max_loglik_bytes=2**24)
     out = {"n": len(data), "constant_fit_s": time.perf_counter() - t0}
@@ -430,6 +446,7 @@ def main(argv=None):
 
 def summarise(results, args, wall):
     n_boot = 200 if args.quick else 2000
+    n_window = QUICK_WINDOW if args.quick else WINDOW
     rows_by_window, effects = {}, []
     for part in ("window", "24h"):
         rows = []
@@ -447,13 +464,15 @@ def summarise(results, args, wall):
         rows_by_window[part] = df
         keep = ["record", "group"] + [q for q, _, _ in QUANTITIES if q in df]
         keep += [c for c in ("loo_winner", "loo_elpd_diff", "loo_dse", "wall_s") if c in df]
+        if part == "window":
+            what = f"{n_window} NN intervals from 2 h after start"
+        else:
+            what = f"first {QUICK_DAY} intervals" if args.quick else "whole record"
         write_table(
             df[keep],
             args.out,
             f"records_{part}",
-            f"Per-record posterior medians and fractal exponents ({part}: "
-            + ("1000 NN intervals from 2 h after start" if part == "window" else "whole record")
-            + ").",
+            f"Per-record posterior medians and fractal exponents ({part}: {what}).",
         )
         effects += group_effects(df, part, n_boot)
     etab = pd.DataFrame(effects)
@@ -515,10 +534,14 @@ def summarise(results, args, wall):
             "n_nsr": sum(r.get("group") == "healthy" for r in results),
             "n_chf": sum(r.get("group") == "CHF" for r in results),
             "settings": (
-                "window = 1000 NN intervals from 2 h after start; constant fits censored, free T;"
-                " feedback fits beats delays (8, 2); sampler "
+                f"window = {n_window} NN intervals from 2 h after start; constant fits censored, "
+                "free T; feedback fits beats delays (8, 2); sampler "
                 + describe_fit(args.quick or "cohort")
-                + (" [QUICK: tiny fits, 4 records]" if args.quick else "")
+                + (
+                    f" [QUICK: tiny fits, 4 records, 24 h = first {QUICK_DAY}]"
+                    if args.quick
+                    else ""
+                )
             ),
             "effects": [r for r in effects if r["window"] == "window"] or effects,
             "all_effects": effects,

@@ -9,7 +9,7 @@ bins) is tested by a chi-square test, Bonferroni-corrected over the 6 parameters
 
 Writes ``ranks.csv`` (truths and ranks per simulation), ``chi_square.csv/.md``,
 ``rank_histograms.png`` (with the 99% band of a uniform histogram) and ``summary.json``.
-``--quick``: 3 simulations of 80 intervals with short runs (a smoke run, no verdict).
+``--quick``: 2 simulations of 80 intervals with the shortest runs (a smoke run, no verdict).
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ STEM = "06_calibration"
 SEED = 20261214
 FULL = {"n_sims": 100, "n": 500, "draws": 99, "bins": 10, "nwalkers": 16, "chains": 2}
 FULL["max_steps"] = 1500
-QUICK = {"n_sims": 3, "n": 80, "draws": 9, "bins": 5, "nwalkers": 12, "chains": 2}
-QUICK["max_steps"] = 100
+QUICK = {"n_sims": 2, "n": 80, "draws": 9, "bins": 5, "nwalkers": 12, "chains": 2}
+QUICK["max_steps"] = 50
 # SBC needs every prior draw's data to be fittable: under the default rate priors (0.01-50 /s)
 # a draw with all three rates near 0.01 /s gives RR of tens of seconds, which fit() refuses as
 # "not in seconds". So truths and fits share rates restricted to 0.3-30 /s (mean RR at most

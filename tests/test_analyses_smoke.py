@@ -45,6 +45,7 @@ def test_quick_run(script, out_root):
     _load(script).main(["--quick", "--out", str(out)])
     produced = {p.suffix for p in out.iterdir()}
     assert ".csv" in produced and ".md" in produced, f"{script.name} wrote {sorted(produced)}"
+    assert (out / "summary.json").is_file(), f"{script.name} wrote no summary.json"
 
 
 def test_report_from_outputs(out_root):
