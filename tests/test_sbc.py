@@ -56,3 +56,26 @@ def test_small_sbc_is_uniform():
     assert res.ranks.shape == (10, 6)
     assert np.all((res.ranks >= 0) & (res.ranks <= 9))
     assert res.min_p() > 0.01, res.table()
+
+
+def test_history_models_need_a_fixed_history():
+    from cardiotone.models import FeedbackRates
+
+    with pytest.raises(BadInput, match="conditions on its first 8 intervals"):
+        sbc(FeedbackRates(), n_sims=1, draws=9, bins=5)
+    with pytest.raises(BadInput, match="history"):
+        sbc(FeedbackRates(), n_sims=1, draws=9, bins=5, history=[0.8] * 7)
+    res = sbc(
+        FeedbackRates(likelihood="density"),
+        n_sims=1,
+        n=60,
+        draws=9,
+        bins=5,
+        nwalkers=12,
+        chains=2,
+        max_steps=50,
+        resolution=None,
+        history=[0.8] * 8,
+        rng=1,
+    )
+    assert res.ranks.shape == (1, 6) and res.settings["history"] == [0.8] * 8

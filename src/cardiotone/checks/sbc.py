@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.stats
 
-from .._validate import as_rng
+from .._validate import as_rng, finite_array
 from ..errors import BadInput
 from ..records import RRSeries
 
@@ -110,6 +110,7 @@ def sbc(
     nwalkers: int | None = None,
     chains: int = 2,
     max_steps: int = 2000,
+    history=None,
     rng=None,
     progress: bool = False,
 ) -> SBCResult:
@@ -137,6 +138,13 @@ def sbc(
     nwalkers, chains, max_steps : int
         Sampler settings of every fit; short runs are allowed (a fit stopping at
         ``max_steps`` is flagged in ``converged`` instead of warning).
+    history : array_like of RR (s), optional
+        Fixed intervals that every simulated data set starts with and every simulation
+        continues from. Required for models with history (``model.n_conditioning > 0``, e.g.
+        FeedbackRates), and at least that long: their likelihood conditions on the first
+        intervals, and only intervals that do not depend on theta make that conditional
+        likelihood the whole likelihood (otherwise the ranks need not be uniform even for an
+        exact sampler). Not rounded to ``resolution``.
     rng : None, int or Generator
     progress : bool
         A progress bar over the simulations.
@@ -152,6 +160,14 @@ def sbc(
         raise BadInput(f"draws + 1 = {draws + 1} must be divisible by bins = {bins}")
     if n_sims < 1:
         raise BadInput(f"n_sims={n_sims!r} must be >= 1")
+    n0 = model.n_conditioning
+    if history is not None:
+        history = finite_array(history, "history", ndim=1, positive=True)
+    if n0 and (history is None or history.size < n0):
+        raise BadInput(
+            f"{type(model).__name__} conditions on its first {n0} intervals: pass history= "
+            f"(at least {n0} fixed RR in seconds) so that they carry no information about theta"
+        )
     gen = as_rng(rng)
     pri = _priors.resolve(model, priors)
     truths = _priors.draw_in_support(model, pri, None, n_sims, gen)
@@ -161,10 +177,13 @@ def sbc(
     from tqdm.auto import tqdm
 
     for i in tqdm(range(n_sims), disable=not progress, desc="SBC", unit="fit"):
-        data = model.simulate(truths[i], n, rng=int(seeds[i, 0]))
+        kw = {} if history is None else {"history": history}
+        rr = model.simulate(truths[i], n, rng=int(seeds[i, 0]), **kw).rr
         if resolution is not None:
-            rr = np.maximum(np.round(data.rr / resolution), 1) * resolution
-            data = RRSeries.from_rr(rr, resolution=resolution)
+            rr = np.maximum(np.round(rr / resolution), 1) * resolution
+        if history is not None:
+            rr = np.concatenate([history, rr])
+        data = RRSeries.from_rr(rr, resolution=resolution)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             result = fit(
@@ -176,7 +195,7 @@ def sbc(
                 max_steps=max_steps,
                 rng=int(seeds[i, 1]),
                 progress=False,
-                max_loglik_bytes=8 * n * chains,
+                max_loglik_bytes=8 * len(data) * chains,
             )
         converged[i] = result.convergence.converged
         post = result.draws()
@@ -191,6 +210,7 @@ def sbc(
         "nwalkers": nwalkers,
         "chains": chains,
         "max_steps": max_steps,
+        "history": None if history is None else history.tolist(),
         "priors": pri.describe(),
     }
     return SBCResult(
