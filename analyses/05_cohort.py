@@ -54,7 +54,9 @@ STEM = "05_cohort"
 SEED = 20261214
 QUICK_RECORDS = ("nsr001", "nsr002", "chf201", "chf202")
 #: With --quick only these get the feedback and 24 h fits (the smoke run must stay short).
-QUICK_ALL_PARTS = ("chf201",)
+#: nsr001's quick window has cleaning gaps, so the smoke run covers the feedback LOO over the
+#: intervals a gap leaves unmodelled.
+QUICK_ALL_PARTS = ("nsr001",)
 #: With --quick the window is the daytime window's first QUICK_WINDOW intervals and the "24 h"
 #: data the record's first QUICK_DAY intervals (fit and PSIS-LOO times grow with the length).
 QUICK_WINDOW = 300
@@ -228,6 +230,7 @@ def record_job(job) -> dict:
     res = read_json(path) if path.is_file() else {}
     if res.get("settings") != key:
         res = {"settings": key}
+    failed_before = res.pop("error", None) is not None  # an earlier run's failure: retried
     try:
         rec = cardiotone.load_record(name, download=False)
         res.update(record=name, db=rec.db, group=GROUP.get(rec.db, rec.db))
@@ -245,11 +248,14 @@ def record_job(job) -> dict:
                 value["wall_s"] = time.perf_counter() - t0
                 # merge into the file as it is now: other runners may have added parts
                 now = read_json(path) if path.is_file() else {}
-                res = {**res, **(now if now.get("settings") == key else {}), part: value}
+                now = now if now.get("settings") == key else {}
+                now.pop("error", None)
+                res = {**res, **now, part: value}
                 write_json(path, res)
             finally:
                 lock.unlink(missing_ok=True)
-        res.pop("error", None)
+        if failed_before:
+            write_json(path, res)
     except Exception as exc:  # one record's failure is recorded, the cohort continues
         res["error"] = f"{type(exc).__name__}: {exc}"
         write_json(path, res)

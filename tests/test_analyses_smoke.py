@@ -8,6 +8,7 @@ produce are not meaningful, only that every script runs end to end.
 from __future__ import annotations
 
 import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -46,6 +47,8 @@ def test_quick_run(script, out_root):
     produced = {p.suffix for p in out.iterdir()}
     assert ".csv" in produced and ".md" in produced, f"{script.name} wrote {sorted(produced)}"
     assert (out / "summary.json").is_file(), f"{script.name} wrote no summary.json"
+    failed = json.loads((out / "summary.json").read_text()).get("failed")
+    assert not failed, f"{script.name}: {failed}"  # e.g. 05's per-record errors
 
 
 def test_report_from_outputs(out_root):
