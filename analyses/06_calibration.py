@@ -1,15 +1,26 @@
-"""Simulation-based calibration of cardiotone.fit (Talts et al. 2018, arXiv:1804.06788).
+"""Simulation-based calibration of cardiotone.fit (Talts et al. 2018, arXiv:1804.06788), for
+the constant-rate and the baroreflex-feedback model.
 
-ConstantRates with fixed thresholds and the censored likelihood: 100 parameter sets drawn from
-the default priors (restricted to the model's support), 500 simulated intervals each, every
-interval rounded to its 1/128 s bin (what the censored likelihood describes), a fit of each,
-and the rank of every true parameter among 99 posterior draws spread over the fit's thinned
-draws. Calibrated inference gives ranks uniform on 0..99; each parameter's rank histogram (10
-bins) is tested by a chi-square test, Bonferroni-corrected over the 6 parameters.
+Per model: 100 parameter sets drawn from the priors (restricted to the model's support), 500
+simulated intervals each, a fit of each, and the rank of every true parameter among 99
+posterior draws spread over the fit's thinned draws. Calibrated inference gives ranks uniform
+on 0..99; each parameter's rank histogram (10 bins) is tested by a chi-square test,
+Bonferroni-corrected over the 6 parameters.
 
-Writes ``ranks.csv`` (truths and ranks per simulation), ``chi_square.csv/.md``,
-``rank_histograms.png`` (with the 99% band of a uniform histogram) and ``summary.json``.
-``--quick``: 2 simulations of 80 intervals with the shortest runs (a smoke run, no verdict).
+- ``constant``: ConstantRates with fixed thresholds and the censored likelihood; every interval
+  is rounded to its 1/128 s bin (what the censored likelihood describes).
+- ``feedback``: FeedbackRates (delays in beats, (tau_sym, tau_vag) = (8, 2), sigmoids at the
+  paper's values; free SYM, lam_int, PARASYM, T) with the density likelihood on exact
+  intervals. Every data set starts with the same 8 intervals of 0.8 s (``HISTORY``), from which
+  the simulation continues: the likelihood conditions on its first 8 intervals, and fixed ones
+  carry no information about theta, so the conditional likelihood is the whole likelihood.
+  (The censored feedback likelihood senses the rounded intervals, which ``simulate`` does not
+  reproduce: it senses the exact ones.)
+
+Writes per model (prefix ``feedback_`` for the feedback model) ``ranks.csv`` (truths and ranks
+per simulation), ``chi_square.csv/.md``, ``rank_histograms.png`` (with the 99% band of a
+uniform histogram), and ``summary.json`` for both. ``--quick``: 2 simulations of 80 intervals
+per model with the shortest runs (a smoke run, no verdict).
 """
 
 from __future__ import annotations
@@ -36,84 +47,113 @@ QUICK["max_steps"] = 50
 # "not in seconds". So truths and fits share rates restricted to 0.3-30 /s (mean RR at most
 # ~3.5 s); thresholds keep their default prior.
 RATE_PRIOR = (0.3, 30.0)
+HISTORY = [0.8] * 8  # feedback: fixed first intervals (the longest delay, 8 beats)
 
 
-def priors():
+def models() -> dict:
+    """name -> (model, rate parameter names, sbc keyword arguments, file prefix)."""
+    from cardiotone.models import ConstantRates, FeedbackRates
+
+    return {
+        "constant": (ConstantRates(), ("lam_sym", "lam_int", "lam_vag"), {}, ""),
+        "feedback": (
+            FeedbackRates(likelihood="density"),
+            ("sym", "lam_int", "parasym"),
+            {"resolution": None, "history": HISTORY},
+            "feedback_",
+        ),
+    }
+
+
+def priors(rates) -> dict:
     """The rate priors of this calibration (the same for drawing truths and for fitting)."""
-    return {p: scipy.stats.loguniform(*RATE_PRIOR) for p in ("lam_sym", "lam_int", "lam_vag")}
+    return {p: scipy.stats.loguniform(*RATE_PRIOR) for p in rates}
 
 
 ALPHA = 0.01  # family-wise level of the uniformity test
 
 
-def _plot(res, out: Path) -> None:
+def _plot(res, out: Path, name: str, prefix: str) -> None:
     hist = res.histogram()
     expected = res.ranks.shape[0] / res.bins
     lo, hi = scipy.stats.binom.ppf([0.005, 0.995], res.ranks.shape[0], 1 / res.bins)
     fig, axes = figure(2, 3, size=(10.0, 5.5))
-    for j, (ax, name) in enumerate(zip(axes.ravel(), res.names, strict=True)):
+    for j, (ax, param) in enumerate(zip(axes.ravel(), res.names, strict=True)):
         ax.axhspan(lo, hi, color="0.85", label="99% band (uniform)")
         ax.bar(np.arange(res.bins), hist[j], width=0.9, color="tab:blue")
         ax.axhline(expected, color="k", lw=1)
-        ax.set_title(name)
+        ax.set_title(param)
         ax.set_xlabel(f"rank bin (of {res.draws + 1} ranks)")
     axes[0, 0].legend(loc="lower left", fontsize=7)
-    fig.suptitle(f"SBC of fit(): {res.ranks.shape[0]} prior draws, N = {res.settings['n']}")
-    save_figure(fig, out, "rank_histograms")
+    fig.suptitle(
+        f"SBC of fit(), {name} model: {res.ranks.shape[0]} prior draws, N = {res.settings['n']}"
+    )
+    save_figure(fig, out, f"{prefix}rank_histograms")
 
 
-def main(argv=None) -> int:
-    args = parse(STEM, __doc__.splitlines()[0], argv)
+def calibrate(name, model, rates, extra, prefix, args) -> dict:
+    """One model's SBC: its tables and figure, and its summary entry."""
     from cardiotone.checks.sbc import sbc
-    from cardiotone.models import ConstantRates
 
     settings = QUICK if args.quick else FULL
     t0 = time.perf_counter()
-    res = sbc(ConstantRates(), priors=priors(), rng=SEED, progress=not args.quick, **settings)
+    res = sbc(model, priors=priors(rates), rng=SEED, progress=not args.quick, **settings, **extra)
     wall = time.perf_counter() - t0
     frame = pd.DataFrame(res.truths, columns=[f"true_{n}" for n in res.names])
-    for j, name in enumerate(res.names):
-        frame[f"rank_{name}"] = res.ranks[:, j]
+    for j, param in enumerate(res.names):
+        frame[f"rank_{param}"] = res.ranks[:, j]
     frame["converged"] = res.converged
-    frame.to_csv(args.out / "ranks.csv", index=False)
+    frame.to_csv(args.out / f"{prefix}ranks.csv", index=False)
     table = res.table().reset_index()
     table["p_bonferroni"] = np.minimum(1.0, table["p_value"] * len(res.names))
     write_table(
         table,
         args.out,
-        "chi_square",
-        f"Chi-square tests of uniform SBC ranks ({res.ranks.shape[0]} simulations, "
-        f"{res.bins} bins, {res.draws} posterior draws each; seed {SEED}).",
+        f"{prefix}chi_square",
+        f"{name} model: chi-square tests of uniform SBC ranks ({res.ranks.shape[0]} "
+        f"simulations, {res.bins} bins, {res.draws} posterior draws each; seed {SEED}).",
     )
     conv = res.subset(res.converged)
     if conv.ranks.shape[0] >= 2 * res.bins:
-        table_c = conv.table().reset_index()
         write_table(
-            table_c,
+            conv.table().reset_index(),
             args.out,
-            "chi_square_converged",
-            f"The same tests on the {conv.ranks.shape[0]} converged fits only.",
+            f"{prefix}chi_square_converged",
+            f"{name} model: the same tests on the {conv.ranks.shape[0]} converged fits only.",
         )
-    _plot(res, args.out)
+    _plot(res, args.out, name, prefix)
     uniform = res.min_p() > ALPHA
-    verdict = "cannot be decided" if args.quick else ("holds" if uniform else "does not hold")
+    print(table.to_string(index=False))
+    print(
+        f"{name}: min Bonferroni p = {res.min_p():.3g}; {res.unconverged} unconverged; {wall:.0f} s"
+    )
+    return {
+        "verdict": "cannot be decided" if args.quick else ("holds" if uniform else "does not hold"),
+        "min_p_bonferroni": res.min_p(),
+        "p_values": dict(zip(table["parameter"], table["p_value"], strict=True)),
+        "unconverged_fits": res.unconverged,
+        "min_p_bonferroni_converged_only": (
+            conv.min_p() if conv.ranks.shape[0] >= 2 * res.bins else None
+        ),
+        "settings": res.settings | {"seed": SEED, "rate_prior_loguniform": list(RATE_PRIOR)},
+        "wall_time_s": wall,
+    }
+
+
+def main(argv=None) -> int:
+    args = parse(STEM, __doc__.splitlines()[0], argv)
+    results = {name: calibrate(name, *spec, args) for name, spec in models().items()}
+    verdicts = {r["verdict"] for r in results.values()}
+    if len(verdicts) > 1:
+        verdicts = {"does not hold" if "does not hold" in verdicts else "cannot be decided"}
     write_json(
         args.out / "summary.json",
         {
             "claim": "fit() is calibrated: SBC ranks are uniform (chi-square, Bonferroni)",
-            "verdict": verdict,
-            "min_p_bonferroni": res.min_p(),
-            "p_values": dict(zip(table["parameter"], table["p_value"], strict=True)),
-            "unconverged_fits": res.unconverged,
-            "min_p_bonferroni_converged_only": (
-                conv.min_p() if conv.ranks.shape[0] >= 2 * res.bins else None
-            ),
-            "settings": res.settings | {"seed": SEED, "rate_prior_loguniform": list(RATE_PRIOR)},
-            "wall_time_s": wall,
+            "verdict": verdicts.pop(),
+            "models": results,
         },
     )
-    print(table.to_string(index=False))
-    print(f"min Bonferroni p = {res.min_p():.3g}; {res.unconverged} fits unconverged; {wall:.0f} s")
     return 0
 
 
