@@ -1,7 +1,7 @@
 """Healthy (nsr2db, 54 records) against heart failure (chf2db, 29 records): posterior tones of
 the constant and feedback models, fractal exponents, effect sizes, LOO model choice and AUCs.
 
-Per record (NN-cleaned, 1/128 s resolution), in four separately cached parts:
+Per record (NN-cleaned, 1/128 s resolution), in five separately cached parts:
 
 - ``fractal``: DFA alpha_1 (order 1, boxes 4-16 beats), alpha_2 (16-64 beats), R/S Hurst (plain
   and Anis-Lloyd-Peters corrected, nolds-compatible default windows), mean RR and SDNN, on the
@@ -11,7 +11,10 @@ Per record (NN-cleaned, 1/128 s resolution), in four separately cached parts:
 - ``window``: constant-rate fit of the window (censored likelihood, free T, default priors);
 - ``feedback``: feedback fit of the window (delays in beats, (tau_sym, tau_vag) = (8, 2),
   sigmoids fixed at the paper's values) and its PSIS-LOO comparison with the constant fit;
-- ``24h``: constant-rate fit of the whole record (no feedback fit on 24 h: too slow here).
+- ``24h``: constant-rate fit of the whole record;
+- ``24h_feedback``: feedback fit of the whole record (as for the window; no LOO: the pointwise
+  log likelihood of ~100 000 intervals is kept for only a few draws, see
+  ``09_feedback_nsr001`` for nsr001's 24 h LOO).
 
 Sampler budget: ``_common.FIT_SETTINGS["cohort"]`` (fixed, smaller than the package default;
 each record's R-hat and convergence flag are reported). Per-record results are cached as
@@ -191,12 +194,25 @@ def day_part(rec, seed: int, quick: bool, cache: Path) -> dict:
     return out
 
 
+def day_feedback_part(rec, seed: int, quick: bool, cache: Path) -> dict:
+    """The feedback fit of the whole record (its first QUICK_DAY intervals with --quick)."""
+    from cardiotone.models.feedback import FeedbackRates
+
+    data = day_of(rec, quick)
+    t0 = time.perf_counter()
+    ff = run_fit(FeedbackRates(), data, seed=seed + 3, quick=quick, max_loglik_bytes=2**24)
+    out = {"fb_fit_s": time.perf_counter() - t0}
+    out.update(posterior_medians(ff, prefix="fb_", loo=False))
+    return out
+
+
 #: The parts of a record's result, in the order they are computed (each cached on its own).
 PARTS = {
     "fractal": fractal_part,
     "window": window_part,
     "feedback": feedback_part,
     "24h": day_part,
+    "24h_feedback": day_feedback_part,
 }
 
 
@@ -393,7 +409,7 @@ def main(argv=None):
             default=list(PARTS),
             choices=list(PARTS),
             help="fractal (window and 24 h), window (constant fit), feedback (fit + LOO), "
-            "24h (constant fit)",
+            "24h (constant fit), 24h_feedback (feedback fit)",
         )
         p.add_argument("--no-summary", action="store_true", help="only compute the records")
         p.add_argument(
@@ -461,8 +477,8 @@ def summarise(results, args, wall):
                 continue
             row = {"record": r["record"], "group": r["group"], **r["fractal"][part]}
             row.update(r.get(part, {}))
-            if part == "window":
-                row.update(r.get("feedback", {}))
+            fb = r.get("feedback" if part == "window" else "24h_feedback", {})
+            row.update({k: v for k, v in fb.items() if k != "wall_s"})  # wall_s: constant fit
             rows.append(row)
         if not rows:
             continue
@@ -519,7 +535,7 @@ def summarise(results, args, wall):
         )
     failed = [r["record"] + ": " + r["error"] for r in results if r.get("error")]
     convergence = {}
-    for part, prefix in (("window", ""), ("feedback", "fb_"), ("24h", "")):
+    for part, prefix in (("window", ""), ("feedback", "fb_"), ("24h", ""), ("24h_feedback", "fb_")):
         fits = [r[part] for r in results if part in r and f"{prefix}rhat_max" in r[part]]
         if fits:
             rh = np.array([f[f"{prefix}rhat_max"] for f in fits])
