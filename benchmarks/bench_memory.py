@@ -3,11 +3,11 @@
 Each fit runs in a fresh Python process started by a small wrapper process, which reports
 ``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` once the fit has exited: the peak resident
 set size of that one fit, with the interpreter and every import included. Targets: <= 2 GB for
-the constant model (fitted to convergence), <= 4 GB for the feedback model. The feedback fit
-is capped at ``FEEDBACK_STEPS`` steps per walker (to convergence it takes far longer than a
-benchmark run on this machine): its memory is set by the data, the chain and the pointwise
-log-likelihood kept for LOO, which :func:`cardiotone.fit` caps at ``max_loglik_bytes`` (1 GiB)
-by thinning the draws, a cap already reached at this chain length (the note gives the size).
+the constant model, <= 4 GB for the feedback model (delays in beats, (8, 2)), both fitted to
+convergence with the default sampler settings (quick mode: 100 steps). Their memory is set by
+the data, the chain and the pointwise log likelihood kept for LOO, which
+:func:`cardiotone.fit` caps at ``max_loglik_bytes`` by thinning the draws (the note gives its
+size).
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ import sys
 from _harness import Figure
 
 GB = 1024**3
-FEEDBACK_STEPS = 300
 
 _FIT = """
 import json, time
@@ -60,10 +59,10 @@ def measure(cls: str, options: str = "") -> dict:
 
 def figures(quick: bool) -> list[Figure]:
     """Peak RSS of the 24 h constant and feedback fits against their limits."""
-    steps = 100 if quick else FEEDBACK_STEPS
+    options = ", max_steps=100" if quick else ""
     runs = [
-        ("constant", "ConstantRates", "", 2),
-        ("feedback", "FeedbackRates", f", max_steps={steps}", 4),
+        ("constant", "ConstantRates", options, 2),
+        ("feedback", "FeedbackRates", options, 4),
     ]
     figs = []
     for label, cls, options, limit_gb in runs:
