@@ -270,7 +270,57 @@ def claim_cohort(root: Path):
     return title, s.get("verdict", UNDECIDED), text
 
 
-CLAIMS = (claim_counts, claim_histogram, claim_pooled, claim_six, claim_feedback, claim_cohort)
+def claim_feedback_fits(root: Path):
+    s = _summary(root, "09_feedback_nsr001")
+    title = (
+        "baroreflex feedback with nerve delays (Case III) accounts for real beats better than "
+        "constant rates (Case I), by PSIS-LOO, and describes them (time-rescaling KS)"
+    )
+    if s is None:
+        return title, UNDECIDED, "09_feedback_nsr001 has not been run."
+    grid, day = s["grid"], s["day"]
+    rows = {r["model"]: r for r in grid["table"]}
+    best, const = rows[grid["best"]], rows["constant"]
+    gap = const["elpd_diff"]  # constant's elpd below the best (negative)
+    d_elpd, d_se = day["elpd_feedback_minus_constant"], day["dse"]
+    good = {g["model"]: g for g in day["goodness"]}
+    ks = "; ".join(
+        f"{m}: KS median {g['ks_median']:.3f} (band {g['band']:.4f}), lag-1 ACF of Phi^-1(u) "
+        f"{g['acf1_median']:.2f}"
+        for m, g in good.items()
+    )
+    better = best["model"] != "constant" and -gap > 2 * const["dse"] and d_elpd > 2 * d_se
+    failing = [m for m, g in good.items() if g["fraction_inside"] <= 0.5]
+    verdict = UNDECIDED if s.get("quick") else HOLDS if better and not failing else FAILS
+    text = (
+        f"nsr001 ({s['sampler']}). First 1000 intervals: the best of the delay grid is "
+        f"{grid['best']} (stacking weight {grid['best_weight']:.2f}); constant rates are "
+        f"{-gap:.1f} +- {const['dse']:.1f} elpd below it on {grid['intervals']} intervals. "
+        f"Whole record ({day['intervals']} intervals): feedback (8, 2) minus constant = "
+        f"{d_elpd:.0f} +- {d_se:.0f} elpd. Better by LOO: {'yes' if better else 'no'}. "
+        f"Time rescaling (100 posterior draws): {ks}; a model that describes the beats keeps "
+        "the KS distance inside the band for most draws. Outside it for most draws: "
+        + (", ".join(failing) if failing else "none")
+        + "."
+    )
+    c = _summary(root, "05_cohort") or {}
+    if c.get("loo"):
+        text += (
+            f" Cohort windows (05_cohort): LOO winners {c['loo'].get('winner_counts')}, clear "
+            f"wins {c['loo'].get('clear_winner_counts')}."
+        )
+    return title, verdict, text
+
+
+CLAIMS = (
+    claim_counts,
+    claim_histogram,
+    claim_pooled,
+    claim_six,
+    claim_feedback,
+    claim_feedback_fits,
+    claim_cohort,
+)
 
 
 # ------------------------------------------------------------------------------ report
