@@ -109,8 +109,8 @@ def figures(quick: bool) -> list[Figure]:
             Figure(
                 f"feedback simulate {unit}: {draws} draws x {beats} beats",
                 t_sim,
-                f"plain Python loop, 1 draw x {base_n}",
-                t_base,
+                f"plain Python loop (1 draw x {base_n} timed, scaled to {draws} x {beats})",
+                t_base * draws * beats / base_n,
                 "<= 2 s",
                 t_sim <= 2.0,
                 f"per draw-beat {per_beat_ours * 1e6:.2f} us vs {t_base / base_n * 1e6:.2f} us",
