@@ -19,6 +19,7 @@ import scipy.stats as st
 from scipy.special import logsumexp
 
 import cardiotone
+from cardiotone import priors as priors_mod
 from cardiotone.errors import BadInput, OutputExists, TooFewIntervals
 from cardiotone.inference import ConvergenceWarning, LooWarning, compare, fit, load_fit
 from cardiotone.models import ConstantRates
@@ -66,6 +67,19 @@ def test_recovers_truth_n1000(small):
     c = small.convergence
     assert c.n_steps - c.burn > 50 * max(c.tau.values())
     assert c.burn >= 2 * max(c.tau.values()) - 1
+
+
+def test_prior_edges_flag_a_truncating_prior(small):
+    assert small.prior_edges() == {}  # default priors: every posterior well inside
+    draws = small.posterior["posterior"]["lam_vag"].values.ravel()
+    hi = float(np.quantile(draws, 0.6))  # a prior bound cutting through the posterior
+    narrow = priors_mod.resolve(small.model, {"lam_vag": st.loguniform(0.01, hi)})
+    edges = dataclasses.replace(small, priors=narrow).prior_edges()
+    assert list(edges) == ["lam_vag"] and edges["lam_vag"]["edge"] == "upper"
+    assert 0.38 < edges["lam_vag"]["share"] < 0.7  # the 40% above the bound, and a few below
+    lo = float(np.quantile(draws, 0.1))
+    low = priors_mod.resolve(small.model, {"lam_vag": st.loguniform(lo, 100)})
+    assert dataclasses.replace(small, priors=low).prior_edges()["lam_vag"]["edge"] == "lower"
 
 
 @pytest.mark.slow

@@ -245,3 +245,22 @@ def test_import_does_not_load_matplotlib():
         "sys.exit('matplotlib' in sys.modules)"
     )
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_posterior_against_a_prior_edge_is_flagged(fit, written):
+    import dataclasses
+
+    import scipy.stats
+
+    from cardiotone import _report_html
+    from cardiotone import priors as priors_mod
+    from cardiotone.report import _posterior_section
+
+    assert json.loads(written.json.read_text())["posterior"]["at_edge"] is None
+    assert 'id="prior-edge"' not in written.html.read_text(encoding="utf-8")
+    hi = float(np.quantile(fit.posterior["posterior"]["lam_int"].values, 0.5))
+    narrow = priors_mod.resolve(fit.model, {"lam_int": scipy.stats.loguniform(0.01, hi)})
+    sec = _posterior_section(dataclasses.replace(fit, priors=narrow), None)
+    assert list(sec["prior_edges"]) == ["lam_int"]
+    assert sec["at_edge"].startswith("Against the edge of the prior: lam_int (")
+    assert 'class="verdict bad" id="prior-edge"' in _report_html._posterior(sec, None)

@@ -186,6 +186,8 @@ def _posterior(post: Mapping[str, Any], origin: Mapping[str, Any] | None) -> str
     if post.get("recovery"):
         cls = "bad" if "outside" in post["recovery"] else "ok"
         out = f'<p class="verdict {cls}" id="recovery">{_e(post["recovery"])}</p>\n' + out
+    if post.get("at_edge"):
+        out = f'<p class="verdict bad" id="prior-edge">{_e(post["at_edge"])}</p>\n' + out
     if not origin:
         out += "\n<p>Per-beat origin probabilities: not available for this model.</p>"
     else:

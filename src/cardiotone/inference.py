@@ -184,6 +184,32 @@ class Fit:
         cols = ["mean", "median", "sd", "hdi94_lb", "hdi94_ub", "ess_bulk", "ess_tail", "r_hat"]
         return table[[*cols, "mcse_mean", "tau"]]
 
+    def prior_edges(self, *, tail: float = 0.005, share: float = 0.05) -> dict[str, dict]:
+        """Parameters whose posterior piles against an edge of their prior: at least ``share``
+        of the draws lie in the prior's outermost ``tail`` of probability at one end. There
+        the prior, not the data, bounds the posterior, and the summary's median and HDI are
+        the prior's doing.
+
+        Returns
+        -------
+        dict
+            ``{name: {"edge": "lower" | "upper", "share": fraction of draws, "prior": the
+            prior's description}}``, empty when no posterior reaches an edge.
+        """
+        post = self.posterior["posterior"]
+        out = {}
+        for name in self.model.param_names:
+            dist = self.priors[name]
+            u = dist.cdf(post[name].values.ravel())
+            for edge, frac in (("lower", np.mean(u < tail)), ("upper", np.mean(u > 1 - tail))):
+                if frac >= share:
+                    out[name] = {
+                        "edge": edge,
+                        "share": float(frac),
+                        "prior": _priors.describe(dist),
+                    }
+        return out
+
     def draws(self) -> np.ndarray:
         """Posterior draws of the parameters, shape (chains * draws, ndim) in
         ``model.param_names`` order."""

@@ -223,9 +223,24 @@ def _posterior_section(fit, truth: Mapping[str, float] | None) -> dict[str, Any]
             f"values lie inside their {HDI_PROB:.0%} HDI"
             + (f"; outside: {', '.join(missed)}." if missed else ".")
         )
+    edges = fit.prior_edges()
+    at_edge = None
+    if edges:
+        at_edge = (
+            "Against the edge of the prior: "
+            + "; ".join(
+                f"{k} ({e['share']:.0%} of the draws in the {e['edge']} 0.5% of its prior "
+                f"{e['prior']})"
+                for k, e in edges.items()
+            )
+            + ". There the prior, not the data, bounds the posterior: read these medians and "
+            "HDIs as one-sided limits, or refit with a wider prior (cardiotone.fit(priors=...))."
+        )
     return {
         "rows": rows,
         "recovery": recovery,
+        "prior_edges": edges,
+        "at_edge": at_edge,
         "note": f"posterior median, {HDI_PROB:.0%} highest-density interval (HDI), mean and sd "
         f"over {n} draws after burn-in and thinning (Fit.summary, arviz-stats); rates (tones) "
         "in spikes/s, thresholds and mean RR in ms"
