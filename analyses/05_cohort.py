@@ -391,6 +391,31 @@ def plot(df_by_window: dict[str, pd.DataFrame], out: Path):
     save_figure(fig, out, "groups")
 
 
+#: Rate medians above this fraction of the default prior's upper bound are counted as at it.
+NEAR_BOUND = 0.9
+
+
+def prior_bound_counts(df_by_window: dict[str, pd.DataFrame]) -> dict:
+    """Per window and rate column, the records (per group) whose posterior median lies above
+    NEAR_BOUND x the upper bound of the rate's default prior: there the prior, not the data,
+    sets the median (cf. ``Fit.prior_edges``)."""
+    from cardiotone.priors import default_prior
+
+    out = {}
+    for wname, df in df_by_window.items():
+        for col in ("lam_sym", "lam_int", "lam_vag", "fb_sym", "fb_lam_int", "fb_parasym"):
+            if col not in df:
+                continue
+            hi = float(default_prior(col.removeprefix("fb_")).support()[1])
+            near = df[df[col] > NEAR_BOUND * hi]
+            out[f"{wname}/{col}"] = {
+                "bound": hi,
+                "records": int(df[col].notna().sum()),
+                **{g: int((near.group == g).sum()) for g in ("healthy", "CHF")},
+            }
+    return out
+
+
 def interleave(a, b) -> list[str]:
     """Records of the two groups alternated (a partial run then covers both groups evenly)."""
     out = []
@@ -462,6 +487,7 @@ def main(argv=None):
     wall = time.perf_counter() - t0
     # re-read: concurrent runs of this script may have added parts to the same records
     results = [read_json(folder / f"{n}.json") for n in names if (folder / f"{n}.json").is_file()]
+    results = [r for r in results if r.get("settings") == key]  # not other settings' leftovers
     if not args.no_summary:
         summarise(results, args, wall)
 
@@ -545,6 +571,7 @@ def summarise(results, args, wall):
                 "rhat_max_median": float(np.median(rh)),
                 "rhat_over_1.1": int(np.sum(rh > 1.1)),
             }
+    near_bound = prior_bound_counts(rows_by_window)
     v, vtext = verdict(effects)
     times = {
         part: float(sum(r[part].get("wall_s", 0) for r in results if part in r)) for part in PARTS
@@ -570,6 +597,7 @@ def summarise(results, args, wall):
             "loo": loo,
             "failed": failed,
             "convergence": convergence,
+            "near_prior_bound": near_bound,
             "verdict": v,
             "verdict_text": vtext,
             "wall_s_this_run": wall,
