@@ -261,6 +261,16 @@ def claim_cohort(root: Path):
             )
             + "; tone medians of unconverged fits are indicative only."
         )
+    bound = {k: v for k, v in (s.get("near_prior_bound") or {}).items() if v["healthy"] + v["CHF"]}
+    if bound:
+        text += (
+            " Posterior medians above 0.9 x the prior's upper bound (the prior, not the data, "
+            "sets them; healthy / CHF of records): "
+            + ", ".join(
+                f"{k} {v['healthy']} / {v['CHF']} of {v['records']}" for k, v in bound.items()
+            )
+            + "."
+        )
     loo = s.get("loo") or {}
     if loo:
         text += (
