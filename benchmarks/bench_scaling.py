@@ -34,9 +34,11 @@ THETA_FEEDBACK = np.array([2.0, 1.5, 3.0, 0.50, 0.64, 0.80])
 FEEDBACK_BLOCK = 100_000  # feedback data: independent simulated series of this length, joined
 FIT_STEPS = 200  # fixed budget per fit: steps per walker, 2 ensembles, default walkers
 FIT_MEMORY_CAP = 8 * 1024**3  # bytes of address space per fit process
-#: Largest N fitted per case: a feedback fit costs O(N) per step, so at N = 1e6 the fixed budget
-#: would take about an hour here; that row gives the cost extrapolated from the measured slope.
-FIT_MAX_N = {"constant censored": 1_000_000, "feedback censored": 100_000}
+#: Largest N fitted per case. The simulated feedback series have ~N distinct (RR, sensed pair)
+#: triples (too many groups for the sufficient-statistics tables), so one 64-row evaluation
+#: costs about 4.5 s at N = 1e5 and the fixed budget needs well over a thousand of them: a fit
+#: at 1e5 ran 9.5 minutes without finishing its mode search. Rows above the limit are not run.
+FIT_MAX_N = {"constant censored": 1_000_000, "feedback censored": 10_000}
 FLAT_FACTOR = 3.0  # "flat": cost at N within this factor of the cost at N = 1e3
 SLOPE_RANGE = (0.8, 1.2)  # "linear": log-log slope of cost against N
 
@@ -160,13 +162,11 @@ def _fit_rows(label: str, quick: bool, *, growth: str) -> list[Figure]:
     ns, ts, figs = [], [], []
     for n in sizes:
         name = f"scaling: {label} fit ({steps} steps x 2 ensembles), N={n:.0e}"
-        if n > FIT_MAX_N[label] and len(ns) >= 2:
-            slope = _slope(ns, ts)
-            guess = ts[-1] * (n / ns[-1]) ** slope
+        if n > FIT_MAX_N[label]:
             figs.append(
-                Figure(name, float("nan"), "same fit at N=1e3", ts[0], "-", None,
-                       f"not run (FIT_MAX_N); about {guess:.0f} s at the measured log-log "
-                       f"slope {slope:.2f}")
+                Figure(name, float("nan"), "same fit at N=1e3", ts[0] if ts else None, "-", None,
+                       "not run (FIT_MAX_N: each 64-row evaluation costs about 64x the one-row "
+                       "log-likelihood time above, over a thousand of them per fit)")
             )  # fmt: skip
             continue
         m = _fit_once(label, n, steps)
