@@ -580,8 +580,13 @@ class FeedbackRates(PartialModel):
 def delay_grid(tau_sym, tau_vag, **model_kwargs) -> dict[str, FeedbackRates]:
     """One FeedbackRates per (tau_sym, tau_vag) on the product grid, keyed
     ``"tau_sym=a,tau_vag=b"``: fit each (``cardiotone.fit``) and compare or weight them by
-    PSIS-LOO (``cardiotone.compare``). All other options go to every model; a ``fixed`` dict is
-    shared (its delays are overridden by the grid)."""
+    PSIS-LOO (``cardiotone.compare``: elpd differences and stacking weights). All other options
+    go to every model; a ``fixed`` dict is shared (its delays are overridden by the grid).
+
+    Why a grid: delays in beats are integers, so the likelihood is not continuous in them and
+    emcee's stretch moves cannot propose them; one fit per delay pair is exact for every pair on
+    the grid, and LOO compares the pairs on the same intervals (those after the largest delay).
+    ``analyses/09_feedback_nsr001.py`` runs a 4 x 4 grid on nsr001."""
     fixed = dict(model_kwargs.pop("fixed", None) or {})
     out = {}
     for a, b in itertools.product(np.atleast_1d(tau_sym), np.atleast_1d(tau_vag)):
