@@ -81,7 +81,7 @@ def compare_table(fits: dict) -> pd.DataFrame:
     return table[keep].rename_axis("model").reset_index()
 
 
-def grid_part(data, args, cache: Path, taus) -> tuple[pd.DataFrame, dict]:
+def grid_part(data, args, cache: Path, taus) -> pd.DataFrame:
     """Fit the delay grid and the constant model to ``data``; their LOO comparison."""
     from cardiotone.models import ConstantRates, FeedbackRates
 
@@ -104,8 +104,7 @@ def grid_part(data, args, cache: Path, taus) -> tuple[pd.DataFrame, dict]:
     extra = pd.DataFrame([{"model": n, **medians[n], "fit_s": seconds[n]} for n in fits]).set_index(
         "model"
     )
-    table = table.join(extra, on="model")
-    return table, fits
+    return table.join(extra, on="model")
 
 
 def plot_grid(table: pd.DataFrame, taus_sym, taus_vag, out: Path) -> None:
@@ -204,7 +203,7 @@ def main(argv=None) -> int:
     taus = [(ts, tv) for ts in taus_sym for tv in taus_vag]
     settings = describe_fit(args.quick or "cohort")
 
-    grid, _ = grid_part(window, args, cache, taus)
+    grid = grid_part(window, args, cache, taus)
     best = grid.iloc[0]
     write_table(
         grid,

@@ -177,8 +177,7 @@ def sbc(
     from tqdm.auto import tqdm
 
     for i in tqdm(range(n_sims), disable=not progress, desc="SBC", unit="fit"):
-        kw = {} if history is None else {"history": history}
-        rr = model.simulate(truths[i], n, rng=int(seeds[i, 0]), **kw).rr
+        rr = model.simulate(truths[i], n, rng=int(seeds[i, 0]), history=history).rr
         if resolution is not None:
             rr = np.maximum(np.round(rr / resolution), 1) * resolution
         if history is not None:
