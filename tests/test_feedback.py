@@ -8,8 +8,9 @@ from scipy import integrate
 
 from cardiotone.checks.goodness import autocorrelation, ks_test
 from cardiotone.errors import BadInput, TooFewIntervals
-from cardiotone.models import ConstantRates, _eq16, _pieces
+from cardiotone.models import ConstantRates, _eq16, _pieces, thresholds
 from cardiotone.models.feedback import FeedbackRates, delay_grid, sigmoid_sym, sigmoid_vag
+from cardiotone.models.thresholds import ig_logpdf
 from cardiotone.records import RRSeries
 
 TH = np.array([5.0, 1.5, 10.0, 0.30, 0.45, 0.60])  # sym, lam_int, parasym, T_sym, T_int, T_vag
@@ -345,7 +346,7 @@ def test_posterior_covers_truth_on_simulated_feedback_data():
 
 def test_inverse_gaussian_thresholds(rng):
     """IG thresholds: denervated equals ConstantRates(inverse_gaussian); simulated data rescale
-    to uniform; seconds delays are refused."""
+    to uniform."""
     m = FeedbackRates(thresholds="inverse_gaussian")
     assert m.param_names[-3:] == ("kappa_sym", "kappa_int", "kappa_vag")
     rr = np.round((0.5 + rng.exponential(0.3, 800)) * 128) / 128
@@ -358,5 +359,154 @@ def test_inverse_gaussian_thresholds(rng):
     sim = _sim(m, theta, 2000, seed=9, resolution=1 / 128)
     assert ks_test(m.pit(theta, sim, rng=2)).pvalue > 0.01
     assert m.log_likelihood(theta, sim) > m.log_likelihood(theta * [1, 1, 1, 1, 1, 1, 3, 3, 3], sim)
-    with pytest.raises(BadInput, match="beats"):
-        FeedbackRates("seconds", thresholds="inverse_gaussian")
+
+
+IG_LAM = np.column_stack([[3.0, 6.0, 0.0, 1.0, 7.5], np.full(5, 1.2), [5.0, 0.4, 2.0, 6.0, 3.3]])
+IG_STARTS = np.array([0.0, 0.13, 0.31, 0.52, np.inf])
+IG_T = np.array([0.3, 0.45, 0.6])
+# kappa: tilting closed form everywhere / quadrature (z = 2 mu^2 Lam / kappa >= 1) in channel 3
+IG_SHAPES = [np.array([300.0, 200.0, 100.0]), np.array([20.0, 5.0, 0.5])]
+
+
+def _ig_brute_pdf(x, rates, cum, shape, points, T=IG_T, epsrel=1e-12):
+    """p(x) = sum_i integral_0^x lam_i(w) exp(-Lambda(w)) g_i(x - w) dw by adaptive quadrature,
+    with ``rates(w)`` (3,) and the integrated intensity ``cum(w)`` given as functions and the
+    rates' breakpoints ``points``; g_i = IG(T_i, shape_i)."""
+
+    def f(w):
+        return np.sum(rates(w) * np.exp(-cum(w) + ig_logpdf(x - w, np.asarray(T), shape)))
+
+    pts = [b for b in points if 0 < b < x] or None
+    return integrate.quad(f, 0, x, points=pts, epsabs=1e-14, epsrel=epsrel, limit=400)[0]
+
+
+@pytest.mark.parametrize("shape", IG_SHAPES, ids=["tilting", "quadrature"])
+def test_piecewise_inverse_gaussian_kernels_against_quadrature(shape):
+    """The exact piecewise convolution (_pieces.random_kernels) against adaptive quadrature of
+    its definition; F against the integral of p; one piece against the Case I kernels."""
+    k = _pieces.random_kernels("inverse_gaussian")
+    lam_sum = IG_LAM.sum(-1)
+    C = np.concatenate([[0.0], np.cumsum(lam_sum[:3] * np.diff(IG_STARTS[:4]))])
+
+    def rates(w):
+        return IG_LAM[np.searchsorted(IG_STARTS, w, side="right") - 1]
+
+    def cum(w):
+        q = np.searchsorted(IG_STARTS, w, side="right") - 1
+        return C[q] + lam_sum[q] * (w - IG_STARTS[q])
+
+    def pdf(x):
+        return float(np.exp(k.logpdf(np.array(x), IG_STARTS, IG_LAM, IG_T, shape)))
+
+    for x in (0.25, 0.41, 0.55, 0.83, 1.4, 3.0):
+        ref = _ig_brute_pdf(x, rates, cum, shape, IG_STARTS[1:4])
+        assert pdf(x) == pytest.approx(ref, rel=1e-8)
+    tail = integrate.quad(pdf, 1.0, np.inf, epsabs=1e-13, limit=400)[0]
+    assert integrate.quad(pdf, 0, 1.0, epsabs=1e-14, limit=400)[0] + tail == pytest.approx(
+        1, abs=1e-8
+    )
+    x = np.array([0.41, 0.83, 1.4])
+    f, s = _pieces.random_cdf_sf(x, IG_STARTS, IG_LAM, IG_T, shape, kind="inverse_gaussian")
+    ref = [integrate.quad(pdf, 0, v, epsabs=1e-14, epsrel=1e-12, limit=400)[0] for v in x]
+    np.testing.assert_allclose(f, ref, atol=1e-10)
+    np.testing.assert_allclose(f + s, 1.0, atol=1e-13)
+    lo, hi = np.array([0.426, 0.756, 0.2]), np.array([0.434, 0.764, 0.62])  # straddling pieces
+    bins = [
+        integrate.quad(pdf, a, b, epsabs=1e-15, epsrel=1e-12)[0]
+        for a, b in zip(lo, hi, strict=True)
+    ]
+    np.testing.assert_allclose(
+        np.exp(k.log_bin_prob(lo, hi, IG_STARTS, IG_LAM, IG_T, shape)), bins, rtol=1e-8
+    )
+    one, r = np.array([0.0, np.inf]), np.array([0.2, 0.35, 0.5, 0.9, 2.0])
+    lam1 = np.broadcast_to(IG_LAM[0], (5, 2, 3))
+    ig = thresholds.kernels("inverse_gaussian")
+    np.testing.assert_allclose(
+        k.logpdf(r, one, lam1, IG_T, shape), ig.logpdf(r, IG_LAM[0], IG_T, shape), rtol=1e-13
+    )
+    np.testing.assert_allclose(
+        k.log_bin_prob(r - 0.004, r + 0.004, one, lam1, IG_T, shape),
+        ig.log_bin_prob(r - 0.004, r + 0.004, IG_LAM[0], IG_T, shape),
+        rtol=1e-12,
+    )
+
+
+def test_seconds_inverse_gaussian_on_data(rng):
+    """FeedbackRates("seconds", thresholds="inverse_gaussian"): denervated equals
+    ConstantRates(inverse_gaussian); equal RR give the beats result; a censored bin whose upper
+    edge passes a breakpoint (the rates change between r and r + d/2) matches quadrature of the
+    definition, with rates found by search over the beat times."""
+    rr = np.round((0.5 + rng.exponential(0.3, 300)) * 128) / 128
+    data = RRSeries.from_rr(rr, fs=128)
+    th = np.array([[0.0, 1.3, 0.0, 0.45, 0.6, 0.8, 300.0, 200.0, 100.0]])
+    th = np.vstack([th, th * [1, 1, 1, 1, 1, 1, 0.01, 0.01, 0.01]])
+    for lik in ("censored", "density"):
+        m = FeedbackRates(
+            "seconds", "inverse_gaussian", lik, fixed={"tau_sym": 3.1, "tau_vag": 1.2}
+        )
+        a = m.log_likelihood(th, data, pointwise=True)[:, m.modelled(data)]
+        b = ConstantRates("inverse_gaussian", likelihood=lik).log_likelihood(
+            th, data, pointwise=True
+        )
+        np.testing.assert_allclose(a, b[:, 1:][:, m.modelled(data)], rtol=1e-12)
+    same = RRSeries.from_rr(np.full(60, 0.8), fs=128)
+    th = np.array(
+        [[5.0, 1.5, 10.0, 0.3, 0.45, 0.6, 20, 30, 40], [20.0, 0.5, 3.0, 0.35, 0.5, 0.75, 2, 300, 1]]
+    )
+    for lik in ("density", "censored"):
+        bt = FeedbackRates(thresholds="inverse_gaussian", likelihood=lik)
+        sc = FeedbackRates(
+            "seconds", "inverse_gaussian", lik, fixed={"tau_sym": 5.3, "tau_vag": 1.7}
+        )
+        sel = bt.modelled(same) & sc.modelled(same)[bt.n_conditioning - 1 :]
+        np.testing.assert_allclose(
+            bt.log_likelihood(th, same, pointwise=True)[:, sel],
+            sc.log_likelihood(th, same, pointwise=True)[:, bt.n_conditioning - 1 :][:, sel],
+            rtol=1e-12,
+        )
+    j, h = 20, 1 / 256
+    tau_s = data.times[j] - data.times[j - 5] + h / 2  # beat j - 5 crosses at w = RR_j + h/2
+    m = FeedbackRates("seconds", "inverse_gaussian", fixed={"tau_sym": tau_s, "tau_vag": 0.7})
+    theta = np.array([5.0, 0.5, 1.0, 0.3, 0.45, 0.6, 0.01, 30.0, 2.0])  # G_sym(d/2) > 0.02
+    sym, lam_int, parasym, *_ = theta
+    s0 = data.times[j] - data.rr[j]
+
+    def rates(w):
+        ms = np.searchsorted(data.times, s0 + w - tau_s, side="right") - 1
+        mv = np.searchsorted(data.times, s0 + w - 0.7, side="right") - 1
+        return np.array(
+            [sym * sigmoid_sym(data.rr[ms]), lam_int, parasym * sigmoid_vag(data.rr[mv])]
+        )
+
+    brk = np.concatenate([data.times + tau_s, data.times + 0.7]) - s0
+    brk = brk[(brk > 0) & (brk < 3)]
+    assert np.any((brk > data.rr[j]) & (brk < data.rr[j] + h))
+
+    def cum(w):  # the rates are constant between the breakpoints: sum rate x length
+        edges = np.concatenate([[0.0], np.sort(brk[brk < w]), [w]])
+        mids = 0.5 * (edges[:-1] + edges[1:])
+        return sum(rates(m).sum() * d for m, d in zip(mids, np.diff(edges), strict=True))
+
+    def pdf(x):
+        return _ig_brute_pdf(x, rates, cum, theta[6:], brk, T=theta[3:6], epsrel=1e-10)
+
+    r = data.rr[j]
+    ref = integrate.quad(
+        pdf, r - h, r + h, points=[b for b in brk if r - h < b < r + h], epsrel=1e-9
+    )[0]
+    got = m.log_likelihood(theta, data, pointwise=True)[j - m.n_conditioning]
+    assert got == pytest.approx(np.log(ref), abs=1e-7)
+
+
+@pytest.mark.parametrize("lik", ["density", "censored"])
+def test_seconds_inverse_gaussian_simulation_rescales_to_uniform(lik):
+    m = FeedbackRates("seconds", "inverse_gaussian", lik, fixed={"tau_sym": 4.1, "tau_vag": 1.3})
+    theta = np.array([30.0, 1.0, 30.0, 0.25, 0.5, 0.7, 2.0, 300.0, 1.0])  # quadrature regime
+    data = _sim(m, theta, 1500, seed=3, resolution=1 / 128 if lik == "censored" else None)
+    u = m.pit(theta, data, rng=4)
+    assert ks_test(u).pvalue > 0.01
+    acf = autocorrelation(u, lags=range(1, 11))
+    assert np.all(np.abs(acf.acf) < 1.5 * 1.96 / np.sqrt(u.size)), acf.acf
+    assert m.log_likelihood(theta, data) > m.log_likelihood(
+        theta * [1, 1, 1, 1, 1, 1, 3, 3, 3], data
+    )

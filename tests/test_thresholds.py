@@ -66,6 +66,27 @@ def test_conv_equals_adaptive_quadrature(kind, closed):
         assert got == pytest.approx(want, rel=1e-10, abs=1e-300), (r, Lam, T, shape)
 
 
+@pytest.mark.parametrize("kappa", [0.001, 0.01, 0.05])
+def test_ig_quadrature_for_thresholds_sharp_near_zero(kappa):
+    """Small kappa (mode ~kappa / 3, long t^-3/2 tail) with Lam r < SPLIT: before the 1 / Lam
+    floor of the panel split this was off by up to 5e-4. Reference: adaptive quadrature in
+    u = log t, with the IG mode and the exponential's last e-folds as break points."""
+    for mu in (0.3, 1.0):
+        for Lam in (2.0, 20.0, 300.0):
+            for r in (0.005, 0.3, 1.67, 4.0):
+
+                def f(u, r=r, Lam=Lam, mu=mu):
+                    return np.exp(u - Lam * (r - np.exp(u)) + th.ig_logpdf(np.exp(u), mu, kappa))
+
+                pts = [np.log(x) for x in (kappa / 3, mu, r - 5 / Lam, r - 0.1 / Lam) if 0 < x < r]
+                want = integrate.quad(
+                    f, np.log(1e-12), np.log(r), points=sorted(pts), epsabs=0, epsrel=1e-13,
+                    limit=1000,
+                )[0]  # fmt: skip
+                got = np.exp(th.log_conv(r, Lam, mu, kappa, kind="inverse_gaussian"))
+                assert got == pytest.approx(want, rel=1e-11), (mu, Lam, r)
+
+
 def test_ig_closed_form_continuous_at_validity_edge():
     """Just below z = 1 the closed form, just above it quadrature: the two must meet."""
     Lam, mu = 8.0, 0.6

@@ -12,13 +12,44 @@ MODELS.md Case II/III is
 with len_q(w) = clip(w - start_q, 0, start_{q+1} - start_q): every integral is exact. Arrays:
 ``starts`` (..., P) and ``lam`` (..., P, 3), broadcasting over leading (theta, interval) axes;
 ``T`` (..., 3). With one piece these reduce to Eq. 16 (tested against ``_eq16``).
+
+Random threshold times (MODELS.md, "Random threshold times"): the first spike, at w with hazard
+Lam(w), comes from channel i with probability lam_i(w) / Lam(w) and RR = w + T, T ~ G_i. Then
+
+    p(r) = sum_i sum_q lam_iq D_iq(r),   D_iq(x) = integral over w in piece q, w < x, of
+           exp(-Lambda(w)) g_i(x - w) dw = exp(-C_q) (I_iq(x - a_q) - exp(-Lam_q (b_q - a_q))
+           I_iq(x - b_q))
+
+with [a_q, b_q) the part of piece q below x and I_iq(t) = integral_0^t g_i(s) exp(-Lam_q
+(t - s)) ds the Case I convolution of ``thresholds.log_conv`` (exponential tilting for the
+inverse Gaussian, quadrature where it does not apply). Integrating by parts within each piece,
+
+    F(x) = sum_iq P_iq [exp(-Lambda(a_q)) G_i(x - a_q) - exp(-Lambda(b_q)) G_i(x - b_q) - D_iq(x)]
+    1 - F(x) = exp(-Lambda(x)) + sum_iq P_iq [exp(-Lambda(a_q)) (1 - G_i(x - a_q))
+               - exp(-Lambda(b_q)) (1 - G_i(x - b_q)) + D_iq(x)],   P_iq = lam_iq / Lam_q,
+
+so every integral is again exact (:func:`random_kernels`; ``shape`` (..., 3) holds kappa or
+alpha). The pieces must cover w in [0, x]: the rates up to the largest x evaluated matter.
 """
 
 from __future__ import annotations
 
+from functools import partial
+from types import SimpleNamespace
+
 import numpy as np
 
-__all__ = ["cumulative", "log_bin_prob", "logpdf", "cdf", "merge_breakpoints", "invert"]
+from . import thresholds as _thresholds
+
+__all__ = [
+    "cumulative",
+    "log_bin_prob",
+    "logpdf",
+    "cdf",
+    "merge_breakpoints",
+    "invert",
+    "random_kernels",
+]
 
 
 def _lengths(starts):
@@ -118,6 +149,77 @@ def cdf(x, starts, lam, T):
     """F(x) for intervals (x broadcast against the batch shape)."""
     lt = _piece_terms(np.zeros(np.shape(x)), x, starts, lam, T)
     return np.exp(lt).sum(axis=(-2, -1))
+
+
+def _random_parts(x, starts, lam, T, shape, kind):
+    """Per piece q and channel i (..., P, 3) for the RR value(s) ``x``: log P_iq,
+    Lambda(a_q), Lambda(b_q), G_i and 1 - G_i at x - a_q and x - b_q (log), and log D_iq(x)
+    (module docstring); pieces starting at or after x get P_iq = 0 and D_iq = 0."""
+    Lam = lam.sum(axis=-1)  # (..., P)
+    C = cumulative(starts, Lam)
+    ends, _ = _lengths(starts)
+    x = np.asarray(x, dtype=np.float64)[..., None]
+    valid = starts < x  # padding pieces start at +inf
+    a = np.where(valid, starts, 0.0)
+    span = np.where(valid, np.minimum(ends, x) - a, 0.0)  # b - a
+    C_a = np.where(valid, C, np.inf)
+    C_b = C_a + Lam * span
+    t_a, t_b = (np.where(valid, t, 0.0)[..., None] for t in (x - a, x - a - span))
+    Ti, si, Li = T[..., None, :], shape[..., None, :], Lam[..., None]
+    log_ia = _thresholds.log_conv(t_a, Li, Ti, si, kind=kind)
+    log_ib = _thresholds.log_conv(t_b, Li, Ti, si, kind=kind) - (Lam * span)[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_d = log_ia + np.log1p(-np.exp(np.minimum(log_ib - log_ia, 0.0)))
+        log_p = np.where(valid[..., None], np.log(lam / Li), -np.inf)
+    log_d = np.where(valid[..., None] & (log_ib < log_ia), log_d - C_a[..., None], -np.inf)
+    g = [
+        fn(t, Ti, si, kind=kind)
+        for t in (t_a, t_b)
+        for fn in (_thresholds.threshold_logcdf, _thresholds.threshold_logsf)
+    ]
+    return log_p, C_a[..., None], C_b[..., None], g, log_d, np.sum(Lam * span, axis=-1)
+
+
+def random_cdf_sf(x, starts, lam, T, shape, *, kind):
+    """F(x) and 1 - F(x) for random threshold times: the sums of exact per-piece terms of the
+    module docstring, clipped to [0, 1]."""
+    log_p, C_a, C_b, (lg_a, ls_a, lg_b, ls_b), log_d, L_x = _random_parts(
+        x, starts, lam, T, shape, kind
+    )
+    p, d = np.exp(log_p), np.exp(log_d)
+    f = np.sum(p * (np.exp(lg_a - C_a) - np.exp(lg_b - C_b) - d), axis=(-2, -1))
+    s = np.exp(-L_x) + np.sum(p * (np.exp(ls_a - C_a) - np.exp(ls_b - C_b) + d), axis=(-2, -1))
+    return np.clip(f, 0.0, 1.0), np.clip(s, 0.0, 1.0)
+
+
+def random_logpdf(r, starts, lam, T, shape, *, kind):
+    """log p(r) = log sum_iq lam_iq D_iq(r) for random threshold times."""
+    _, _, _, _, log_d, _ = _random_parts(r, starts, lam, T, shape, kind)
+    with np.errstate(divide="ignore"):
+        terms = np.log(lam) + log_d
+    return _logsumexp(terms.reshape(*terms.shape[:-2], -1), axis=-1)
+
+
+def random_log_bin_prob(lo, hi, starts, lam, T, shape, *, kind):
+    """log(F(hi) - F(lo)) for random threshold times (differences of F in the lower half of
+    the law, of 1 - F in the upper half)."""
+    f_lo, s_lo = random_cdf_sf(lo, starts, lam, T, shape, kind=kind)
+    f_hi, s_hi = random_cdf_sf(hi, starts, lam, T, shape, kind=kind)
+    return _thresholds.log_difference(f_lo, s_lo, f_hi, s_hi)
+
+
+def random_kernels(kind: str) -> SimpleNamespace:
+    """``logpdf``, ``cdf`` and ``log_bin_prob`` of this module for random threshold times of
+    ``kind`` ("inverse_gaussian" or "pareto"), taking the extra ``shape`` array last."""
+
+    def cdf(x, starts, lam, T, shape):
+        return random_cdf_sf(x, starts, lam, T, shape, kind=kind)[0]
+
+    return SimpleNamespace(
+        logpdf=partial(random_logpdf, kind=kind),
+        cdf=cdf,
+        log_bin_prob=partial(random_log_bin_prob, kind=kind),
+    )
 
 
 def merge_breakpoints(bp_s, m0_s, bp_v, m0_v):

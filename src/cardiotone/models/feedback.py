@@ -15,7 +15,9 @@ Two delay conventions:
 ``seconds``
     at time t the sensed RR is the last interval completed before t - tau: the rates are
     piecewise constant within an interval, changing where t - tau crosses a past beat, and the
-    conditional law is integrated exactly piece by piece (time rescaling, ``_pieces``).
+    conditional law is integrated exactly piece by piece (time rescaling, ``_pieces``; with
+    random threshold times, the piecewise convolution with the threshold law of
+    ``_pieces.random_kernels``).
 
 The likelihood is the product of the conditional laws given the history. Intervals whose
 history is not in the data are conditioned on, not modelled: the first ``n_conditioning``
@@ -97,6 +99,7 @@ _SAFE = {  # stand-in values for rows outside the support (their result is -inf 
 }
 _SAFE.update({f"kappa_{c}": 1.0 for c in ("sym", "int", "vag")})
 _CHUNK = 2_000_000  # elements per (theta row x interval x piece) block in seconds mode
+_RANDOM_COST = 32  # random thresholds: per-element temporaries of channels x quadrature nodes
 
 
 def sigmoid_sym(x, rrref=RRREF, beta=7.0):
@@ -138,9 +141,10 @@ class FeedbackRates(PartialModel):
     thresholds : {"fixed", "inverse_gaussian"}
         Fixed threshold times T_i, or inverse-Gaussian ones with means ``T_*`` and shapes
         ``kappa_*`` (three more parameters, free by default; MODELS.md "Random threshold
-        times"), evaluated per interval by the kernels of ``models.thresholds`` (no grouped
-        fast path). Inverse-Gaussian thresholds need ``beats`` delays: with rates that change
-        within the interval the convolution with the threshold law has no exact form here.
+        times"): the first spike's channel sets the law of the threshold time added to it.
+        Evaluated per interval (no grouped fast path) by the kernels of ``models.thresholds``
+        (``beats``) or by the exact piecewise convolution of ``_pieces.random_kernels``
+        (``seconds``).
     likelihood : {"censored", "density"}
         ``censored`` (default): each RR known to within its sampling bin (needs the data's
         resolution; falls back to ``density`` with a warning when unknown); ``density``: Eq. 16.
@@ -172,8 +176,6 @@ class FeedbackRates(PartialModel):
         if thresholds not in ("fixed", "inverse_gaussian"):
             raise BadInput(f"thresholds={thresholds!r}; use 'fixed' or 'inverse_gaussian'")
         if thresholds == "inverse_gaussian":
-            if delay_unit != "beats":
-                raise BadInput("inverse-Gaussian thresholds need delay_unit='beats'")
             kappas = ("kappa_sym", "kappa_int", "kappa_vag")
             self.all_params = PARAMS + kappas
             self.default_free = self.default_free + kappas
@@ -241,10 +243,13 @@ class FeedbackRates(PartialModel):
         return k.reshape(k.shape[:1] + (1,) * extra_dims + (3,))
 
     def _kernel(self, p, extra_dims: int):
-        """(kernels, extra args): ``_eq16`` or the random-threshold kernels with the shapes."""
+        """(kernels, extra args) of the delay unit: ``_eq16`` (beats) or ``_pieces``
+        (seconds), or their random-threshold counterparts with the shapes."""
+        beats = self.delay_unit == "beats"
         if not self._kappas:
-            return _eq16, ()
-        return _thresholds.kernels(self.thresholds), (self._shape(p, extra_dims),)
+            return (_eq16 if beats else _pieces), ()
+        kernels = _thresholds.kernels if beats else _pieces.random_kernels
+        return kernels(self.thresholds), (self._shape(p, extra_dims),)
 
     @staticmethod
     def _T(p, extra_dims: int):
@@ -317,7 +322,9 @@ class FeedbackRates(PartialModel):
             chans = []
             for tau in (self.tau_sym, self.tau_vag):
                 m0 = np.searchsorted(times, start - tau, side="right") - 1
-                m1 = np.searchsorted(times, times - tau, side="left") - 1
+                # pieces up to w = RR + half: a censored bin's upper edge may pass a breakpoint
+                m1 = np.searchsorted(times, times + half - tau, side="left") - 1
+                m1 = np.minimum(m1, np.arange(len(data)) - 1)
                 chans.append((m0, m1, tau))
             ok = self._history_ok(data, chans[0][0]) & self._history_ok(data, chans[1][0])
             ok[:n0] = False
@@ -360,16 +367,18 @@ class FeedbackRates(PartialModel):
             return kern.logpdf(r, lam, T, *extra)
         B = p["sym"].shape[0]
         out = np.empty((B, r.size))
-        step = max(1, _CHUNK // max(1, B * prep.starts.shape[1]))
+        chunk = _CHUNK // _RANDOM_COST if self._kappas else _CHUNK
+        step = max(1, chunk // max(1, B * prep.starts.shape[1]))
         T = self._T(p, 1)
+        kern, extra = self._kernel(p, 1)
         for a in range(0, r.size, step):
             sl = slice(a, a + step)
             lam = self._lam(p, prep.sensed_s[sl], prep.sensed_v[sl], 2)
             st = prep.starts[sl]
             if prep.kind == "censored":
-                out[:, sl] = _pieces.log_bin_prob(r[sl] - h, r[sl] + h, st, lam, T)
+                out[:, sl] = kern.log_bin_prob(r[sl] - h, r[sl] + h, st, lam, T, *extra)
             else:
-                out[:, sl] = _pieces.logpdf(r[sl], st, lam, T)
+                out[:, sl] = kern.logpdf(r[sl], st, lam, T, *extra)
         return out
 
     def log_likelihood(
@@ -424,18 +433,15 @@ class FeedbackRates(PartialModel):
         if not ok.all():
             raise BadInput(f"pit: theta row(s) {np.flatnonzero(~ok).tolist()} outside support")
         r, h = prep.r, prep.half
+        T = self._T(p, 1)
+        kern, extra = self._kernel(p, 1)
+        lo_r, hi_r = np.maximum(r - h, 0.0)[None, :], (r + h)[None, :]
         if self.delay_unit == "beats":
-            lam = self._lam(p, prep.sensed_s, prep.sensed_v, 1)
-            T = self._T(p, 1)
-            kern, extra = self._kernel(p, 1)
-            lo_r = np.maximum(r - h, 0.0)[None, :]
-            lo = kern.cdf(lo_r, lam, T, *extra)
-            mass = np.exp(kern.log_bin_prob(lo_r, (r + h)[None, :], lam, T, *extra)) if h else 0.0
+            lam, pieces = self._lam(p, prep.sensed_s, prep.sensed_v, 1), ()
         else:
-            lam = self._lam(p, prep.sensed_s, prep.sensed_v, 2)
-            T = self._T(p, 1)
-            lo = _pieces.cdf(r - h, prep.starts, lam, T)
-            mass = np.exp(_pieces.log_bin_prob(r - h, r + h, prep.starts, lam, T)) if h else 0.0
+            lam, pieces = self._lam(p, prep.sensed_s, prep.sensed_v, 2), (prep.starts,)
+        lo = kern.cdf(lo_r, *pieces, lam, T, *extra)
+        mass = np.exp(kern.log_bin_prob(lo_r, hi_r, *pieces, lam, T, *extra)) if h else 0.0
         lo = lo[:, prep.inverse]
         if h:
             lo = lo + mass[:, prep.inverse] * as_rng(rng).random(lo.shape)
@@ -551,11 +557,7 @@ class FeedbackRates(PartialModel):
                 r2 = rows[:, None]
                 lam = self._lam(p, buf[r2, idx_s], buf[r2, idx_v], 1)
                 w, q = _pieces.invert(E[:, k], starts, lam)
-                lam_q = lam[rows, q]
-                ch = np.sum(
-                    U[:, k, None] * lam_q.sum(-1)[:, None] > np.cumsum(lam_q, -1)[:, :2], -1
-                )
-                buf[:, j] = w + T[rows, ch]
+                buf[:, j] = w + self._threshold(lam[rows, q], U[:, k], T, rows, shape, rng)
                 times[:, j] = s + buf[:, j]
         out = buf[:, H:]
         if resolution is not None:
@@ -567,14 +569,17 @@ class FeedbackRates(PartialModel):
                 raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
         return out.reshape(*batch, n)
 
+    @classmethod
+    def _draw(cls, lam, E, U, T, rows, shape, rng):
+        """One Eq. 16 interval per row: first spike at Exp(Lam), plus the threshold time."""
+        return E / lam.sum(-1) + cls._threshold(lam, U, T, rows, shape, rng)
+
     @staticmethod
-    def _draw(lam, E, U, T, rows, shape, rng):
-        """One Eq. 16 interval per row: first spike at Exp(Lam), origin i w.p. lam_i / Lam,
-        plus the winner's threshold time (fixed T_i, or IG(T_i, kappa_i) drawn afresh)."""
-        Lam = lam.sum(-1)
-        ch = np.sum(U[:, None] * Lam[:, None] > np.cumsum(lam, -1)[:, :2], -1)
-        thr = T[rows, ch] if shape is None else rng.wald(T[rows, ch], shape[rows, ch])
-        return E / Lam + thr
+    def _threshold(lam, U, T, rows, shape, rng):
+        """The winner's threshold time per row: origin i w.p. lam_i / Lam (rates at the first
+        spike, from U ~ U(0, 1)), then fixed T_i or IG(T_i, kappa_i) drawn afresh."""
+        ch = np.sum(U[:, None] * lam.sum(-1)[:, None] > np.cumsum(lam, -1)[:, :2], -1)
+        return T[rows, ch] if shape is None else rng.wald(T[rows, ch], shape[rows, ch])
 
 
 def delay_grid(tau_sym, tau_vag, **model_kwargs) -> dict[str, FeedbackRates]:

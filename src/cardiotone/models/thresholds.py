@@ -36,6 +36,7 @@ __all__ = [
     "kernels",
     "log_bin_prob",
     "log_conv",
+    "log_difference",
     "logpdf",
     "origin_weights",
     "sf",
@@ -124,11 +125,15 @@ def _gl_logsum(log_f, lo, hi):
 
 
 def _split_conv(r, Lam, lower, log_g, panel_a):
-    """log I(r) by two Gauss-Legendre panels split at t_s = max(lower, r - SPLIT / Lam):
-    ``panel_a`` integrates over [lower, t_s] in its own variable, where exp(-Lam (r - t)) <=
-    e^-SPLIT; the last SPLIT e-folds of the exponential are integrated in s = r - t on
-    [0, r - t_s], so neither panel has a boundary layer finer than its nodes."""
-    t_s = np.maximum(lower, r - SPLIT / Lam)
+    """log I(r) by two Gauss-Legendre panels split at
+    t_s = max(lower, r - SPLIT / Lam, min(r, 1 / Lam)): ``panel_a`` integrates over
+    [lower, t_s] in its own (logarithmic) variable, where exp(-Lam (r - t)) <= e^-SPLIT or
+    exp(Lam t) <= e; the last (at most SPLIT) e-folds of the exponential are integrated in
+    s = r - t on [0, r - t_s], so neither panel has a boundary layer finer than its nodes. The
+    1 / Lam floor keeps a threshold law that is sharp near t = 0 (IG with small kappa: mode
+    ~kappa / 3) in ``panel_a`` when Lam r < SPLIT; without it a kappa = 0.01 IG was off by
+    5e-4."""
+    t_s = np.maximum(np.maximum(lower, r - SPLIT / Lam), np.minimum(r, 1.0 / Lam))
 
     def log_f_b(x):
         return log_g(r[..., None] - x) - Lam[..., None] * x
@@ -255,6 +260,12 @@ def log_bin_prob(lo, hi, lam, T, shape, *, kind, shared_edges=False):
     else:
         f_lo, s_lo = _cdf_sf(lo, lam, T, shape, kind)
         f_hi, s_hi = _cdf_sf(hi, lam, T, shape, kind)
+    return log_difference(f_lo, s_lo, f_hi, s_hi)
+
+
+def log_difference(f_lo, s_lo, f_hi, s_hi):
+    """log(F(hi) - F(lo)) from F and 1 - F at both edges: the difference of 1 - F where
+    F(hi) > 1/2 (no cancellation in the upper tail), of F elsewhere; -inf where not positive."""
     diff = np.where(f_hi > 0.5, s_lo - s_hi, f_hi - f_lo)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(diff > 0, np.log(diff), -np.inf)
