@@ -166,14 +166,21 @@ def _random_parts(x, starts, lam, T, shape, kind):
     C_b = C_a + Lam * span
     t_a, t_b = (np.where(valid, t, 0.0)[..., None] for t in (x - a, x - a - span))
     Ti, si, Li = T[..., None, :], shape[..., None, :], Lam[..., None]
-    log_ia = _thresholds.log_conv(t_a, Li, Ti, si, kind=kind)
-    log_ib = _thresholds.log_conv(t_b, Li, Ti, si, kind=kind) - (Lam * span)[..., None]
+    # evaluated on the real pieces only (most intervals have fewer than the padded P)
+    mask = np.broadcast_to(valid[..., None], np.broadcast_shapes(t_a.shape, Ti.shape, si.shape))
+    on = _thresholds._on_mask  # -inf off the mask: P_iq = 0 there
+
+    def conv(t, L, mu, k):
+        return _thresholds.log_conv(t, L, mu, k, kind=kind)
+
+    log_ia = on(conv, mask, t_a, Li, Ti, si)
+    log_ib = on(conv, mask, t_b, Li, Ti, si) - (Lam * span)[..., None]
     with np.errstate(divide="ignore", invalid="ignore"):
         log_d = log_ia + np.log1p(-np.exp(np.minimum(log_ib - log_ia, 0.0)))
         log_p = np.where(valid[..., None], np.log(lam / Li), -np.inf)
-    log_d = np.where(valid[..., None] & (log_ib < log_ia), log_d - C_a[..., None], -np.inf)
+    log_d = np.where(mask & (log_ib < log_ia), log_d - C_a[..., None], -np.inf)
     g = [
-        fn(t, Ti, si, kind=kind)
+        on(partial(fn, kind=kind), mask, t, Ti, si)
         for t in (t_a, t_b)
         for fn in (_thresholds.threshold_logcdf, _thresholds.threshold_logsf)
     ]
