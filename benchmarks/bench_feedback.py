@@ -3,7 +3,8 @@
 - Log-likelihood of 100 000 intervals (nsr001, 128 Hz annotations) for 64 theta rows, delays in
   beats: the grouped sufficient-statistics path against the per-(RR, sensed pair) evaluation of
   Eq. 16 (``method="direct"``) in the same run; censored and density. Target <= 50 ms.
-- The same with delays in seconds (exact piecewise time rescaling; 10 000 intervals, no target).
+- The same with delays in seconds (exact piecewise time rescaling; 10 000 intervals, no target),
+  and with inverse-Gaussian thresholds (piecewise convolution; 1000 intervals, no target).
 - Simulation of 500 draws x 1000 beats (beats and seconds delays) against a plain per-beat
   Python loop for one draw x 500 beats. Target <= 2 s.
 - A fit of the first 1000 intervals of nsr001 to convergence (cardiotone.fit). Target <= 60 s.
@@ -93,6 +94,23 @@ def figures(quick: bool) -> list[Figure]:
             "none (exact piecewise rescaling)",
             None,
             f"{ms._prepare(small).starts.shape[1]} pieces max per interval",
+        )
+    )
+    n_ig = 100 if quick else 1000
+    mig = FeedbackRates("seconds", "inverse_gaussian", fixed={"tau_sym": 6.0, "tau_vag": 1.5})
+    th_ig = np.column_stack([th, np.exp(rng.uniform(np.log(1.0), np.log(1000.0), (64, 3)))])
+    ig_data = data.window(0, beats=n_ig)
+    mig.log_likelihood(th_ig, ig_data)
+    t_ig = best_time(lambda: mig.log_likelihood(th_ig, ig_data), repeat=2)
+    figs.append(
+        Figure(
+            f"feedback log-lik censored, seconds, IG thresholds, {len(ig_data)} intervals x 64",
+            t_ig,
+            None,
+            None,
+            "none (exact piecewise convolution)",
+            None,
+            "kappa log-uniform on [1, 1000]; tilting closed form or quadrature per piece",
         )
     )
     draws, beats = (50, 1000) if quick else (500, 1000)
