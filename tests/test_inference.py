@@ -386,3 +386,56 @@ def test_bad_arguments(tiny, tmp_path):
 def test_public_names():
     assert cardiotone.fit is fit and cardiotone.load_fit is load_fit
     assert cardiotone.compare is compare and cardiotone.Fit.__name__ == "Fit"
+
+
+def _gaussian_chains(rng, c=2, n=400, w=16, d=3):
+    """Independent N(0, I) 'chains' and their log densities: a sampler at stationarity."""
+    z = rng.standard_normal((c, n, w, d))
+    return z, -0.5 * np.sum(z**2, axis=-1)
+
+
+def test_lagging_walkers_found_moved_and_burnt(rng):
+    """A walker held in a minor mode 60 below the bulk fails the diagnosis; one that leaves it
+    at step 150 sets the burn-in; replace_lagging moves it onto another walker, but not when
+    more than a quarter of the ensemble lags."""
+    from cardiotone import _mcmc
+
+    pri = priors_mod.Priors(("a", "b", "c"), tuple(st.norm(0, 1) for _ in range(3)))
+    z, lp = _gaussian_chains(rng)
+    assert not _mcmc.lagging_walkers(lp, 3).any()
+    assert _mcmc._lag_burn(lp, 3) == 0
+    stuck_z, stuck_lp = z.copy(), lp.copy()
+    stuck_z[1, :, 5] += 11.0
+    stuck_lp[1, :, 5] -= 60.0
+    lag = _mcmc.lagging_walkers(stuck_lp, 3)
+    assert lag.sum() == 1 and lag[1, 5]
+    d = _mcmc.diagnose(stuck_z, stuck_lp, pri, ["a", "b", "c"])
+    assert any(f.startswith("lagging walkers: 1 walker") for f in d.failed), d.failed
+    left = lp.copy()
+    left[1, :150, 5] -= 60.0
+    d = _mcmc.diagnose(z, left, pri, ["a", "b", "c"])
+    assert d.burn >= 150 and not any(f.startswith("lagging") for f in d.failed)
+    assert _mcmc.diagnose(z, lp, pri, ["a", "b", "c"], min_burn=180).burn >= 180
+    z1, lp1, moved = _mcmc.replace_lagging(stuck_z[1, -1], stuck_lp[1, -1], lag[1], rng)
+    assert moved == 1 and np.isclose(lp1[5], -0.5 * np.sum(z1[5] ** 2))
+    assert any(np.array_equal(z1[5], stuck_z[1, -1, j]) for j in range(16) if j != 5)
+    many = np.zeros(16, dtype=bool)
+    many[:5] = True
+    assert _mcmc.replace_lagging(z1, lp1, many, rng)[2] == 0
+
+
+@pytest.mark.slow
+def test_no_walker_left_in_a_minor_mode_on_nsr001():
+    """nsr001's first 1000 intervals with the feedback model and a wide PARASYM prior: the mode
+    search lands in a minor mode; before lagging walkers were moved, one walker of 32 stayed
+    about 100 below the others for the whole run (seed 1). Now no draw lies below the bulk by
+    more than the lag threshold (about a minute)."""
+    from cardiotone import _mcmc
+    from cardiotone.models import FeedbackRates
+
+    data = cardiotone.load_record("nsr001", download=False).window(0, beats=1000)
+    wide = {"sym": st.loguniform(0.01, 1e4), "parasym": st.loguniform(0.01, 1e4)}
+    f = fit(FeedbackRates(), data, priors=wide, rng=1, progress=False)
+    lp = f.posterior["sample_stats"]["lp"].values
+    assert f.convergence.converged
+    assert lp.min() > np.median(lp) - _mcmc.lag_threshold(6)

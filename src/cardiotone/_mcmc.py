@@ -18,6 +18,7 @@ from pathlib import Path
 import emcee
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
+from scipy.stats import chi2
 
 from ._io import atomic_path
 from .errors import BadInput
@@ -31,12 +32,16 @@ __all__ = [
     "diagnose",
     "find_mode",
     "initial_ball",
+    "lagging_walkers",
+    "replace_lagging",
     "run_block",
 ]
 
 TAU_FACTOR = 50  # chain length (after burn-in) > 50 tau for every parameter
 RHAT_MAX = 1.01  # rank-normalised split R-hat across ensembles
 ESS_MIN = 400  # bulk ESS
+LAG_TAIL = 1e-9  # a walker is "lagging" when its log density sits beyond this chi^2 tail
+LAG_WINDOW = 100  # steps over which a lagging walker's median log density is taken
 
 
 class LogPosterior:
@@ -232,6 +237,53 @@ def run_block(task):
     return sampler.get_chain(), sampler.get_log_prob(), sampler.backend.accepted.copy()
 
 
+# ------------------------------------------------------------------ lagging walkers
+def lag_threshold(ndim: int) -> float:
+    """Log-density drop beyond which a point is outside the posterior's bulk: near a mode the
+    drop from the maximum is ~ chi^2_ndim / 2, so a drop of chi2.isf(LAG_TAIL, ndim) / 2 (25 at
+    6 parameters) has probability ~1e-9 per draw."""
+    return float(chi2.isf(LAG_TAIL, ndim) / 2.0)
+
+
+def lagging_walkers(lp: np.ndarray, ndim: int) -> np.ndarray:
+    """Walkers (C, W) stuck in a minor mode: their median log density over the steps of ``lp``
+    (C, n, W) lies more than half of :func:`lag_threshold` below the median walker's (a
+    median over many steps varies far less than one draw; a false alarm only costs a longer
+    burn-in).
+
+    An ensemble started in a small ball at a local maximum of the mode search can leave one or
+    two walkers there after the rest found the main mode (seen on nsr001 with the feedback
+    model: one walker of 32 at 100 below the others, which R-hat across ensembles does not
+    see, and PSIS-LOO does: 514 of 984 intervals with Pareto k > 0.7)."""
+    med = np.median(lp, axis=1)  # (C, W)
+    return med < np.median(med) - 0.5 * lag_threshold(ndim)
+
+
+def replace_lagging(z, lp, lagging, rng):
+    """Move each lagging walker of one ensemble (``z`` (W, ndim), ``lp`` (W,), ``lagging``
+    (W,)) onto the position of a distinct randomly chosen other walker, when at most a quarter
+    of the ensemble lags (a larger share is still burning in, and copying it onto a few walkers
+    would collapse the ensemble). The draws before a replacement are burn-in
+    (``diagnose(..., min_burn=)``). Returns new (z, lp) and the number moved."""
+    bad = np.flatnonzero(lagging)
+    if bad.size == 0 or bad.size > lagging.size // 4:
+        return z, lp, 0
+    src = rng.choice(np.flatnonzero(~lagging), size=bad.size, replace=False)
+    z, lp = z.copy(), lp.copy()
+    z[bad], lp[bad] = z[src], lp[src]
+    return z, lp, int(bad.size)
+
+
+def _lag_burn(lp: np.ndarray, ndim: int) -> int:
+    """First step after which no walker's log density drops below the bulk (median of the
+    second half) by more than :func:`lag_threshold`: the draws of a walker still climbing
+    out of a minor mode are burn-in however short the autocorrelation time is."""
+    n = lp.shape[1]
+    low = lp < np.median(lp[:, n // 2 :]) - lag_threshold(ndim)  # (C, n, W)
+    steps = np.flatnonzero(low.any(axis=(0, 2)))
+    return int(steps[-1]) + 1 if steps.size else 0
+
+
 # ------------------------------------------------------------------ diagnostics
 @dataclass(frozen=True)
 class Diagnostics:
@@ -279,16 +331,21 @@ def _steps(tau: np.ndarray, n: int, factor: float) -> int:
     return int(np.ceil(factor * t)) if np.isfinite(t) else n
 
 
-def diagnose(z: np.ndarray, priors: Priors, names) -> Diagnostics:
-    """Burn-in, thinning and the three convergence criteria for chains z (C, L, W, ndim)."""
+def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int = 0):
+    """Burn-in, thinning and the convergence criteria (a :class:`Diagnostics`) for chains z
+    (C, L, W, ndim) with log densities lp (C, L, W): length > 50 tau, R-hat, bulk ESS, and no
+    lagging walker in the kept part. Burn-in is at least 2 tau, lasts until every walker has
+    reached the bulk (:func:`_lag_burn`) and covers ``min_burn`` steps (walkers moved by
+    :func:`replace_lagging` at that step)."""
     import arviz_stats as azs
 
-    n = z.shape[1]
+    n, ndim = z.shape[1], z.shape[-1]
     tau_all = integrated_time(z)
-    burn = min(_steps(tau_all, n, 2.0), n // 2)
+    burn = min(max(_steps(tau_all, n, 2.0), _lag_burn(lp, ndim)), n // 2)
     tau = integrated_time(z[:, burn:]) if n - burn >= 8 else tau_all
     # a too-short chain keeps half (and fails the length test)
     burn = min(max(burn, _steps(tau, n, 2.0)), n // 2)
+    burn = max(burn, min(min_burn, n - 8))
     t = float(np.max(tau))
     thin = max(1, min(int(t // 2) if np.isfinite(t) else n, (n - burn) // 8))  # >= 8 per walker
     x = walker_major(priors.from_unconstrained(z[:, burn::thin])[0])
@@ -309,6 +366,14 @@ def diagnose(z: np.ndarray, priors: Priors, names) -> Diagnostics:
     j = int(np.nanargmin(np.where(np.isfinite(ess_b), ess_b, -np.inf)))
     if not ess_b[j] >= ESS_MIN:
         failed.append(f"bulk ESS: {ess_b[j]:.0f} for {names[j]}, not >= {ESS_MIN}")
+    if burn < min_burn:
+        failed.append(f"moved walkers: {n} steps, the last walkers were moved at {min_burn}")
+    lag = lagging_walkers(lp[:, burn:], ndim)
+    if lag.any():
+        failed.append(
+            f"lagging walkers: {int(lag.sum())} walker(s) with median log density more than "
+            f"{lag_threshold(ndim):.0f} below the others (stuck in a minor mode)"
+        )
     return Diagnostics(n, burn, thin, tau, rhat, ess_b, ess_t, tuple(failed))
 
 
@@ -346,7 +411,8 @@ class Checkpoint:
             raise BadInput(f"backend path {self.path} exists and is not a file")
 
     def load(self):
-        """(entropy, z (C, L, W, d), lp (C, L, W), accepted (C, W)) or None if no file."""
+        """(entropy, z (C, L, W, d), lp (C, L, W), accepted (C, W), last_move) or None if no
+        file; ``last_move`` is the step at which lagging walkers were last moved (0: never)."""
         import h5py
 
         if not self.path.exists():
@@ -368,13 +434,14 @@ class Checkpoint:
                 z = np.stack([f[g]["chain"][:n] for g in groups])
                 lp = np.stack([f[g]["log_prob"][:n] for g in groups])
                 acc = np.stack([f[g]["accepted"][...] for g in groups])
+                last_move = int(f.attrs.get("cardiotone_last_move", 0))
         except OSError as exc:
             raise BadInput(
                 f"backend {self.path} cannot be read ({exc}); delete it to start afresh"
             ) from None
-        return entropy, z, lp, acc
+        return entropy, z, lp, acc, last_move
 
-    def save(self, entropy: int, z: np.ndarray, lp: np.ndarray, accepted: np.ndarray, meta: dict):
+    def save(self, entropy: int, z, lp, accepted, meta: dict, last_move: int = 0):
         """Write the whole run atomically (temporary file, then os.replace)."""
         import h5py
 
@@ -394,3 +461,4 @@ class Checkpoint:
                 f.attrs["cardiotone_fingerprint"] = self.fingerprint
                 f.attrs["cardiotone_entropy"] = str(entropy)
                 f.attrs["cardiotone_run"] = json.dumps(meta)
+                f.attrs["cardiotone_last_move"] = int(last_move)

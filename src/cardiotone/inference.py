@@ -351,7 +351,7 @@ def fit(
     stored = ckpt.load() if ckpt is not None else None
 
     if stored is not None and stored[1].shape[1] > 0:
-        entropy, z, lp, accepted = stored
+        entropy, z, lp, accepted, last_move = stored
         start = {"resumed_at_step": int(z.shape[1])}
     else:
         entropy = _entropy(rng)
@@ -361,13 +361,14 @@ def fit(
         z = np.stack([b[0] for b in balls])[:, None]  # the ball as step "-1", dropped below
         lp = np.stack([b[1] for b in balls])[:, None]
         accepted = np.zeros((chains, nwalkers))
+        last_move = 0
         mode = pri.from_unconstrained(z_mode)[0]
         start = {
             "mode": dict(zip(model.param_names, map(float, mode), strict=True)),
             "mode_log_density": lp_mode,
         }
-    z, lp, accepted, diag = _sample(
-        post, z, lp, accepted, entropy, max_steps, progress, pool, ckpt,
+    z, lp, accepted, diag, moved = _sample(
+        post, z, lp, accepted, last_move, entropy, max_steps, progress, pool, ckpt,
         meta={"model": spec, "record": data.record, "priors": pri.describe()},
         fresh="mode" in start,
     )  # fmt: skip
@@ -414,6 +415,7 @@ def fit(
             "seed_entropy": str(entropy),
             "backend": None if backend is None else str(backend),
             "chain_layout": "chain = ensemble; draw = walker * n_kept + kept step",
+            "lagging_walkers_moved": moved,
             **start,
         },
         "convergence": conv.to_dict(),
@@ -423,8 +425,11 @@ def fit(
     return Fit(posterior=tree, model=model, data=data, priors=pri, convergence=conv)
 
 
-def _sample(post, z, lp, accepted, entropy, max_steps, progress, pool, ckpt, meta, fresh):
-    """Run blocks until converged or max_steps; returns (z, lp, accepted, diagnostics).
+def _sample(post, z, lp, accepted, last_move, entropy, max_steps, progress, pool, ckpt, meta,
+            fresh):  # fmt: skip
+    """Run blocks until converged or max_steps; returns (z, lp, accepted, diagnostics, number
+    of lagging walkers moved in this call). ``last_move``: the step at which walkers were last
+    moved (burn-in covers it).
 
     With ``fresh`` the first "step" of z/lp is the initial ball, which is dropped."""
     from tqdm.auto import tqdm
@@ -433,6 +438,7 @@ def _sample(post, z, lp, accepted, entropy, max_steps, progress, pool, ckpt, met
     names = post.model.param_names
     chains = z.shape[0]
     n_done = 0 if fresh else z.shape[1]
+    moved = 0
     target = min(max_steps, INITIAL_BLOCK) if fresh else None
     bar = tqdm(total=chains * max_steps, disable=not progress, delay=1.0, unit="step",
                desc=f"fit {post.model.name}", leave=False)  # fmt: skip
@@ -440,15 +446,17 @@ def _sample(post, z, lp, accepted, entropy, max_steps, progress, pool, ckpt, met
     try:
         while True:
             if target is None:
-                diag = _mcmc.diagnose(z, post.priors, names)
+                diag = _mcmc.diagnose(z, lp, post.priors, names, min_burn=last_move)
                 if diag.converged or n_done >= max_steps:
-                    return z, lp, accepted, diag
+                    return z, lp, accepted, diag, moved
                 target = _mcmc.next_length(diag, max_steps)
                 bar.set_postfix_str(diag.failed[0].split(":")[0], refresh=False)
             n = target - n_done
+            starts, m = _restarts(z, lp, entropy, n_done, fresh)
+            if m:
+                moved, last_move = moved + m, n_done
             tasks = [
-                (post, z[k, -1], lp[k, -1], n, _mcmc.block_seed(entropy, k, n_done))
-                for k in range(chains)
+                (post, *starts[k], n, _mcmc.block_seed(entropy, k, n_done)) for k in range(chains)
             ]
             results = []
             for res in mapper(_mcmc.run_block, tasks):
@@ -463,9 +471,27 @@ def _sample(post, z, lp, accepted, entropy, max_steps, progress, pool, ckpt, met
             accepted = accepted + np.stack([r[2] for r in results])
             n_done, target = target, None
             if ckpt is not None:
-                ckpt.save(entropy, z, lp, accepted, meta)
+                ckpt.save(entropy, z, lp, accepted, meta, last_move)
     finally:
         bar.close()
+
+
+def _restarts(z, lp, entropy, n_done, fresh):
+    """Each ensemble's starting (z, lp) for the next block and the number of walkers moved:
+    its last state, with walkers that lag in a minor mode over the last steps moved onto
+    other walkers (:func:`_mcmc.replace_lagging`; a function of the stored chains and the
+    seed, so a resumed run moves the same walkers)."""
+    last = [(z[k, -1], lp[k, -1]) for k in range(z.shape[0])]
+    if fresh:
+        return last, 0
+    lagging = _mcmc.lagging_walkers(lp[:, -_mcmc.LAG_WINDOW :], z.shape[-1])
+    out, moved = [], 0
+    for k, (zk, lpk) in enumerate(last):
+        rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(k, n_done, 1)))
+        zk, lpk, m = _mcmc.replace_lagging(zk, lpk, lagging[k], rng)
+        out.append((zk, lpk))
+        moved += m
+    return out, moved
 
 
 # ----------------------------------------------------------------------- DataTree
