@@ -5,7 +5,9 @@ Case I (ConstantRates) must be flat in N once the data are preprocessed (sorted,
 counted; that one-off cost is reported in the note), because its fast paths cost O(log N)
 (Eq. 16 through the sufficient statistics [26]) or O(#distinct) (censored). The baseline is the
 direct O(N) per-interval evaluation, timed in the same run. Case III (FeedbackRates) has no
-sufficient statistic: its cost is linear in N, and the figure checks the log-log slope.
+sufficient statistic of fixed size: nearly every simulated interval is its own (RR, sensed pair)
+entry of the grouped path's sparse form, so its cost is linear in N, and the figure checks the
+log-log slope.
 
 "One evaluation" is one theta row. "Full fit" is :func:`cardiotone.fit` with a fixed budget
 (2 ensembles, ``FIT_STEPS`` steps per walker, stopping there unconverged) so that the figures
@@ -34,11 +36,13 @@ THETA_FEEDBACK = np.array([2.0, 1.5, 3.0, 0.50, 0.64, 0.80])
 FEEDBACK_BLOCK = 100_000  # feedback data: independent simulated series of this length, joined
 FIT_STEPS = 200  # fixed budget per fit: steps per walker, 2 ensembles, default walkers
 FIT_MEMORY_CAP = 8 * 1024**3  # bytes of address space per fit process
-#: Largest N fitted per case. The simulated feedback series have ~N distinct (RR, sensed pair)
-#: triples (too many groups for the sufficient-statistics tables), so one 64-row evaluation
-#: costs about 4.5 s at N = 1e5 and the fixed budget needs well over a thousand of them: a fit
-#: at 1e5 ran 9.5 minutes without finishing its mode search. Rows above the limit are not run.
-FIT_MAX_N = {"constant censored": 1_000_000, "feedback censored": 10_000}
+#: Largest N fitted per case; rows above it are not run. The simulated feedback series have
+#: 0.7-0.95 N distinct (RR, sensed pair) triples and too many groups x values (2e4 x 340 at
+#: N = 1e5) for the dense tables of ``models._grouped``, so they take its sparse form: one
+#: 64-row censored evaluation costs 0.13 s at N = 1e5 and 0.68 s at 1e6, against 2.1 s and 27 s
+#: by the per-triple path that stopped these fits at 1e4. The fit at 1e6 took 6.5-6.7 minutes
+#: in two runs (7.1-7.5 with the pointwise log-likelihood for LOO, per triple), peak RSS 4.8 GB.
+FIT_MAX_N = {"constant censored": 1_000_000, "feedback censored": 1_000_000}
 FLAT_FACTOR = 3.0  # "flat": cost at N within this factor of the cost at N = 1e3
 SLOPE_RANGE = (0.8, 1.2)  # "linear": log-log slope of cost against N
 
@@ -165,8 +169,7 @@ def _fit_rows(label: str, quick: bool, *, growth: str) -> list[Figure]:
         if n > FIT_MAX_N[label]:
             figs.append(
                 Figure(name, float("nan"), "same fit at N=1e3", ts[0] if ts else None, "-", None,
-                       "not run (FIT_MAX_N: each 64-row evaluation costs about 64x the one-row "
-                       "log-likelihood time above, over a thousand of them per fit)")
+                       "not run (above FIT_MAX_N)")
             )  # fmt: skip
             continue
         m = _fit_once(label, n, steps)

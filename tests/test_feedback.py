@@ -276,10 +276,10 @@ def test_delay_grid():
     assert m.likelihood == "density" and m.n_conditioning == 8
 
 
-@pytest.mark.parametrize("lik", ["censored", "density"])
-def test_grouped_fast_path_equals_direct_on_nsr001(nsr001, lik, rng):
-    data = nsr001.window(0, beats=20000)
-    m = FeedbackRates(likelihood=lik, fixed={"tau_sym": 6, "tau_vag": 3})
+def _grouped_rows(rng):
+    """16 theta rows for the grouped path on 128 Hz data (RR >= 0.44 s): random ones,
+    denervated ones (-inf where an RR falls in [T_sym, T_int), finite in row 8) and thresholds
+    inside one bin and on bin edges."""
     th = np.column_stack(
         [
             rng.uniform(0, 20, 16),
@@ -294,16 +294,60 @@ def test_grouped_fast_path_equals_direct_on_nsr001(nsr001, lik, rng):
     th[3:6, 2] = 0.0
     th[6] = [4.0, 1.0, 6.0, 0.4, 0.4 + 1 / 512, 0.6]  # two thresholds inside one bin
     th[7, 3:] = [0.5 - 1 / 256, 0.625 + 1 / 256, 0.75]  # thresholds on bin edges
-    assert m._prepare(data).groups is not None
+    th[8] = [0.0, 1.0, 6.0, 0.3, 0.35, 0.6]  # denervated, no RR below T_int
+    return th
+
+
+def _assert_grouped_equals_direct(m, data, th):
+    """The grouped path against method="direct" (and that against the pointwise sum)."""
     fast = m.log_likelihood(th, data)
     direct = m.log_likelihood(th, data, method="direct")
     assert np.array_equal(np.isfinite(fast), np.isfinite(direct))
-    assert np.isfinite(direct).sum() >= 8
     fin = np.isfinite(direct)
+    assert fin.sum() >= 8 and fin[8]
     np.testing.assert_allclose(fast[fin], direct[fin], rtol=1e-9)
     np.testing.assert_allclose(
         direct, m.log_likelihood(th, data, pointwise=True).sum(-1), rtol=1e-12
     )
+    return fast
+
+
+@pytest.mark.parametrize("lik", ["censored", "density"])
+def test_grouped_fast_path_equals_direct_on_nsr001(nsr001, lik, rng):
+    data = nsr001.window(0, beats=20000)
+    m = FeedbackRates(likelihood=lik, fixed={"tau_sym": 6, "tau_vag": 3})
+    assert not m._prepare(data).groups.sparse
+    _assert_grouped_equals_direct(m, data, _grouped_rows(rng))
+
+
+@pytest.mark.parametrize("lik", ["censored", "density"])
+def test_sparse_groups_equal_dense_and_direct_on_nsr001(nsr001, lik, rng, monkeypatch):
+    """The sparse form, forced by a tiny MAX_TABLE, against the dense form and direct."""
+    data = nsr001.window(0, beats=20000)
+    th = _grouped_rows(rng)
+    fixed = {"tau_sym": 6, "tau_vag": 3}
+    dense = FeedbackRates(likelihood=lik, fixed=fixed).log_likelihood(th, data)
+    monkeypatch.setattr("cardiotone.models._grouped.MAX_TABLE", 0)
+    m = FeedbackRates(likelihood=lik, fixed=fixed)
+    assert m._prepare(data).groups.sparse
+    sparse = _assert_grouped_equals_direct(m, data, th)
+    np.testing.assert_allclose(sparse, dense, rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def sim_1e5():
+    """1e5 feedback intervals at 128 Hz as in benchmarks/bench_scaling.py: nearly every
+    interval is its own (RR, sensed pair) triple, ~2e4 groups x 346 values."""
+    theta = np.array([2.0, 1.5, 3.0, 0.50, 0.64, 0.80])
+    return _sim(FeedbackRates(), theta, 100_000, seed=11, resolution=1 / 128)
+
+
+@pytest.mark.parametrize("lik", ["censored", "density"])
+def test_sparse_groups_equal_direct_on_simulated_1e5(sim_1e5, lik, rng):
+    m = FeedbackRates(likelihood=lik)
+    groups = m._prepare(sim_1e5).groups
+    assert groups is not None and groups.sparse
+    _assert_grouped_equals_direct(m, sim_1e5, _grouped_rows(rng))
 
 
 def _sim_observed(theta, n, seed, burn=200, taus=(8, 2), d=1 / 128):

@@ -6,13 +6,28 @@ and a few thousand distinct pairs ("groups"). Within a group the sufficient stat
 apply: with f_i = lam_i exp(Lam (T_i - T_3)) and c_k = f_1 + ... + f_k, an RR in
 [T_k, T_{k+1}) contributes log c_k - Lam (r - T_3) (density), and a sampling bin [r - h, r + h]
 lying inside [T_k, T_{k+1}] contributes log c_k - log Lam - Lam (r - h - T_3)
-+ log(1 - exp(-2 h Lam)) (censored). Counts and sums of r per group and region come from
-cumulative tables over the distinct RR values, so the cost per theta row is O(#groups), not
-O(N). Since Lam = lam_S(a) + lam_I + lam_V(b) for the group of sensed values (a, b), every
-exponential factorises into per-value factors (computed on the ~100 values, then gathered),
-and log c_1 = log lam_S + Lam (T_1 - T_3) needs no logarithm per group. Bins that straddle a
-threshold (at most a few values) are evaluated by the ``_eq16`` kernels. Exact: agrees with
-per-interval evaluation to rounding.
++ log(1 - exp(-2 h Lam)) (censored). So an RR r in region k of group g contributes
+L_k[g] - Lam[g] r, where L_k depends on the rates and thresholds only. Since
+Lam = lam_S(a) + lam_I + lam_V(b) for the group of sensed values (a, b), every exponential
+factorises into per-value factors (computed on the ~100 values, then gathered), and
+log c_1 = log lam_S + Lam (T_1 - T_3) needs no logarithm per group.
+
+The counts and sums of r per group and region come in one of two forms:
+
+dense
+    cumulative tables over the distinct RR values, shape (#values + 1, #groups), so the cost
+    per theta row is O(#groups), not O(N). Used while the tables have at most ``MAX_TABLE``
+    cells: the real records' concentrated RR values give a few thousand groups.
+sparse
+    the nonzero (value, group) cells ("entries") with their counts, sorted by value: the
+    entries of one region are a contiguous range, summed by two dot products of length
+    #entries per region. Memory is O(#entries) and the cost per theta row
+    O(#groups + #entries). Used when the dense tables would be too big, as on the widely
+    spread simulated series of ``benchmarks/bench_scaling.py`` (2e4 groups x 340 values at
+    N = 1e5, nearly one entry per interval).
+
+Bins that straddle a threshold (at most a few values) are evaluated by the ``_eq16`` kernels.
+Exact: agrees with per-interval evaluation to rounding.
 """
 
 from __future__ import annotations
@@ -25,45 +40,49 @@ from . import _eq16
 
 __all__ = ["GroupTables"]
 
-MAX_TABLE = 5_000_000  # groups x distinct values above which the per-interval path is used
+MAX_TABLE = 5_000_000  # cells of a dense table, (distinct values + 1) x groups, at most
 CHUNK = 2**15  # elements of the (rows, G) temporaries evaluated at once (memory-bound)
 
 
 @dataclass(frozen=True)
 class GroupTables:
-    """Cumulative count and sum tables of RR values per group (data-only)."""
+    """Counts and sums of RR values per group, in the dense or the sparse form (data-only)."""
 
     values: np.ndarray  # (D,) distinct RR, ascending
     ga: np.ndarray  # (G,) sensed sympathetic value of each group (label in 0..A-1)
     gb: np.ndarray  # (G,) sensed vagal value of each group (label in 0..V-1)
-    cc: np.ndarray  # (D + 1, G) counts of values below index d
-    cs: np.ndarray  # (D + 1, G) sums of values below index d
     half: float  # half bin width (0 for the density)
-    by_value: tuple  # (indptr, groups, counts): per distinct value the groups holding it
+    by_value: tuple  # (ptr, groups, counts): entries sorted by value, value d at ptr[d]:ptr[d+1]
+    sums: np.ndarray  # (E,) count x value of each entry
+    cc: np.ndarray | None  # dense: (D + 1, G) counts of values below index d; sparse: None
+    cs: np.ndarray | None  # dense: (D + 1, G) sums of values below index d; sparse: None
 
     @property
     def n_groups(self) -> int:
         return self.ga.size
 
+    @property
+    def sparse(self) -> bool:
+        """True when the dense tables would have more than MAX_TABLE cells."""
+        return self.cc is None
+
     @classmethod
-    def build(cls, r, a, b, half: float) -> GroupTables | None:
+    def build(cls, r, a, b, half: float) -> GroupTables:
         """Tables for RR ``r`` whose sensed values have labels ``a`` (sympathetic) and ``b``
-        (vagal), non-negative integers; None if the tables would be too big."""
+        (vagal), non-negative integers: the entries always, the dense tables if they fit."""
         values, d = np.unique(r, return_inverse=True)
         pairs, group = np.unique(np.stack([a, b], axis=1), axis=0, return_inverse=True)
         n_groups = len(pairs)
-        if n_groups * (values.size + 1) > MAX_TABLE:
-            return None
-        counts = np.bincount(group.ravel() * values.size + d, minlength=n_groups * values.size)
-        counts = counts.reshape(n_groups, values.size).astype(np.float64)
-        cc = np.zeros((values.size + 1, n_groups))
-        cs = np.zeros((values.size + 1, n_groups))
-        np.cumsum(counts.T, axis=0, out=cc[1:])
-        np.cumsum(counts.T * values[:, None], axis=0, out=cs[1:])
-        dd, gg = np.nonzero(counts.T)
+        keys, counts = np.unique(d.ravel() * n_groups + group.ravel(), return_counts=True)
+        dd, gg = np.divmod(keys, n_groups)
+        counts = counts.astype(np.float64)
+        sums = counts * values[dd]
         ptr = np.zeros(values.size + 1, dtype=np.intp)
         np.cumsum(np.bincount(dd, minlength=values.size), out=ptr[1:])
-        return cls(values, pairs[:, 0], pairs[:, 1], cc, cs, float(half), (ptr, gg, counts[gg, dd]))
+        cc = cs = None
+        if n_groups * (values.size + 1) <= MAX_TABLE:
+            cc, cs = (_cumulative(x, dd, gg, values.size, n_groups) for x in (counts, sums))
+        return cls(values, pairs[:, 0], pairs[:, 1], float(half), (ptr, gg, counts), sums, cc, cs)
 
     def log_likelihood(self, lam_s, lam_i, lam_v, T) -> np.ndarray:
         """Sum of log-likelihoods over all intervals, shape (B,), for the rates ``lam_s``
@@ -73,26 +92,30 @@ class GroupTables:
 
         Per group, with n_k, N = n_1 + n_2 + n_3 the counts and S the sum of RR in the three
         regions, the terms of the module docstring add up to
-        n_1 log lam_S + n_2 log c_2 + n_3 log c_3 + Lam (n_1 (T_1 - T_3) + N T_3 - S)
-        (+ N (log(1 - exp(-2 h Lam)) - log Lam + h Lam) when censored)."""
+        n_1 L_1 + n_2 L_2 + n_3 L_3 - Lam S
+        = n_1 log lam_S + n_2 log c_2 + n_3 log c_3 + Lam (n_1 (T_1 - T_3) + N T_3 - S)
+        (+ N (log(1 - exp(-2 h Lam)) - log Lam + h Lam) when censored), with L_k of
+        :meth:`_group_terms`; the dense form sums this over groups, the sparse form sums
+        c_e (L_k[g_e] - Lam[g_e] r_e) over the entries of each region."""
+        lower, upper, below = self._bounds(T)
+        regions = self._sparse if self.sparse else self._dense
         rows = max(1, CHUNK // self.n_groups)  # a row block's (rows, G) arrays stay in cache
+        blocks = [slice(i, i + rows) for i in range(0, T.shape[0], rows)]
         total = np.concatenate(
             [
-                self._regions(
-                    lam_s[i : i + rows], lam_i[i : i + rows], lam_v[i : i + rows], T[i : i + rows]
-                )
-                for i in range(0, T.shape[0], rows)
+                regions(*self._group_terms(lam_s[s], lam_i[s], lam_v[s], T[s]), lower[s], upper[s])
+                for s in blocks
             ]
         )
         if self.half > 0:
             total += self._straddling(lam_s, lam_i, lam_v, T)
+        total[below] = -np.inf  # some RR lies below T_1 (every value is in some group)
         return total
 
-    def _regions(self, lam_s, lam_i, lam_v, T) -> np.ndarray:
-        """:meth:`log_likelihood` without the straddling bins, for one block of rows."""
-        v, h, ga, gb = self.values, self.half, self.ga, self.gb
-        B, D = T.shape[0], v.size
-        T1, T2, T3 = (T[:, k : k + 1] for k in range(3))
+    def _bounds(self, T):
+        """Value-index bounds ``lower``, ``upper`` (B, 3) of the RR of each region (bins that
+        straddle a threshold left out) and whether some RR lies below T_1 (B,)."""
+        v, h = self.values, self.half
         if h > 0:
             lower = np.searchsorted(v, T + h, side="left")
             upper = np.searchsorted(v, T[:, 1:] - h, side="right")
@@ -101,44 +124,72 @@ class GroupTables:
             lower = np.searchsorted(v, T, side="left")
             upper = lower[:, 1:]
             below = lower[:, 0]
-        upper = np.maximum(np.column_stack([upper, np.full(B, D)]), lower)
-        cc, cs = self.cc, self.cs
-        n1, n2, n3 = (cc[upper[:, k]] - cc[lower[:, k]] for k in range(3))  # (B, G) each
-        N = n1 + n2
-        N += n3
-        lin = cs[lower[:, 0]]  # becomes n_1 (T_1 - T_3) + N T_3 - S
-        for k in range(3):
-            lin -= cs[upper[:, k]]
-            if k:
-                lin += cs[lower[:, k]]
-        lin += N * T3
-        lin += n1 * (T1 - T3)
+        upper = np.maximum(np.column_stack([upper, np.full(T.shape[0], v.size)]), lower)
+        return lower, upper, below > 0
+
+    def _group_terms(self, lam_s, lam_i, lam_v, T):
+        """Lam and (L_1, L_2, L_3) per group, (B, G) each: an RR r in region k of group g
+        contributes L_k[g] - Lam[g] r, with L_1 = log lam_S + Lam T_1 + per and
+        L_k = log c_k + Lam T_3 + per (k = 2, 3), where per = log((1 - exp(-2 h Lam)) / Lam)
+        + h Lam when censored and 0 for the density. L_1 = -inf where lam_S = 0 (denervated)."""
+        ga, gb = self.ga, self.gb
+        T1, T2, T3 = (T[:, k : k + 1] for k in range(3))
         # exp(Lam (T_k - T_3)) factorises into per-value factors of lam_S, lam_I + lam_V;
         # np.take keeps the (B, G) arrays C-ordered (x[:, idx] returns them F-ordered)
         lam_vi = lam_v + lam_i
-        lv = np.take(lam_v, gb, axis=1)
         Lam = np.take(lam_s, ga, axis=1) + np.take(lam_vi, gb, axis=1)
-        c2 = np.take(lam_s * np.exp(lam_s * (T1 - T3)), ga, axis=1)  # c_1, then c_2
-        c2 *= np.take(np.exp(lam_vi * (T1 - T3)), gb, axis=1)
+        c = np.take(lam_s * np.exp(lam_s * (T1 - T3)), ga, axis=1)  # c_1, then c_2, c_3
+        c *= np.take(np.exp(lam_vi * (T1 - T3)), gb, axis=1)
         f2 = np.take(np.exp(lam_s * (T2 - T3)), ga, axis=1)
         f2 *= np.take(lam_i * np.exp(lam_vi * (T2 - T3)), gb, axis=1)
-        c2 += f2
-        zero = lam_s == 0  # denervated: log lam_S = -inf, allowed where n_1 = 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            total = lin
-            total *= Lam
-            total += n1 * np.take(np.log(np.where(zero, 1.0, lam_s)), ga, axis=1)
-            total += n2 * np.log(c2)
-            c2 += lv  # c_3
-            total += n3 * np.log(c2)
-            if h > 0:  # per-count constant of a censored bin
-                per = np.log(-np.expm1(-2.0 * h * Lam) / Lam)
-                per += h * Lam
-                total += N * per
-        total = total.sum(axis=1)
-        if zero.any():
-            total[np.any((n1 > 0) & np.take(zero, ga, axis=1), axis=1)] = -np.inf
-        total[below > 0] = -np.inf  # some RR lies below T_1 (every value is in some group)
+        c += f2
+        base = Lam * T3  # Lam T_3 + per
+        if self.half > 0:
+            per = np.log(-np.expm1(-2.0 * self.half * Lam) / Lam)
+            per += self.half * Lam
+            base += per
+        with np.errstate(divide="ignore"):
+            L1 = np.take(np.log(lam_s), ga, axis=1)
+        L1 += Lam * (T1 - T3)
+        L1 += base
+        L2 = np.log(c)
+        L2 += base
+        c += np.take(lam_v, gb, axis=1)
+        L3 = np.log(c, out=c)
+        L3 += base
+        return Lam, (L1, L2, L3)
+
+    def _dense(self, Lam, L, lower, upper) -> np.ndarray:
+        """Sum over groups of n_1 L_1 + n_2 L_2 + n_3 L_3 - Lam S from the cumulative tables."""
+        cc, cs = self.cc, self.cs
+        S = cs[upper[:, 0]] - cs[lower[:, 0]]
+        for k in (1, 2):
+            S += cs[upper[:, k]]
+            S -= cs[lower[:, k]]
+        total = np.multiply(S, Lam, out=S)
+        np.negative(total, out=total)
+        n1 = cc[upper[:, 0]] - cc[lower[:, 0]]
+        L1 = L[0]
+        dead = np.isneginf(L1)  # denervated (lam_S = 0): a -inf term only where n_1 > 0
+        if dead.any():
+            L1 = np.where(dead & (n1 == 0), 0.0, L1)
+        total += n1 * L1
+        for k in (1, 2):
+            total += (cc[upper[:, k]] - cc[lower[:, k]]) * L[k]
+        return total.sum(axis=1)
+
+    def _sparse(self, Lam, L, lower, upper) -> np.ndarray:
+        """Sum over the entries e of c_e L_k[g_e] - Lam[g_e] c_e r_e: sorted by value, the
+        entries of region k are one contiguous range. c_e > 0, so L_1 = -inf (denervated)
+        makes exactly the rows with region-1 entries -inf."""
+        ptr, groups, counts = self.by_value
+        start, stop = ptr[lower], ptr[upper]
+        total = np.zeros(Lam.shape[0])
+        for i in range(Lam.shape[0]):
+            for k in range(3):
+                sl = slice(start[i, k], stop[i, k])
+                g = groups[sl]
+                total[i] += counts[sl] @ np.take(L[k][i], g) - self.sums[sl] @ np.take(Lam[i], g)
         return total
 
     def _straddling(self, lam_s, lam_i, lam_v, T) -> np.ndarray:
@@ -159,3 +210,11 @@ class GroupTables:
         lam = np.column_stack([lam_s[b, self.ga[g]], lam_i[b, 0], lam_v[b, self.gb[g]]])
         lp = _eq16.log_bin_prob(np.maximum(v[d] - h, 0.0), v[d] + h, lam, T[b])
         return np.bincount(b, weights=c * lp, minlength=T.shape[0])
+
+
+def _cumulative(x, dd, gg, n_values: int, n_groups: int) -> np.ndarray:
+    """(n_values + 1, n_groups) table: row d sums ``x`` over the entries (dd, gg) with value
+    index below d."""
+    table = np.zeros((n_values + 1, n_groups))
+    table[dd + 1, gg] = x
+    return np.cumsum(table, axis=0)

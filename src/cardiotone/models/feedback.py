@@ -123,7 +123,7 @@ class _Prepared:
     sensed_s: np.ndarray  # beats: (K,) ; seconds: (M, P) sensed RR of each piece
     sensed_v: np.ndarray
     starts: np.ndarray | None  # seconds: (M, P) piece starts
-    groups: GroupTables | None = None  # beats: per sensed-pair tables (fast path)
+    groups: GroupTables | None = None  # beats: per sensed-pair tables (fast path), dense or sparse
     log_s: np.ndarray | None = None  # beats: log of the distinct sensed RR (sigmoid argument)
     log_v: np.ndarray | None = None
 
@@ -385,9 +385,12 @@ class FeedbackRates(PartialModel):
             Per-interval terms, shape (..., len(data) - n_conditioning), 0 at intervals that
             are conditioned on (:meth:`modelled`).
         method : {"auto", "direct"}
-            ``auto`` uses, for ``beats`` delays, the grouped sufficient statistics of
-            ``_grouped`` (O(#distinct sensed pairs) per theta row) when the data are quantised
-            enough; ``direct`` evaluates Eq. 16 once per distinct (RR, sensed pair) triple.
+            ``auto`` sums, for ``beats`` delays and fixed thresholds, by the grouped sufficient
+            statistics of ``_grouped``: dense tables (O(#distinct sensed pairs) per theta row)
+            when the data are quantised enough for them to fit, else their sparse form
+            (O(#distinct sensed pairs + #distinct (RR, sensed pair) triples) per row, with a
+            few multiply-adds per triple); ``direct`` evaluates Eq. 16 once per distinct
+            triple. Pointwise terms always take ``direct``.
 
         Returns
         -------
