@@ -36,13 +36,10 @@ THETA_FEEDBACK = np.array([2.0, 1.5, 3.0, 0.50, 0.64, 0.80])
 FEEDBACK_BLOCK = 100_000  # feedback data: independent simulated series of this length, joined
 FIT_STEPS = 200  # fixed budget per fit: steps per walker, 2 ensembles, default walkers
 FIT_MEMORY_CAP = 8 * 1024**3  # bytes of address space per fit process
-#: Largest N fitted per case; rows above it are not run. The simulated feedback series have
-#: 0.7-0.95 N distinct (RR, sensed pair) triples and too many groups x values (2e4 x 340 at
-#: N = 1e5) for the dense tables of ``models._grouped``, so they take its sparse form: one
-#: 64-row censored evaluation costs 0.13 s at N = 1e5 and 0.68 s at 1e6, against 2.1 s and 27 s
-#: by the per-triple path that stopped these fits at 1e4. The fit at 1e6 took 6.5-6.7 minutes
-#: in two runs (7.1-7.5 with the pointwise log-likelihood for LOO, per triple), peak RSS 4.8 GB.
-FIT_MAX_N = {"constant censored": 1_000_000, "feedback censored": 1_000_000}
+#: The simulated feedback series have 0.7-0.95 N distinct (RR, sensed pair) triples and too
+#: many groups x values (2e4 x 340 at N = 1e5) for the dense tables of ``models._grouped``, so
+#: they take its sparse form: one 64-row censored evaluation costs 0.13 s at N = 1e5 and 0.68 s
+#: at 1e6, against 2.1 s and 27 s by the per-triple path (which had stopped these fits at 1e4).
 FLAT_FACTOR = 3.0  # "flat": cost at N within this factor of the cost at N = 1e3
 SLOPE_RANGE = (0.8, 1.2)  # "linear": log-log slope of cost against N
 
@@ -166,12 +163,6 @@ def _fit_rows(label: str, quick: bool, *, growth: str) -> list[Figure]:
     ns, ts, figs = [], [], []
     for n in sizes:
         name = f"scaling: {label} fit ({steps} steps x 2 ensembles), N={n:.0e}"
-        if n > FIT_MAX_N[label]:
-            figs.append(
-                Figure(name, float("nan"), "same fit at N=1e3", ts[0] if ts else None, "-", None,
-                       "not run (above FIT_MAX_N)")
-            )  # fmt: skip
-            continue
         m = _fit_once(label, n, steps)
         if "error" in m:
             figs.append(
@@ -181,8 +172,7 @@ def _fit_rows(label: str, quick: bool, *, growth: str) -> list[Figure]:
             continue
         ns.append(n)
         ts.append(m["sampling"])  # mode search + sampling
-        last = n == max(k for k in sizes if k <= FIT_MAX_N[label])
-        target, passed, extra = _verdict(growth, ns, ts, last)
+        target, passed, extra = _verdict(growth, ns, ts, n == sizes[-1])
         figs.append(
             Figure(
                 name=name,

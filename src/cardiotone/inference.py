@@ -537,7 +537,7 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
     ll = np.empty((chains, idx.size, n_ll))
     rows = xw[:, idx].reshape(-1, model.ndim)
     flat = ll.reshape(-1, n_ll)
-    chunk = max(1, 2**25 // n_ll)
+    chunk = max(1, 2**22 // n_ll)  # draws per call: per-interval temporaries stay ~100 MB
     for i in range(0, rows.shape[0], chunk):
         pointwise = model.log_likelihood(rows[i : i + chunk], data, pointwise=True)
         flat[i : i + chunk] = pointwise[..., keep]
