@@ -13,8 +13,13 @@ The procedure
    (DEMove 0.8 + DESnookerMove 0.2), in blocks until converged: after discarding a burn-in of
    >= 2 tau, the kept chain is longer than 50 tau for every parameter (integrated
    autocorrelation time, walker-averaged), the rank-normalised split R-hat across ensembles is
-   < 1.01 and the bulk ESS >= 400; or ``max_steps`` steps per ensemble, with a
-   :class:`ConvergenceWarning` naming the criteria that failed. Draws are thinned by tau/2.
+   < 1.01, the bulk ESS >= 400 and no walker lags in a minor mode (its median log density
+   more than half of chi2.isf(1e-9, ndim) / 2 below the others'); or ``max_steps`` steps per
+   ensemble, with a :class:`ConvergenceWarning` naming the criteria that failed. Draws are
+   thinned by tau/2. Between blocks, lagging walkers (at most a quarter of an ensemble) are
+   moved onto other walkers' positions and the burn-in then covers that step; the burn-in
+   also lasts until every walker's log density has reached the bulk. The number moved is in
+   the provenance (``sampler.lagging_walkers_moved``).
 
 Chain layout of :attr:`Fit.posterior`
 --------------------------------------
