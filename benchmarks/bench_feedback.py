@@ -55,6 +55,13 @@ def _plain_loop(n):
     return rr
 
 
+def _untargeted(name: str, call, target: str, note: str) -> Figure:
+    """A figure without a baseline or target: the best of two timed calls after a first one
+    (which builds the model's cached data structures)."""
+    call()
+    return Figure(name, best_time(call, repeat=2), None, None, target, None, note)
+
+
 def figures(quick: bool) -> list[Figure]:
     from cardiotone.models import FeedbackRates
 
@@ -80,36 +87,24 @@ def figures(quick: bool) -> list[Figure]:
                 f"{groups} distinct sensed pairs",
             )
         )
-    n_sec = 1000 if quick else 10_000
     ms = FeedbackRates("seconds", fixed={"tau_sym": 6.0, "tau_vag": 1.5})
-    small = data.window(0, beats=n_sec)
-    ms.log_likelihood(th, small)
-    t_sec = best_time(lambda: ms.log_likelihood(th, small), repeat=2)
+    small = data.window(0, beats=1000 if quick else 10_000)
     figs.append(
-        Figure(
+        _untargeted(
             f"feedback log-lik censored, seconds (6 s, 1.5 s), {len(small)} intervals x 64",
-            t_sec,
-            None,
-            None,
+            lambda: ms.log_likelihood(th, small),
             "none (exact piecewise rescaling)",
-            None,
             f"{ms._prepare(small).starts.shape[1]} pieces max per interval",
         )
     )
-    n_ig = 100 if quick else 1000
     mig = FeedbackRates("seconds", "inverse_gaussian", fixed={"tau_sym": 6.0, "tau_vag": 1.5})
     th_ig = np.column_stack([th, np.exp(rng.uniform(np.log(1.0), np.log(1000.0), (64, 3)))])
-    ig_data = data.window(0, beats=n_ig)
-    mig.log_likelihood(th_ig, ig_data)
-    t_ig = best_time(lambda: mig.log_likelihood(th_ig, ig_data), repeat=2)
+    ig_data = data.window(0, beats=100 if quick else 1000)
     figs.append(
-        Figure(
+        _untargeted(
             f"feedback log-lik censored, seconds, IG thresholds, {len(ig_data)} intervals x 64",
-            t_ig,
-            None,
-            None,
+            lambda: mig.log_likelihood(th_ig, ig_data),
             "none (exact piecewise convolution)",
-            None,
             "kappa log-uniform on [1, 1000]; tilting closed form or quadrature per piece",
         )
     )
