@@ -554,3 +554,28 @@ def test_seconds_inverse_gaussian_simulation_rescales_to_uniform(lik):
     assert m.log_likelihood(theta, data) > m.log_likelihood(
         theta * [1, 1, 1, 1, 1, 1, 3, 3, 3], data
     )
+
+
+@pytest.mark.parametrize("lik", ["censored", "density"])
+def test_grouped_paths_exact_at_extreme_rates(nsr001, lik, monkeypatch):
+    """Peak rates of 1e3-2e4 /s (reachable under wide priors): exp(Lam (T_k - T_3)) underflows,
+    and the grouped paths gave NaN / -inf where Eq. 16 per triple is finite."""
+    import cardiotone.models._grouped as grouped
+
+    data = nsr001.window(0, beats=5000)
+    th = np.array(
+        [
+            [1e3, 1.0, 1e4, 0.40, 0.52, 0.70],
+            [5e3, 0.5, 2e4, 0.35, 0.45, 0.80],
+            [1e4, 1.0, 0.0, 0.40, 0.52, 0.70],
+        ]
+    )
+    direct = FeedbackRates(likelihood=lik).log_likelihood(th, data, method="direct")
+    assert np.all(np.isfinite(direct))
+    dense = FeedbackRates(likelihood=lik).log_likelihood(th, data)
+    monkeypatch.setattr(grouped, "MAX_TABLE", 0)
+    m = FeedbackRates(likelihood=lik)
+    sparse = m.log_likelihood(th, data)
+    assert m._prepare(data).groups.sparse
+    np.testing.assert_allclose(dense, direct, rtol=1e-12)
+    np.testing.assert_allclose(sparse, direct, rtol=1e-12)

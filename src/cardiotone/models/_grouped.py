@@ -138,11 +138,12 @@ class GroupTables:
         # np.take keeps the (B, G) arrays C-ordered (x[:, idx] returns them F-ordered)
         lam_vi = lam_v + lam_i
         Lam = np.take(lam_s, ga, axis=1) + np.take(lam_vi, gb, axis=1)
-        c = np.take(lam_s * np.exp(lam_s * (T1 - T3)), ga, axis=1)  # c_1, then c_2, c_3
-        c *= np.take(np.exp(lam_vi * (T1 - T3)), gb, axis=1)
-        f2 = np.take(np.exp(lam_s * (T2 - T3)), ga, axis=1)
-        f2 *= np.take(lam_i * np.exp(lam_vi * (T2 - T3)), gb, axis=1)
-        c += f2
+        # c_2 = exp(Lam (T_2 - T_3)) (lam_I + lam_S exp(Lam (T_1 - T_2))): the bracket is
+        # >= lam_I > 0, so log c_2 stays finite where the exponential factor underflows (rates
+        # of ~1e4 /s, which wide priors reach)
+        inner = np.take(lam_s * np.exp(lam_s * (T1 - T2)), ga, axis=1)
+        inner *= np.take(np.exp(lam_vi * (T1 - T2)), gb, axis=1)
+        inner += lam_i
         base = Lam * T3  # Lam T_3 + per
         if self.half > 0:
             per = np.log(-np.expm1(-2.0 * self.half * Lam) / Lam)
@@ -152,11 +153,18 @@ class GroupTables:
             L1 = np.take(np.log(lam_s), ga, axis=1)
         L1 += Lam * (T1 - T3)
         L1 += base
-        L2 = np.log(c)
+        L2 = np.log(inner)
+        L2 += Lam * (T2 - T3)
         L2 += base
-        c += np.take(lam_v, gb, axis=1)
-        L3 = np.log(c, out=c)
+        c3 = np.take(np.exp(lam_s * (T2 - T3)), ga, axis=1)
+        c3 *= np.take(np.exp(lam_vi * (T2 - T3)), gb, axis=1)
+        c3 *= inner
+        c3 += np.take(lam_v, gb, axis=1)
+        with np.errstate(divide="ignore"):
+            L3 = np.log(c3, out=c3)
         L3 += base
+        # c_3 = 0 only where lam_V = 0 and c_2 underflowed: then c_3 = c_2
+        L3 = np.where(np.isfinite(L3), L3, L2)
         return Lam, (L1, L2, L3)
 
     def _dense(self, Lam, L, lower, upper) -> np.ndarray:
