@@ -426,10 +426,10 @@ def test_lagging_walkers_found_moved_and_burnt(rng):
 
 @pytest.mark.slow
 def test_no_walker_left_in_a_minor_mode_on_nsr001():
-    """nsr001's first 1000 intervals with the feedback model and a wide PARASYM prior: the mode
-    search lands in a minor mode; before lagging walkers were moved, one walker of 32 stayed
-    about 100 below the others for the whole run (seed 1). Now no draw lies below the bulk by
-    more than the lag threshold (about a minute)."""
+    """nsr001's first 1000 intervals with the feedback model and a wide PARASYM prior (seed 1):
+    before lagging walkers were moved and before the grouped path's NaN at extreme rates was
+    fixed, one walker of 32 stayed about 100 below the others for the whole run. No draw may lie
+    below the bulk by more than the lag threshold (about a minute)."""
     from cardiotone import _mcmc
     from cardiotone.models import FeedbackRates
 
