@@ -253,8 +253,8 @@ def lagging_walkers(lp: np.ndarray, ndim: int) -> np.ndarray:
 
     An ensemble started in a small ball at a local maximum of the mode search can leave one or
     two walkers there after the rest found the main mode (seen on nsr001 with the feedback
-    model: one walker of 32 at 100 below the others, which R-hat across ensembles does not
-    see, and PSIS-LOO does: 514 of 984 intervals with Pareto k > 0.7)."""
+    model and a wide prior, while its grouped likelihood still returned NaN at extreme rates:
+    one walker of 32 at 100 below the others, which R-hat across ensembles does not see)."""
     med = np.median(lp, axis=1)  # (C, W)
     return med < np.median(med) - 0.5 * lag_threshold(ndim)
 
@@ -345,7 +345,7 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
     tau = integrated_time(z[:, burn:]) if n - burn >= 8 else tau_all
     # a too-short chain keeps half (and fails the length test)
     burn = min(max(burn, _steps(tau, n, 2.0)), n // 2)
-    burn = max(burn, min(min_burn, n - 8))
+    burn = max(burn, min_burn)  # a move is followed by a whole block (>= 100 steps)
     t = float(np.max(tau))
     thin = max(1, min(int(t // 2) if np.isfinite(t) else n, (n - burn) // 8))  # >= 8 per walker
     x = walker_major(priors.from_unconstrained(z[:, burn::thin])[0])
@@ -366,8 +366,6 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
     j = int(np.nanargmin(np.where(np.isfinite(ess_b), ess_b, -np.inf)))
     if not ess_b[j] >= ESS_MIN:
         failed.append(f"bulk ESS: {ess_b[j]:.0f} for {names[j]}, not >= {ESS_MIN}")
-    if burn < min_burn:
-        failed.append(f"moved walkers: {n} steps, the last walkers were moved at {min_burn}")
     lag = lagging_walkers(lp[:, burn:], ndim)
     if lag.any():
         failed.append(

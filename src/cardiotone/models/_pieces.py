@@ -153,8 +153,9 @@ def cdf(x, starts, lam, T):
 
 def _random_parts(x, starts, lam, T, shape, kind):
     """Per piece q and channel i (..., P, 3) for the RR value(s) ``x``: log P_iq,
-    Lambda(a_q), Lambda(b_q), G_i and 1 - G_i at x - a_q and x - b_q (log), and log D_iq(x)
-    (module docstring); pieces starting at or after x get P_iq = 0 and D_iq = 0."""
+    Lambda(a_q), Lambda(b_q) and log D_iq(x) (module docstring; pieces starting at or after x
+    get P_iq = 0 and D_iq = 0), Lambda(x), and ``tail(fn)``: the threshold law's ``fn``
+    (threshold_logcdf / threshold_logsf) at x - a_q and x - b_q, on the real pieces only."""
     Lam = lam.sum(axis=-1)  # (..., P)
     C = cumulative(starts, Lam)
     ends, _ = _lengths(starts)
@@ -169,29 +170,27 @@ def _random_parts(x, starts, lam, T, shape, kind):
     # evaluated on the real pieces only (most intervals have fewer than the padded P)
     mask = np.broadcast_to(valid[..., None], np.broadcast_shapes(t_a.shape, Ti.shape, si.shape))
     on = _thresholds._on_mask  # -inf off the mask: P_iq = 0 there
-
-    def conv(t, L, mu, k):
-        return _thresholds.log_conv(t, L, mu, k, kind=kind)
-
+    conv = partial(_thresholds.log_conv, kind=kind)
     log_ia = on(conv, mask, t_a, Li, Ti, si)
     log_ib = on(conv, mask, t_b, Li, Ti, si) - (Lam * span)[..., None]
     with np.errstate(divide="ignore", invalid="ignore"):
         log_d = log_ia + np.log1p(-np.exp(np.minimum(log_ib - log_ia, 0.0)))
         log_p = np.where(valid[..., None], np.log(lam / Li), -np.inf)
     log_d = np.where(mask & (log_ib < log_ia), log_d - C_a[..., None], -np.inf)
-    g = [
-        on(partial(fn, kind=kind), mask, t, Ti, si)
-        for t in (t_a, t_b)
-        for fn in (_thresholds.threshold_logcdf, _thresholds.threshold_logsf)
-    ]
-    return log_p, C_a[..., None], C_b[..., None], g, log_d, np.sum(Lam * span, axis=-1)
+
+    def tail(fn):
+        return tuple(on(partial(fn, kind=kind), mask, t, Ti, si) for t in (t_a, t_b))
+
+    return log_p, C_a[..., None], C_b[..., None], log_d, np.sum(Lam * span, axis=-1), tail
 
 
 def random_cdf_sf(x, starts, lam, T, shape, *, kind):
     """F(x) and 1 - F(x) for random threshold times: the sums of exact per-piece terms of the
     module docstring, clipped to [0, 1]."""
-    log_p, C_a, C_b, (lg_a, ls_a, lg_b, ls_b), log_d, L_x = _random_parts(
-        x, starts, lam, T, shape, kind
+    log_p, C_a, C_b, log_d, L_x, tail = _random_parts(x, starts, lam, T, shape, kind)
+    (lg_a, lg_b), (ls_a, ls_b) = (
+        tail(_thresholds.threshold_logcdf),
+        tail(_thresholds.threshold_logsf),
     )
     p, d = np.exp(log_p), np.exp(log_d)
     f = np.sum(p * (np.exp(lg_a - C_a) - np.exp(lg_b - C_b) - d), axis=(-2, -1))
@@ -201,7 +200,7 @@ def random_cdf_sf(x, starts, lam, T, shape, *, kind):
 
 def random_logpdf(r, starts, lam, T, shape, *, kind):
     """log p(r) = log sum_iq lam_iq D_iq(r) for random threshold times."""
-    _, _, _, _, log_d, _ = _random_parts(r, starts, lam, T, shape, kind)
+    log_d = _random_parts(r, starts, lam, T, shape, kind)[3]
     with np.errstate(divide="ignore"):
         terms = np.log(lam) + log_d
     return _logsumexp(terms.reshape(*terms.shape[:-2], -1), axis=-1)
