@@ -1,0 +1,541 @@
+"""The race with history: Eq. 16 for every interval, moved by the intervals before it.
+
+MODELS.md, "Beyond the paper". For interval k, with x_j = RR_{k-j} - c (j = 1..p, c =
+``center``):
+
+    thresholds   T_i,k = T_i + s_k,   s_k = sum_j a_j x_j                (one common shift)
+    rates        lam_sym,k = lam_sym exp(sum_j b_sym,j x_j),  lam_int,k = lam_int,
+                 lam_vag,k = lam_vag exp(sum_j b_vag,j x_j)              (``rate_feedback``)
+    RR_k | past  ~ the Case I law with T_i,k and lam_i,k
+
+With inverse-Gaussian thresholds the shift moves the whole threshold time: RR_k - s_k has the
+Case I law with IG(T_i, kappa_i) thresholds (so the shape of the threshold law does not change
+with the shift, and the exact tilting kernels of :mod:`.thresholds` apply at RR_k - s_k).
+
+The b's are the small-signal (log-linear) form of the paper's baroreflex sigmoids: a
+baroreflex sympathetic limb has b_sym > 0 (S rises with the sensed RR), a vagal limb
+b_vag < 0. The first p intervals, and any whose p predecessors are cut by a cleaning gap
+(``RRSeries.contiguous`` False), are conditioned on (:meth:`HistoryRates.modelled`).
+
+Stationarity rule (support): the shift filter must be stable, every root of
+z^p - a_1 z^(p-1) - ... - a_p inside the unit circle (spectral radius of the companion matrix
+< 1). Without rate feedback x_k then follows a stable AR(p) driven by iid race noise, so
+simulated RR stay bounded. Rate feedback cannot make them explode: lam_int > 0 is required with
+it, which bounds every interval's mean wait by 1/lam_int, and the thresholds' shift is the
+stable filter.
+
+Likelihoods: ``censored`` (each RR known to its sampling bin, log(F_k(r + d/2) - F_k(r - d/2)),
+the default) or ``density``. Fixed thresholds without rate feedback take the region-lookup
+kernel of :mod:`._kernels` (compiled); everything else is evaluated per interval with the
+kernels of :mod:`._eq16` / :mod:`.thresholds` (``method="direct"`` forces that route).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from .._validate import as_rng
+from ..errors import BadInput
+from . import _eq16, _kernels
+from . import thresholds as _thresholds
+from .base import Model
+
+__all__ = ["HistoryRates", "MAX_ORDER", "check_history_data", "prepare_history", "stationary"]
+
+MAX_ORDER = 30
+CHANNELS = ("sym", "int", "vag")
+_CHUNK = 1 << 22  # elements of the largest (rows x intervals [x channels x nodes]) temporary
+
+
+def stationary(a: np.ndarray) -> np.ndarray:
+    """True where the AR filter a (..., p) is stable: every root of z^p - sum_j a_j z^(p-j)
+    strictly inside the unit circle (spectral radius of the companion matrix < 1)."""
+    a = np.asarray(a, dtype=np.float64)
+    p = a.shape[-1]
+    flat = a.reshape(-1, p)
+    ok = np.all(np.isfinite(flat), axis=1)
+    if p == 1:
+        ok &= np.abs(flat[:, 0]) < 1.0
+        return ok.reshape(a.shape[:-1])
+    comp = np.zeros((flat.shape[0], p, p))
+    comp[:, 0, :] = np.where(ok[:, None], flat, 0.0)
+    comp[:, np.arange(1, p), np.arange(p - 1)] = 1.0
+    ok &= np.max(np.abs(np.linalg.eigvals(comp)), axis=1) < 1.0
+    return ok.reshape(a.shape[:-1])
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    kind: str  # "censored" | "density"
+    n_out: int  # len(data) - order
+    cols: np.ndarray  # positions of the modelled intervals in the pointwise output
+    r: np.ndarray  # (M,) RR of the modelled intervals
+    X: np.ndarray  # (M, p) RR_{k-j} (minus the center, in HistoryRates)
+    half: float  # half the resolution (censored), else 0
+
+
+def prepare_history(data, order: int, likelihood: str, name: str) -> _Prepared:
+    """The modelled intervals of ``data`` and their p predecessors RR_{k-j} (j = 1..p).
+
+    Interval k is modelled when k >= p and intervals k-p+1..k are each adjacent to the one
+    before (no cleaning gap inside its history). ``censored`` falls back to ``density`` with a
+    warning when the resolution is unknown.
+    """
+    kind = likelihood
+    if kind == "censored" and data.resolution is None:
+        kind = "density"
+        warnings.warn(
+            f"{data!r} has no known resolution: {name} uses the density likelihood "
+            "(set the resolution, e.g. RRSeries.from_rr(rr, fs=128), for 'censored')",
+            UserWarning,
+            stacklevel=4,
+        )
+    rr = data.rr
+    gaps = np.cumsum(~data.contiguous)
+    k = np.arange(order, len(data))
+    km = k[gaps[k] - gaps[k - order] == 0]
+    if km.size < 10:
+        raise BadInput(
+            f"{name}: only {km.size} intervals of {data!r} have {order} contiguous "
+            "predecessors (cleaning gaps); at least 10 are needed"
+        )
+    X = rr[km[:, None] - np.arange(1, order + 1)]
+    half = 0.5 * data.resolution if kind == "censored" else 0.0
+    return _Prepared(kind, len(data) - order, km - order, rr[km], X, half)
+
+
+def check_history_data(data, order: int, name: str) -> None:
+    """BadInput unless ``data`` is an RRSeries with at least order + 10 intervals."""
+    Model.check_data(None, data)
+    if len(data) - order < 10:
+        raise BadInput(
+            f"{name} needs at least {order + 10} intervals (order {order} + 10 modelled); "
+            f"{data!r} has {len(data)}"
+        )
+
+
+class HistoryRates(Model):
+    """The race model with history (MODELS.md, "Beyond the paper").
+
+    Parameters
+    ----------
+    order : int
+        p, the number of past intervals the thresholds (and rates) depend on; 1..30.
+    center : float, optional
+        c (s), subtracted from the past intervals. None: the mean RR of the data the model is
+        fitted to (``cardiotone.fit`` binds it through :meth:`bind`, so it is recorded in the
+        model's configuration and in every saved fit).
+    thresholds : {"fixed", "inverse_gaussian"}
+        Fixed threshold times, or inverse-Gaussian ones (means ``T_*``, shapes ``kappa_*``).
+    likelihood : {"censored", "density"}
+        ``censored`` falls back to ``density`` (with a warning) when the data's resolution is
+        unknown.
+    rate_feedback : bool
+        Let the sympathetic and vagal rates depend log-linearly on the past intervals.
+
+    Notes
+    -----
+    Parameters, in ``param_names`` order: ``lam_sym, lam_int, lam_vag`` (1/s), ``T_sym, T_int,
+    T_vag`` (s), ``a_1..a_p`` (dimensionless), then ``b_sym_1..b_sym_p, b_vag_1..b_vag_p``
+    (1/s) with rate feedback, then ``kappa_sym, kappa_int, kappa_vag`` (s) for IG thresholds.
+    Support: rates >= 0 with a positive sum (lam_int > 0 with rate feedback), 0 < T_sym <
+    T_int < T_vag, a stable shift filter (:func:`stationary`), shapes > 0; with data and fixed
+    thresholds also T_sym + s_k below every modelled interval (its bin's upper edge when
+    censored).
+    """
+
+    def __init__(
+        self,
+        order: int = 2,
+        center: float | None = None,
+        thresholds: str = "fixed",
+        likelihood: str = "censored",
+        rate_feedback: bool = False,
+    ):
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
+            raise BadInput(f"order={order!r} must be an integer from 1 to {MAX_ORDER}")
+        if not 1 <= order <= MAX_ORDER:
+            raise BadInput(f"order={order} must be from 1 to {MAX_ORDER}")
+        if center is not None:
+            center = float(center)
+            if not (np.isfinite(center) and center > 0):
+                raise BadInput(f"center={center!r} must be a positive RR in seconds (or None)")
+        if thresholds not in ("fixed", "inverse_gaussian"):
+            raise BadInput(f"thresholds={thresholds!r}; use 'fixed' or 'inverse_gaussian'")
+        if likelihood not in ("censored", "density"):
+            raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
+        self.order = int(order)
+        self.center = center
+        self.thresholds = thresholds
+        self.likelihood = likelihood
+        self.rate_feedback = bool(rate_feedback)
+        short = "ig" if thresholds == "inverse_gaussian" else "fixed"
+        self.name = f"history{order}_{short}" + ("_rf" if rate_feedback else "")
+        p = self.order
+        names = [f"lam_{c}" for c in CHANNELS] + [f"T_{c}" for c in CHANNELS]
+        names += [f"a_{j}" for j in range(1, p + 1)]
+        if self.rate_feedback:
+            names += [f"b_sym_{j}" for j in range(1, p + 1)]
+            names += [f"b_vag_{j}" for j in range(1, p + 1)]
+        if thresholds == "inverse_gaussian":
+            names += [f"kappa_{c}" for c in CHANNELS]
+        self.param_names = tuple(names)
+        self._cache = None
+
+    @property
+    def n_conditioning(self) -> int:
+        return self.order
+
+    def config(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "order": self.order,
+            "center": self.center,
+            "thresholds": self.thresholds,
+            "likelihood": self.likelihood,
+            "rate_feedback": self.rate_feedback,
+        }
+
+    def describe(self) -> str:
+        """One line saying which configuration this is (for reports)."""
+        thr = "inverse-Gaussian" if self.thresholds == "inverse_gaussian" else "fixed"
+        fb = ", log-linear rate feedback" if self.rate_feedback else ", constant rates"
+        c = "the data's mean RR" if self.center is None else f"{self.center:.4f} s"
+        return (
+            f"race with history: order {self.order}, {thr} thresholds shifted by an AR filter "
+            f"of the past intervals{fb}, center {c}, {self.likelihood} likelihood"
+        )
+
+    def bind(self, data) -> HistoryRates:
+        """This model with ``center`` set to the mean RR of ``data`` when it is None."""
+        if self.center is not None:
+            return self
+        self.check_data(data)
+        cfg = {k: v for k, v in self.config().items() if k != "name"}
+        return HistoryRates(**(cfg | {"center": float(np.mean(data.rr))}))
+
+    # ----------------------------------------------------------------- parameters
+    def _split(self, arr):
+        """lam, T (B, 3), a (B, p), b_sym, b_vag (B, p) or None, kappa (B, 3) or None."""
+        p = self.order
+        a = arr[..., 6 : 6 + p]
+        k = 6 + p
+        bs = bv = kappa = None
+        if self.rate_feedback:
+            bs, bv = arr[..., k : k + p], arr[..., k + p : k + 2 * p]
+            k += 2 * p
+        if self.thresholds == "inverse_gaussian":
+            kappa = arr[..., k : k + 3]
+        return arr[..., 0:3], arr[..., 3:6], a, bs, bv, kappa
+
+    def _admissible(self, arr: np.ndarray) -> np.ndarray:
+        lam, T, a, _, _, kappa = self._split(arr)
+        ok = np.isfinite(arr).all(-1)
+        ok &= (lam.min(-1) >= 0) & (lam.max(-1) > 0)
+        if self.rate_feedback:
+            ok &= lam[..., 1] > 0
+        ok &= (T[..., 0] > 0) & (T[..., 1] > T[..., 0]) & (T[..., 2] > T[..., 1])
+        if kappa is not None:
+            ok &= kappa.min(-1) > 0
+        ok &= stationary(np.where(ok[..., None], a, 0.0))
+        return ok
+
+    def support(self, theta, data=None) -> np.ndarray:
+        """True for admissible theta rows; with ``data`` and fixed thresholds, also where the
+        shifted first threshold lies below every modelled interval (its bin's upper edge when
+        censored), so the likelihood is positive."""
+        arr = self.as_theta(theta)
+        ok = self._admissible(arr)
+        if data is None or self.thresholds != "fixed":
+            return ok
+        prep = self._prepare(data)
+        flat, okf = arr.reshape(-1, self.ndim), ok.reshape(-1)
+        step = max(1, _CHUNK // max(prep.r.size, 1))
+        for i in range(0, flat.shape[0], step):
+            rows = flat[i : i + step]
+            s = rows[:, 6 : 6 + self.order] @ prep.X.T
+            okf[i : i + step] &= np.min(prep.r + prep.half - s, axis=1) > rows[:, 3]
+        return okf.reshape(ok.shape)
+
+    # ----------------------------------------------------------------- data
+    def _center(self, data) -> float:
+        return self.center if self.center is not None else float(np.mean(data.rr))
+
+    def check_data(self, data) -> None:
+        check_history_data(data, self.order, self.name)
+
+    def _prepare(self, data) -> _Prepared:
+        if self._cache is not None and self._cache[0] is data:
+            return self._cache[1]
+        self.check_data(data)
+        prep = prepare_history(data, self.order, self.likelihood, self.name)
+        prep = replace(prep, X=np.ascontiguousarray(prep.X - self._center(data)))
+        self._cache = (data, prep)
+        return prep
+
+    def modelled(self, data) -> np.ndarray:
+        """Mask over the ``len(data) - order`` pointwise entries: True where the interval's p
+        predecessors are in the data (not cut by a cleaning gap)."""
+        prep = self._prepare(data)
+        mask = np.zeros(prep.n_out, dtype=bool)
+        mask[prep.cols] = True
+        return mask
+
+    # ----------------------------------------------------------------- the conditional laws
+    def _per_interval(self, rows, X):
+        """Shift s (B, M) and rates (B, 3) or, with rate feedback, (B, M, 3)."""
+        lam, T, a, bs, bv, kappa = self._split(rows)
+        s = a @ X.T
+        if not self.rate_feedback:
+            return s, lam, T, kappa
+        with np.errstate(over="ignore"):
+            lam_k = np.stack(
+                [
+                    lam[:, 0:1] * np.exp(bs @ X.T),
+                    np.broadcast_to(lam[:, 1:2], s.shape),
+                    lam[:, 2:3] * np.exp(bv @ X.T),
+                ],
+                axis=-1,
+            )
+        return s, lam_k, T, kappa
+
+    def _terms(self, rows, prep: _Prepared, method: str) -> np.ndarray:
+        """log-likelihood terms (B, M) of the modelled intervals for admissible rows."""
+        if not self.rate_feedback and self.thresholds == "fixed" and method != "direct":
+            lam, T, a = rows[:, 0:3], rows[:, 3:6], rows[:, 6 : 6 + self.order]
+            return _kernels.history_eq16(prep.r, prep.X, a, lam, T, prep.half)
+        B, M = rows.shape[0], prep.r.size
+        out = np.empty((B, M))
+        per = 3 * (_thresholds.N_QUAD if self.thresholds != "fixed" else 1)
+        step = max(1, _CHUNK // max(1, B * per))
+        density = prep.kind == "density"
+        for i in range(0, M, step):
+            X, r = prep.X[i : i + step], prep.r[i : i + step]
+            s, lam, T, kappa = self._per_interval(rows, X)
+            lo = (r if density else np.maximum(r - prep.half, 0.0)) - s
+            hi = r + prep.half - s
+            lam_b = lam if lam.ndim == 3 else lam[:, None, :]
+            with np.errstate(over="ignore", invalid="ignore"):
+                finite = np.isfinite(lam_b.sum(-1))
+                args = (np.where(finite[..., None], lam_b, 1.0), T[:, None, :])
+                if kappa is None:
+                    val = _eq16.logpdf(lo, *args) if density else _eq16.log_bin_prob(lo, hi, *args)
+                else:
+                    kw = {"kind": "inverse_gaussian"}
+                    args = (*args, kappa[:, None, :])
+                    val = (
+                        _thresholds.logpdf(lo, *args, **kw)
+                        if density
+                        else _thresholds.log_bin_prob(lo, hi, *args, **kw)
+                    )
+            out[:, i : i + step] = np.where(finite, val, -np.inf)
+        return out
+
+    def _rows(self, theta):
+        arr = self.as_theta(theta)
+        flat = arr.reshape(-1, self.ndim)
+        ok = self._admissible(flat)
+        return arr.shape[:-1], flat, ok
+
+    def log_likelihood(
+        self, theta, data, *, pointwise: bool = False, method: str = "auto"
+    ) -> np.ndarray:
+        """Conditional log-likelihood of the modelled intervals given their histories.
+
+        Parameters
+        ----------
+        theta : array_like (..., ndim) or dict
+        data : RRSeries
+        pointwise : bool
+            Per-interval terms, shape (..., len(data) - order), 0 where an interval is
+            conditioned on (:meth:`modelled`).
+        method : {"auto", "direct"}
+            ``auto``: the compiled region-lookup kernel for fixed thresholds without rate
+            feedback; ``direct``: the per-interval numpy kernels of ``_eq16`` / ``thresholds``.
+
+        Returns
+        -------
+        ndarray, shape theta.shape[:-1] (or (..., len(data) - order)); -inf off the support.
+        """
+        if method not in ("auto", "direct"):
+            raise BadInput(f"method={method!r}; choose 'auto' or 'direct'")
+        prep = self._prepare(data)
+        batch, flat, ok = self._rows(theta)
+        rows = flat[ok]
+        terms = self._terms(rows, prep, method) if rows.shape[0] else np.empty((0, prep.r.size))
+        if pointwise:
+            out = np.full((flat.shape[0], prep.n_out), -np.inf)
+            full = np.zeros((rows.shape[0], prep.n_out))
+            full[:, prep.cols] = terms
+            out[ok] = full
+            return out.reshape(*batch, prep.n_out)
+        out = np.full(flat.shape[0], -np.inf)
+        out[ok] = terms.sum(axis=1)
+        return out.reshape(batch)[()]
+
+    def pit(self, theta, data, *, rng=None) -> np.ndarray:
+        """u_k = F_k(RR_k | history) of the modelled intervals, shape (..., M); under
+        ``censored`` the randomised PIT F_k(r - d/2) + V (F_k(r + d/2) - F_k(r - d/2))."""
+        prep = self._prepare(data)
+        batch, flat, ok = self._rows(theta)
+        if not ok.all():
+            raise BadInput(f"pit: theta row(s) {np.flatnonzero(~ok).tolist()} outside support")
+        s, lam, T, kappa = self._per_interval(flat, prep.X)
+        lam_b = lam if lam.ndim == 3 else lam[:, None, :]
+        args = (lam_b, T[:, None, :])
+        h = prep.half
+        lo = np.maximum(prep.r - h, 0.0) - s
+        if kappa is None:
+            u = _eq16.cdf(lo, *args)
+            if h:
+                mass = np.exp(_eq16.log_bin_prob(lo, prep.r + h - s, *args))
+        else:
+            args = (*args, kappa[:, None, :])
+            u = _thresholds.cdf(lo, *args, kind="inverse_gaussian")
+            if h:
+                mass = np.exp(
+                    _thresholds.log_bin_prob(lo, prep.r + h - s, *args, kind="inverse_gaussian")
+                )
+        if h:
+            u = u + mass * as_rng(rng).random(u.shape)
+        return u.reshape(*batch, u.shape[-1])
+
+    # ----------------------------------------------------------------- simulation
+    def simulate(self, theta, n: int, *, rng=None, history=None, resolution=None):
+        """Simulate ``n`` RR intervals after ``history``.
+
+        Parameters
+        ----------
+        theta : array_like (ndim,) or (m, ndim), or dict
+        n : int
+        rng : None, int or Generator
+        history : RR array or RRSeries, optional
+            Intervals to continue from (the last ``order`` are used). Without it the run starts
+            from ``order`` intervals equal to ``center``; discard a burn-in if stationarity
+            matters.
+        resolution : float, optional
+            Round the beat times to multiples of it (as sample-index annotations are); the
+            model's history uses the exact intervals.
+
+        Returns
+        -------
+        RRSeries for one theta row; a list of RRSeries for a 2-D theta (as ConstantRates).
+        """
+        from ..records import RRSeries
+
+        arr = self.as_theta(theta)
+        if arr.ndim > 2:
+            raise BadInput(f"simulate takes theta of shape (ndim,) or (m, ndim), got {arr.shape}")
+        rr = self.simulate_array(arr, n, rng=rng, history=history, resolution=resolution)
+        meta = {"simulated": self.config()}
+        if rr.ndim == 1:
+            return RRSeries.from_rr(rr, resolution=resolution, meta=meta)
+        return [RRSeries.from_rr(x, resolution=resolution, meta=meta) for x in rr]
+
+    def simulate_array(self, theta, n: int, *, rng=None, history=None, resolution=None):
+        """As :meth:`simulate`, for any batch of theta rows, returning an array (..., n)."""
+        from ..simulate import simulate_beats
+
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise BadInput(f"n={n!r} must be a positive integer")
+        if self.center is None:
+            raise BadInput(
+                f"{self.name} has no center to simulate with: give center= or use a model "
+                "bound to data (fitted models are; see HistoryRates.bind)"
+            )
+        batch, flat, ok = self._rows(theta)
+        if not ok.all():
+            raise BadInput(
+                f"simulate: theta row(s) {np.flatnonzero(~ok).tolist()} are outside the support"
+            )
+        rng = as_rng(rng)
+        p = self.order
+        if history is None:
+            hist = np.full(p, self.center)
+        else:
+            hist = np.asarray(getattr(history, "rr", history), dtype=np.float64)
+            if hist.ndim != 1 or hist.size < p or not np.all(np.isfinite(hist) & (hist > 0)):
+                raise BadInput(f"history must be a 1-D array (or RRSeries) of >= {p} positive RR")
+            hist = hist[-p:]
+        lam, T, _, _, _, kappa = self._split(flat)
+        B = flat.shape[0]
+        buf = np.empty((B, p + n))
+        buf[:, :p] = hist
+        kind = "fixed" if kappa is None else "inverse_gaussian"
+        for k in range(n):
+            X = buf[:, p + k - np.arange(1, p + 1)] - self.center
+            s, lam_k = self._one_interval(flat, X)
+            draw = simulate_beats(lam_k, T + s[:, None], 1, thresholds=kind, shape=kappa, rng=rng)
+            buf[:, p + k] = draw.rr[:, 0]
+        out = buf[:, p:]
+        if np.any(out <= 0):
+            raise BadInput(
+                "simulated RR <= 0: the shift filter drove the thresholds below zero; "
+                "the parameters are outside the range where the model is physical"
+            )
+        if resolution is not None:
+            if not resolution > 0:
+                raise BadInput(f"resolution={resolution!r} must be > 0 seconds")
+            ticks = np.rint(np.cumsum(out, axis=1) / resolution)
+            out = np.diff(ticks, axis=1, prepend=0.0) * resolution
+            if np.any(out <= 0):
+                raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
+        return out.reshape(*batch, n)
+
+    def _one_interval(self, rows, X):
+        """Shift (B,) and rates (B, 3) of one interval per row, given its history X (B, p)."""
+        lam, _, a, bs, bv, _ = self._split(rows)
+        s = np.einsum("bj,bj->b", a, X)
+        if not self.rate_feedback:
+            return s, lam
+        with np.errstate(over="ignore"):
+            gain_s = np.exp(np.einsum("bj,bj->b", bs, X))
+            gain_v = np.exp(np.einsum("bj,bj->b", bv, X))
+        return s, lam * np.stack([gain_s, np.ones_like(s), gain_v], axis=-1)
+
+    # ----------------------------------------------------------------- start and derived
+    def start_candidates(self, x: np.ndarray, data, rng: np.random.Generator) -> np.ndarray:
+        """Data-informed starts: the shift filter near the least-squares AR(p) fit of the
+        modelled intervals (scaled by a random factor 0.5-1.1, other filter terms 0), then
+        the thresholds placed as :meth:`Model.start_candidates` does, on RR_k - s_k."""
+        prep = self._prepare(data)
+        p = self.order
+        x = np.array(x, dtype=np.float64, copy=True)
+        design = np.column_stack([np.ones(prep.r.size), prep.X])
+        coef = np.linalg.lstsq(design, prep.r, rcond=None)[0][1:]
+        if not stationary(coef):
+            coef = coef * 0.9 / max(np.sum(np.abs(coef)), 1e-12)
+        n = x.shape[0]
+        a = coef[None, :] * rng.uniform(0.5, 1.1, size=(n, 1))
+        x[:, 6 : 6 + p] = a
+        if self.rate_feedback:
+            x[:, 6 + p : 6 + 3 * p] = rng.normal(0.0, 1.0, size=(n, 2 * p))
+        resid = prep.r[None, :] - a @ prep.X.T  # (n, M)
+        lo = resid.min(axis=1)
+        hi = np.quantile(resid, 0.995, axis=1)
+        t_sym = lo - 0.08 * rng.random(n) * np.abs(lo)
+        x[:, 3] = t_sym
+        u = np.sort(rng.random((n, 2)), axis=1)
+        x[:, 4] = t_sym + u[:, 0] * (hi - t_sym)
+        x[:, 5] = t_sym + u[:, 1] * (hi - t_sym)
+        return x
+
+    def derived(self, theta) -> dict[str, np.ndarray]:
+        """P_sym, P_int, P_vag = lambda_i / Lam [21] at x = 0 (RR history at the center), the
+        mean wait 1 / Lam (s) and the filter's sum a_1 + ... + a_p (its gain at zero
+        frequency: the threshold shift per second of a sustained RR change)."""
+        arr = self.as_theta(theta)
+        lam, _, a, _, _, _ = self._split(arr)
+        ok = self._admissible(arr)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Lam = lam.sum(-1)
+            out = {
+                f"P_{c}": np.where(ok, lam[..., j] / Lam, np.nan) for j, c in enumerate(CHANNELS)
+            }
+            out["mean_wait"] = np.where(ok, 1.0 / Lam, np.nan)
+        out["a_sum"] = np.where(ok, a.sum(-1), np.nan)
+        return out
