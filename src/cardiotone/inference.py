@@ -324,6 +324,7 @@ def fit(
     """
     t_start = time.perf_counter()
     model.check_data(data)
+    model = model.bind(data)
     used = len(data) - model.n_conditioning
     if used < MIN_INTERVALS:
         raise TooFewIntervals(

@@ -108,10 +108,10 @@ RULES: tuple[PriorRule, ...] = (
     PriorRule("amp_", "uniform", (0.0, 1.0), "relative modulation depth keeping rates >= 0"),
     PriorRule("freq_", "uniform", (0.01, 0.49), "modulation frequency 0.01-0.5 Hz"),
     PriorRule("phase_", "uniform", (0.0, 2.0 * np.pi), "phase over a full cycle"),
-    PriorRule("a_", "uniform", (-3.0, 3.0), "threshold-shift filter; stable region by support"),
-    PriorRule("b_", "uniform", (-50.0, 50.0), "log-linear rate feedback gain (1/s)"),
-    PriorRule("theta0", "uniform", (-3.0, 3.0), "IG-AR intercept (s)"),
-    PriorRule("theta_", "uniform", (-3.0, 3.0), "IG-AR coefficients; stable region by support"),
+    PriorRule("a_", "uniform", (-3.0, 6.0), "threshold-shift filter; stable region by support"),
+    PriorRule("b_", "uniform", (-50.0, 100.0), "log-linear rate feedback gain (1/s)"),
+    PriorRule("theta0", "uniform", (-3.0, 6.0), "IG-AR intercept (s)"),
+    PriorRule("theta_", "uniform", (-3.0, 6.0), "IG-AR coefficients; stable region by support"),
     PriorRule("kappa", "loguniform", (0.1, 1e7), "IG-AR shape: RR sd 2.3 s to 0.23 ms at 0.8 s"),
 )
 

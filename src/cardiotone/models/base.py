@@ -159,6 +159,12 @@ class Model:
                 x[:, names.index(p)] = t_sym + u[:, j] * (hi - t_sym)
         return x
 
+    def bind(self, data) -> Model:
+        """The model to fit to ``data``: settings that default to a property of the data
+        (HistoryRates' ``center``) are fixed here, so the fitted model's configuration records
+        them. Models without such settings return themselves."""
+        return self
+
     def derived(self, theta) -> dict[str, np.ndarray]:
         """Derived quantities stored beside the parameters in a posterior (may be empty)."""
         return {}

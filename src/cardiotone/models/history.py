@@ -469,8 +469,8 @@ class HistoryRates(Model):
         for k in range(n):
             X = buf[:, p + k - np.arange(1, p + 1)] - self.center
             s, lam_k = self._one_interval(flat, X)
-            draw = simulate_beats(lam_k, T + s[:, None], 1, thresholds=kind, shape=kappa, rng=rng)
-            buf[:, p + k] = draw.rr[:, 0]
+            draw = simulate_beats(lam_k, T, 1, thresholds=kind, shape=kappa, rng=rng)
+            buf[:, p + k] = draw.rr[:, 0] + s  # the whole threshold time shifted by s_k
         out = buf[:, p:]
         if np.any(out <= 0):
             raise BadInput(
