@@ -134,8 +134,10 @@ def _model(model: Mapping[str, Any]) -> str:
     priors = model["priors"]
     rows = [(p, priors.get(p, "n/a")) for p in model["param_names"]]
     sampler = model.get("sampler", {})
+    desc = model.get("description")
     return (
-        f"<p>Model <b>{_e(model['name'])}</b> ({_e(cfg)}). Likelihood used: "
+        (f'<p id="model-description">{_e(desc[0].upper() + desc[1:])}.</p>\n' if desc else "")
+        + f"<p>Model <b>{_e(model['name'])}</b> ({_e(cfg)}). Likelihood used: "
         f"<b>{_e(model['likelihood'])}</b> ({_e(model.get('likelihood_reason', ''))}).</p>\n"
         + _table(
             "priors",
@@ -249,6 +251,21 @@ def _figures(images: Mapping[str, str]) -> str:
     return "\n".join(out)
 
 
+def _identification(ident: Mapping[str, Any] | None) -> str:
+    if not ident:
+        return "<p>Not computed for this report.</p>"
+    rows = [
+        [k, r["scale"], r["contraction"], r["prior_edge"] or "-", r["label"]]
+        for k, r in ident["rows"].items()
+    ]
+    return _verdict(ident, "identification-verdict") + _table(
+        "identification",
+        ("quantity", "scale", "contraction", "prior edge", "label"),
+        rows,
+        ident["note"],
+    )
+
+
 def page(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
     """The whole HTML document; ``images`` maps figure stems to base64 PNG text."""
     sections = [
@@ -267,6 +284,11 @@ def page(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
             + _goodness(content["goodness"])
             + "\n<h3>Posterior-predictive checks</h3>\n"
             + _ppc(content["ppc"]),
+        ),
+        (
+            "identification",
+            "What the data identify",
+            _identification(content.get("identification")),
         ),
         ("figures", "Figures", _figures(images)),
         ("repro", "Reproducibility", _repro(content["reproducibility"])),

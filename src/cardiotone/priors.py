@@ -188,7 +188,8 @@ def _checked_box(dist):
         return None
     lo, hi, c, s = form
     x = dist.ppf(np.linspace(0.01, 0.99, 7))
-    ok = np.allclose(c - s * np.log(x), dist.logpdf(x), rtol=1e-12, atol=1e-12)
+    with np.errstate(invalid="ignore", divide="ignore"):  # box priors reaching below 0
+        ok = np.allclose(c - s * np.log(x), dist.logpdf(x), rtol=1e-12, atol=1e-12)
     return form if ok else None
 
 

@@ -34,7 +34,15 @@ __all__ = [
 ]
 
 #: Command-line model names and what they build.
-MODEL_NAMES = ("constant", "constant-ig", "constant-pareto", "feedback", "modulated")
+MODEL_NAMES = (
+    "constant",
+    "constant-ig",
+    "constant-pareto",
+    "feedback",
+    "modulated",
+    "history",
+    "igar",
+)
 
 #: Known tones of ``cardiotone demo`` (rates 1/s, thresholds s): mean RR 0.842 s (71 beats/min).
 DEMO_TRUTH = {
@@ -75,6 +83,10 @@ def make_model(name: str, *, likelihood: str = "censored"):
         return models.FeedbackRates(likelihood=likelihood)
     if name == "modulated":
         return models.ModulatedRates(likelihood=likelihood)
+    if name == "history":
+        return models.HistoryRates(likelihood=likelihood)
+    if name == "igar":
+        return models.InverseGaussianAR(likelihood=likelihood)
     raise BadInput(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}")
 
 
