@@ -125,3 +125,15 @@ def test_draw_in_support_and_no_mass():
     p_bad = priors.resolve(model, {"T_sym": st.uniform(0.9, 0.1)})
     with pytest.raises(BadInput, match="no mass inside the support"):
         priors.draw_in_support(model, p_bad, data, 10, np.random.default_rng(1), tries=2)
+
+
+def test_box_logpdf_of_uniform_priors_reaching_below_zero():
+    """Uniform priors over negative values (HistoryRates' a_j, IG-AR's theta) take the fast
+    box route and agree with scipy's logpdf there (a log of x must not enter)."""
+    from cardiotone.models import HistoryRates
+
+    pri = priors.resolve(HistoryRates(order=2))
+    assert pri._others == ()  # every prior on the vectorised route
+    x = np.array([[1, 2, 3, 0.3, 0.4, 0.5, -1.5, 0.5], [1, 2, 3, 0.3, 0.4, 0.5, -3.5, 0.5]])
+    ref = sum(d.logpdf(x[:, j]) for j, d in enumerate(pri.dists))
+    np.testing.assert_allclose(pri.logpdf(x), ref, rtol=1e-12)

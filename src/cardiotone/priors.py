@@ -188,8 +188,8 @@ def _checked_box(dist):
         return None
     lo, hi, c, s = form
     x = dist.ppf(np.linspace(0.01, 0.99, 7))
-    with np.errstate(invalid="ignore", divide="ignore"):  # box priors reaching below 0
-        ok = np.allclose(c - s * np.log(x), dist.logpdf(x), rtol=1e-12, atol=1e-12)
+    val = c - s * np.log(x) if s else np.full(x.shape, c)  # uniform boxes may reach below 0
+    ok = np.allclose(val, dist.logpdf(x), rtol=1e-12, atol=1e-12)
     return form if ok else None
 
 
@@ -256,7 +256,8 @@ class Priors:
         with np.errstate(divide="ignore", invalid="ignore"):
             xb = x[..., cols]
             inside = np.all((xb >= lo) & (xb <= hi), axis=-1)
-            val = np.sum(c - s * np.log(np.clip(xb, lo, hi)), axis=-1)
+            logx = np.log(np.where(s > 0, np.clip(xb, lo, hi), 1.0))  # s = 0: uniform, any sign
+            val = np.sum(c - s * logx, axis=-1)
             out = np.where(inside, val, -np.inf)
             for j, fn in self._others:
                 out = out + fn(x[..., j])
