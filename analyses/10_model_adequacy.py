@@ -1,0 +1,428 @@
+"""Model adequacy on the cohort windows: which models pass time rescaling, with tones the data
+identify? Constant, feedback, HistoryRates and IG-AR (and pointprocess as an outside reference).
+
+Per record (the daytime window of 05: 1000 NN intervals from 2 h after the start, 1/128 s) and
+model, with ``_common.FIT_SETTINGS["cohort"]``:
+
+- time rescaling: the KS distance of the randomised PIT against its 95% band 1.36/sqrt(M) and the
+  lag-1 autocorrelation of Phi^-1(u) against 1.96/sqrt(M), each as the median over 50
+  posterior draws (``checks.goodness.goodness``; M = modelled intervals);
+- PSIS-LOO pointwise elpd (compared between models on the intervals every model models);
+- the parameters ``Fit.prior_edges()`` names and the identification label of every tone
+  (``checks.identification``: posterior contraction, prior edges);
+- posterior-predictive p-values (200 draws, simulated from the observed history) of SDNN,
+  RMSSD, R/S Hurst, DFA alpha_1 and alpha_2 (``checks.ppc``).
+
+External reference: pointprocess 0.1.1's ``compute_full_regression`` (IG, AR order 9, 60 s
+local windows, delta 5 ms, right censoring, alpha 0.02) on the same window; its KS is computed
+here with the standard statistic from its ``taus`` (u = 1 - exp(-tau)), not its reported
+``ks_distance`` (which divides by sqrt(2)); refusals are recorded with their message.
+
+Per-record results are cached as ``records/<record>.json`` (each model written as it
+completes), so an interrupted run resumes; records alternate healthy and CHF so that a partial
+run covers both groups. The summary states how many windows each figure covers.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+import pandas as pd
+from _common import (
+    bootstrap_ci,
+    daytime_window,
+    describe_fit,
+    fit_settings,
+    modelled_intervals,
+    parse,
+    read_json,
+    write_json,
+    write_table,
+)
+
+STEM = "10_model_adequacy"
+SEED = 20261216
+GROUP = {"nsr2db": "healthy", "chf2db": "CHF"}
+QUICK_RECORDS = ("nsr001",)
+QUICK_WINDOW = 200
+PPC_STATS = ("sdnn", "rmssd", "hurst_rs", "dfa_alpha1", "dfa_alpha2")
+TONES = ("lam_sym", "lam_int", "lam_vag", "sym", "parasym")
+
+
+def make_models() -> dict:
+    """The models of the study by column name (fresh objects: HistoryRates binds its center to
+    each window's mean RR when fitted)."""
+    from cardiotone.models import ConstantRates, FeedbackRates, HistoryRates, InverseGaussianAR
+
+    return {
+        "constant": ConstantRates(),
+        "feedback": FeedbackRates(),
+        "history1": HistoryRates(order=1),
+        "history2": HistoryRates(order=2),
+        "history4": HistoryRates(order=4),
+        "history2_rf": HistoryRates(order=2, rate_feedback=True),
+        "history2_ig": HistoryRates(order=2, thresholds="inverse_gaussian"),
+        "igar2": InverseGaussianAR(order=2),
+        "igar9": InverseGaussianAR(order=9),
+    }
+
+
+DEFAULT_MODELS = ("constant", "history1", "history2", "history4", "igar9")
+
+
+def window_of(rec, quick: bool):
+    win, k = daytime_window(rec)
+    return (win.window(0, beats=QUICK_WINDOW) if quick else win), k
+
+
+def run_fit(model, data, *, seed: int, quick: bool):
+    """:func:`cardiotone.fit` with the cohort (or quick) settings, walkers raised to 2 ndim + 2
+    where a model has more parameters than the quick budget allows; warnings are caught (the
+    fit's convergence record keeps them)."""
+    from cardiotone.inference import fit
+
+    options = fit_settings(quick)
+    options["nwalkers"] = max(options["nwalkers"], 2 * model.ndim + 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return fit(model, data, rng=seed, progress=False, **options)
+
+
+def check_fit(fit, seed: int, quick: bool) -> dict:
+    """Time rescaling, LOO, prior edges, identification and PPC figures of one fit."""
+    from cardiotone.checks.goodness import autocorrelation, goodness
+    from cardiotone.checks.identification import identification
+    from cardiotone.checks.ppc import ppc_statistics
+
+    draws = 10 if quick else 50
+    g = goodness(fit, draws=draws, rng=seed)
+    u = fit.model.pit(np.median(fit.draws(), axis=0), fit.data, rng=seed)
+    acf = autocorrelation(u, lags=range(1, 21))
+    iv = modelled_intervals(fit)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        loo = fit.loo(intervals=iv)
+    ident = identification(fit, rng=seed)
+    ppc = ppc_statistics(fit, PPC_STATS, draws=20 if quick else 200, rng=seed)
+    table = fit.summary()
+    out = {
+        "converged": bool(fit.convergence.converged),
+        "failed": list(fit.convergence.failed),
+        "n_modelled": int(g.n),
+        "ks_median": float(np.median(g.distance)),
+        "ks_band": float(g.band),
+        "ks_fraction_inside": float(np.mean(g.distance <= g.band)),
+        "acf1_median": float(np.median(g.acf1)),
+        "acf_band": float(g.acf_band),
+        "acf_lags_outside_at_median": int(np.sum(np.abs(acf.acf) > acf.band)),
+        "elpd_loo": float(loo.elpd),
+        "elpd_loo_se": float(loo.se),
+        "interval": iv.tolist(),
+        "elpd_i": np.asarray(loo.elpd_i).ravel().tolist(),
+        "prior_edges": sorted(fit.prior_edges()),
+        "labels": {k: str(v) for k, v in ident["label"].items()},
+        "contraction": {k: float(v) for k, v in ident["contraction"].items()},
+        "medians": {k: float(table.loc[k, "median"]) for k in table.index},
+        "ppc_p": {s: float(ppc.loc[s, "p_value"]) for s in PPC_STATS},
+        "ppc_observed": {s: float(ppc.loc[s, "observed"]) for s in PPC_STATS},
+        "ppc_predicted": {s: float(ppc.loc[s, "predictive_mean"]) for s in PPC_STATS},
+    }
+    out["ks_inside"] = out["ks_median"] <= out["ks_band"]
+    out["acf_inside"] = abs(out["acf1_median"]) <= out["acf_band"]
+    return out
+
+
+def pointprocess_reference(win) -> dict:
+    """pointprocess's full regression on the window, with the standard KS of its taus; its
+    progress bar (written by C++ to stdout) is silenced; a refusal is recorded."""
+    import pointprocess as pp
+
+    from cardiotone.checks.goodness import autocorrelation, ks_test
+
+    events = np.concatenate([[win.times[0] - win.rr[0]], win.times])
+    fd = sys.stdout.fileno()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            sys.stdout.flush()
+            os.dup2(null.fileno(), fd)
+            res = pp.compute_full_regression(
+                events, 60.0, 0.005, 9, True, True, 0.02, pp.Distributions.InverseGaussian, 1000
+            )
+    except (ValueError, RuntimeError) as exc:
+        return {"refused": str(exc).splitlines()[0][:200]}
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, fd)
+        os.close(saved)
+    taus = np.asarray(res.taus, dtype=float)
+    u = 1.0 - np.exp(-taus[np.isfinite(taus)])
+    ks, acf = ks_test(u), autocorrelation(u, lags=[1])
+    return {
+        "n": int(u.size),
+        "ks": float(ks.distance),
+        "ks_band": float(ks.band),
+        "ks_inside": bool(ks.distance <= ks.band),
+        "ks_reported": float(res.stats.ks_distance),
+        "acf1": float(acf.acf[0]),
+        "acf_band": float(acf.band),
+        "acf_inside": bool(abs(acf.acf[0]) <= acf.band),
+    }
+
+
+def record_job(job) -> dict:
+    """Compute (or resume) one record's models; never raises (errors are recorded)."""
+    name, folder, models, quick = job
+    import cardiotone
+
+    path = Path(folder) / f"{name}.json"
+    key = {"quick": quick, "fit": fit_settings(quick), "seed": SEED}
+    res = read_json(path) if path.is_file() else {}
+    if res.get("settings") != key:
+        res = {"settings": key}
+    rec = cardiotone.load_record(name, download=False)
+    win, k = window_of(rec, quick)
+    res.update(record=name, group=GROUP.get(rec.db, rec.db), start_index=k, n=len(win))
+    seed = SEED + sum(map(ord, name)) * 7
+    built = make_models()
+    for m in models:
+        if m in res:
+            continue
+        t0 = time.perf_counter()
+        try:
+            if m == "pointprocess":
+                value = pointprocess_reference(win)
+            else:
+                fit = run_fit(built[m], win, seed=seed, quick=quick)
+                value = check_fit(fit, seed, quick)
+                value["config"] = fit.model.config()
+        except Exception as exc:  # recorded, the run goes on with the next model
+            value = {"error": f"{type(exc).__name__}: {exc}"}
+        value["wall_s"] = time.perf_counter() - t0
+        res[m] = value
+        write_json(path, res)
+    return res
+
+
+def interleave(a, b) -> list[str]:
+    out = []
+    for i in range(max(len(a), len(b))):
+        out += [x[i] for x in (a, b) if i < len(x)]
+    return out
+
+
+# ------------------------------------------------------------------------------ summary
+def model_table(records: list[dict], models) -> pd.DataFrame:
+    rows = []
+    for m in models:
+        res = [r[m] for r in records if m in r and "error" not in r[m]]
+        if not res:
+            continue
+        if m == "pointprocess":
+            ok = [r for r in res if "refused" not in r]
+            rows.append(
+                {
+                    "model": m,
+                    "windows": len(res),
+                    "refused": len(res) - len(ok),
+                    "ks_inside": np.mean([r["ks_inside"] for r in ok]) if ok else np.nan,
+                    "acf1_inside": np.mean([r["acf_inside"] for r in ok]) if ok else np.nan,
+                    "both_inside": (
+                        np.mean([r["ks_inside"] and r["acf_inside"] for r in ok]) if ok else np.nan
+                    ),
+                    "ks_median": np.median([r["ks"] for r in ok]) if ok else np.nan,
+                    "acf1_median": np.median([r["acf1"] for r in ok]) if ok else np.nan,
+                }
+            )
+            continue
+        tone_edges = [any(t in r["prior_edges"] for t in TONES) for r in res]
+        ppc_ok = [all(r["ppc_p"][s] > 0.05 for s in ("dfa_alpha1", "rmssd", "sdnn")) for r in res]
+        rows.append(
+            {
+                "model": m,
+                "windows": len(res),
+                "converged": np.mean([r["converged"] for r in res]),
+                "ks_inside": np.mean([r["ks_inside"] for r in res]),
+                "acf1_inside": np.mean([r["acf_inside"] for r in res]),
+                "both_inside": np.mean([r["ks_inside"] and r["acf_inside"] for r in res]),
+                "ks_median": np.median([r["ks_median"] for r in res]),
+                "acf1_median": np.median([r["acf1_median"] for r in res]),
+                "tone_at_prior_edge": np.mean(tone_edges),
+                "ppc_alpha1_rmssd_sdnn_ok": np.mean(ppc_ok),
+                **{f"ppc_{s}_ok": np.mean([r["ppc_p"][s] > 0.05 for r in res]) for s in PPC_STATS},
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def loo_winners(records: list[dict], models) -> tuple[pd.DataFrame, dict]:
+    """Per record, the model with the highest elpd summed over the intervals every fitted model
+    models; and, per record, HistoryRates' best order against IG-AR on those intervals."""
+    fitted = [m for m in models if m != "pointprocess"]
+    wins = {m: 0 for m in fitted}
+    rows, hist_vs_igar = [], []
+    for r in records:
+        have = [m for m in fitted if m in r and "error" not in r[m]]
+        if len(have) < 2:
+            continue
+        common = set.intersection(*(set(r[m]["interval"]) for m in have))
+        tot = {}
+        for m in have:
+            iv = np.asarray(r[m]["interval"])
+            e = np.asarray(r[m]["elpd_i"])
+            tot[m] = float(e[np.isin(iv, sorted(common))].sum())
+        best = max(tot, key=tot.get)
+        wins[best] += 1
+        rows.append({"record": r["record"], "group": r["group"], "winner": best, **tot})
+        hist = [m for m in have if m.startswith("history")]
+        igar = [m for m in have if m.startswith("igar")]
+        if hist and igar:
+            h, g = max(hist, key=tot.get), max(igar, key=tot.get)
+            hist_vs_igar.append(tot[h] > tot[g])
+    summary = {"winners": wins, "history_ahead_of_igar": hist_vs_igar}
+    return pd.DataFrame(rows), summary
+
+
+def group_tones(records: list[dict], model: str) -> list[dict]:
+    """Healthy vs CHF: bootstrap AUC (P(healthy > CHF)) of the model's tone medians."""
+    out = []
+    res = [r for r in records if model in r and "error" not in r[model]]
+    if not res:
+        return out
+    keys = [
+        k
+        for k in ("P_vag", "lam_vag", "lam_sym", "P_sym", "b_vag_1")
+        if k in res[0][model]["medians"]
+    ]
+    for k in keys:
+        h = np.array([r[model]["medians"][k] for r in res if r["group"] == "healthy"])
+        c = np.array([r[model]["medians"][k] for r in res if r["group"] == "CHF"])
+        if h.size < 2 or c.size < 2:
+            continue
+
+        def auc(a, b):
+            return float(np.mean(a[:, None] > b[None, :]) + 0.5 * np.mean(a[:, None] == b[None, :]))
+
+        lo, hi = bootstrap_ci(auc, h, c, rng=1)
+        labels = [r[model]["labels"].get(k, "-") for r in res]
+        out.append(
+            {
+                "model": model,
+                "quantity": k,
+                "n_healthy": int(h.size),
+                "n_chf": int(c.size),
+                "median_healthy": float(np.median(h)),
+                "median_chf": float(np.median(c)),
+                "auc_healthy_gt_chf": auc(h, c),
+                "auc_lo": lo,
+                "auc_hi": hi,
+                "share_identified": float(np.mean([x == "identified" for x in labels])),
+            }
+        )
+    return out
+
+
+def main(argv=None):
+    def extra(p):
+        p.add_argument("--jobs", type=int, default=1, help="worker processes")
+        p.add_argument("--records", nargs="*", help="only these records")
+        p.add_argument(
+            "--models",
+            nargs="*",
+            default=[*DEFAULT_MODELS, "pointprocess"],
+            choices=[*make_models(), "pointprocess"],
+            help="models to fit (pointprocess: the external IG-AR reference)",
+        )
+        p.add_argument("--summary-only", action="store_true", help="summarise cached records")
+
+    args = parse(STEM, __doc__.splitlines()[0], argv, extra)
+    import cardiotone
+
+    if args.records:
+        names = list(args.records)
+    elif args.quick:
+        names = list(QUICK_RECORDS)
+    else:
+        names = interleave(cardiotone.list_records("nsr2db"), cardiotone.list_records("chf2db"))
+    models = ["constant", "history1", "igar2"] if args.quick else list(args.models)
+    folder = args.out / "records"
+    folder.mkdir(exist_ok=True)
+    jobs = [(n, str(folder), models, bool(args.quick)) for n in names]
+    t0 = time.perf_counter()
+    if not args.summary_only:
+        if args.jobs > 1:
+            import multiprocessing as mp
+
+            with mp.get_context("fork").Pool(args.jobs) as pool:
+                list(pool.imap_unordered(record_job, jobs))
+        else:
+            for j in jobs:
+                record_job(j)
+    records = [read_json(folder / f"{n}.json") for n in names if (folder / f"{n}.json").is_file()]
+    failed = {
+        r["record"]: {m: r[m]["error"] for m in models if m in r and "error" in r[m]}
+        for r in records
+        if any(m in r and "error" in r[m] for m in models)
+    }
+    all_models = [m for m in [*make_models(), "pointprocess"] if any(m in r for r in records)]
+    table = model_table(records, all_models)
+    write_table(
+        table,
+        args.out,
+        "models",
+        "Per model: windows fitted, share converged, share with the median KS distance inside "
+        "its 95% band, with |lag-1 ACF of Phi^-1(u)| inside +-1.96/sqrt(M), both, medians, share "
+        "with a tone at a prior edge, and shares with PPC p > 0.05 (200 draws) for each "
+        f"statistic. Fits: {describe_fit(args.quick)}. pointprocess: full regression, IG, AR 9, "
+        "60 s windows; KS from its taus by the standard statistic.",
+    )
+    winners, loo = loo_winners(records, all_models)
+    write_table(
+        winners,
+        args.out,
+        "loo",
+        "Per record: summed PSIS-LOO elpd of each model over the intervals every fitted model "
+        "models, and the winner.",
+    )
+    tones = []
+    for m in all_models:
+        if m != "pointprocess":
+            tones += group_tones(records, m)
+    tones = pd.DataFrame(tones)
+    write_table(
+        tones,
+        args.out,
+        "tones",
+        "Healthy vs CHF per model and tone: medians of the posterior medians, AUC = P(healthy > "
+        "CHF) with a 95% bootstrap interval (2000 resamples), and the share of windows where "
+        "the tone is identified (posterior contraction >= 0.99, no prior edge).",
+    )
+    write_json(
+        args.out / "summary.json",
+        {
+            "records": len(records),
+            "records_planned": len(names),
+            "models": table.to_dict(orient="records"),
+            "loo_winners": loo["winners"],
+            "history_ahead_of_igar": {
+                "n": len(loo["history_ahead_of_igar"]),
+                "ahead": int(np.sum(loo["history_ahead_of_igar"])),
+            },
+            "tones": tones.to_dict(orient="records"),
+            "failed": failed,
+            "wall_s": time.perf_counter() - t0,
+            "settings": {"fit": fit_settings(args.quick), "seed": SEED, "quick": args.quick},
+        },
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

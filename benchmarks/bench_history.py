@@ -1,0 +1,121 @@
+"""The race with history and the IG-AR standard: per-interval likelihoods and fits.
+
+- HistoryRates(order=2), fixed thresholds, censored: one log-likelihood call for 1e5 intervals
+  x 64 theta rows through the compiled kernel, against the direct numpy route (the ``_eq16``
+  kernels on the shifted bin edges) in the same run, both best of 3 after a warm-up. Target
+  <= 150 ms.
+- InverseGaussianAR(order=9), censored, 1000 x 64 (no target; the numpy route).
+- Converged fits of nsr001's first 1000 intervals: HistoryRates(order=2) (target <= 30 s) and
+  IG-AR(9), package defaults; and HistoryRates(order=2) on the whole record (target <= 10 min).
+
+``quick``: 1e4 intervals, fits of 300 intervals with 2 ensembles (a smoke run; no targets).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+from _harness import Figure, best_time
+
+
+def _rows(model, data, n: int, rng) -> np.ndarray:
+    """n admissible rows near a fitted-looking point (rates, thresholds below the data)."""
+    lo = float(np.min(data.rr))
+    base = np.array([1.0, 17.0, 47.0, lo - 0.12, lo - 0.09, lo - 0.07, 0.65, 0.28])
+    rows = np.tile(base, (n, 1)) * rng.uniform(0.95, 1.05, (n, base.size))
+    rows[:, 3:6] = np.sort(rows[:, 3:6], axis=1)
+    return rows
+
+
+def _fit(model, data, quick: bool):
+    import cardiotone
+
+    options = {"rng": 1, "progress": False}
+    if quick:
+        options |= {"chains": 2, "max_steps": 600}
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        f = cardiotone.fit(model, data, **options)
+    wall = time.perf_counter() - t0
+    c = f.convergence
+    note = (
+        f"N = {len(data)}; {'converged' if c.converged else 'NOT converged'}; {c.chains} x "
+        f"{c.nwalkers} walkers x {c.n_steps} steps; min bulk ESS {min(c.ess_bulk.values()):.0f}"
+    )
+    return wall, c.converged, note
+
+
+def figures(quick: bool) -> list[Figure]:
+    import cardiotone
+    from cardiotone.models import HistoryRates, InverseGaussianAR
+
+    rng = np.random.default_rng(1)
+    rec = cardiotone.load_record("nsr001", download=False)
+    n_big = 10_000 if quick else 100_000
+    big = rec.window(0, beats=n_big)
+    model = HistoryRates(order=2).bind(big)
+    rows = _rows(model, big, 64, rng)
+    assert np.isfinite(model.log_likelihood(rows, big)).all()
+    ours = best_time(lambda: model.log_likelihood(rows, big), repeat=3)
+    direct = best_time(lambda: model.log_likelihood(rows, big, method="direct"), repeat=3)
+    figs = [
+        Figure(
+            name=f"HistoryRates(2) censored log-lik, {n_big:.0e} intervals x 64 rows",
+            ours_s=ours,
+            baseline="direct numpy route (_eq16 kernels, shifted edges)",
+            baseline_s=direct,
+            target="<= 150 ms" if not quick else "smoke run",
+            passed=ours <= 0.150 if not quick else None,
+            note="compiled region-lookup kernel (numba); best of 3 after a warm-up, both sides",
+        )
+    ]
+    win = rec.window(0, beats=1000)
+    igar = InverseGaussianAR(order=9)
+    theta = np.tile(np.r_[0.03, 0.65, 0.25, np.zeros(7), 1000.0], (64, 1))
+    theta[:, 1] *= rng.uniform(0.98, 1.0, 64)
+    igar.log_likelihood(theta, win)
+    figs.append(
+        Figure(
+            name="InverseGaussianAR(9) censored log-lik, 1000 intervals x 64 rows",
+            ours_s=best_time(lambda: igar.log_likelihood(theta, win), repeat=3),
+            baseline=None,
+            baseline_s=None,
+            target="-",
+            passed=None,
+            note="numpy route (log-space IG CDF and survival function at both bin edges)",
+        )
+    )
+    data = win.window(0, beats=300) if quick else win
+    for label, m, target in (
+        ("HistoryRates(2)", HistoryRates(order=2), 30.0),
+        ("InverseGaussianAR(9)", InverseGaussianAR(order=9), None),
+    ):
+        wall, ok, note = _fit(m, data, quick)
+        figs.append(
+            Figure(
+                name=f"fit {label} on nsr001 first {len(data)} to convergence",
+                ours_s=wall,
+                baseline=None,
+                baseline_s=None,
+                target="smoke run" if quick or target is None else f"<= {target:.0f} s",
+                passed=None if quick or target is None else (wall <= target and ok),
+                note=note,
+            )
+        )
+    if not quick:
+        wall, ok, note = _fit(HistoryRates(order=2), rec, quick)
+        figs.append(
+            Figure(
+                name="fit HistoryRates(2) on the whole nsr001 to convergence",
+                ours_s=wall,
+                baseline=None,
+                baseline_s=None,
+                target="<= 10 min",
+                passed=wall <= 600 and ok,
+                note=note,
+            )
+        )
+    return figs
