@@ -74,7 +74,7 @@ def test_stationarity_rule():
     bad = TH.copy()
     bad[6:8] = [1.2, 0.1]  # a unit-circle violation: sum > 1
     assert not m.support(bad)
-    with pytest.raises(BadInput, match="outside the support"):
+    with pytest.raises(BadInput, match="stationary region"):
         m.simulate(bad, 10)
 
 
@@ -204,3 +204,18 @@ def test_simulation_rescales_to_uniform(config):
     flat[6:8] = 0.0
     flat[3] = min(flat[3], data.rr.min() - 0.01)
     assert np.abs(autocorrelation(m.pit(flat, data, rng=5), lags=[1]).acf[0]) > 0.2
+
+
+@pytest.mark.slow
+def test_fit_recovers_the_truth():
+    """A converged fit of 1500 simulated intervals (rounded to 1/128 s) holds every true
+    parameter in its 94% HDI."""
+    import cardiotone
+
+    m = HistoryRates(order=2, center=0.63)
+    data = _sim(m, TH, 1500, seed=21)
+    f = cardiotone.fit(m, data, rng=3, progress=False)
+    assert f.convergence.converged
+    table = f.summary()
+    for name, true in zip(m.param_names, TH, strict=True):
+        assert table.loc[name, "hdi94_lb"] <= true <= table.loc[name, "hdi94_ub"], name

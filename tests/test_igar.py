@@ -104,3 +104,23 @@ def test_density_mle_equals_pointprocess():
     assert ll >= model.log_likelihood(theta_pp, data) - 1e-6
     np.testing.assert_allclose(theta[:-1], theta_pp[:-1], atol=2e-4)
     assert theta[-1] == pytest.approx(theta_pp[-1], rel=1e-3)
+
+
+@pytest.mark.slow
+def test_posterior_holds_the_pointprocess_estimate():
+    """The fitted posterior (density likelihood) holds pointprocess's MLE in its 94% HDIs."""
+    pointprocess = pytest.importorskip("pointprocess")
+    import cardiotone
+
+    data = cardiotone.load_record("nsr001", download=False).window(start=5000, beats=300)
+    events = np.concatenate([[data.times[0] - data.rr[0]], data.times])
+    ref = pointprocess.compute_single_regression(
+        events, 3, True, False, 0.0, pointprocess.Distributions.InverseGaussian, 10000
+    )
+    f = cardiotone.fit(InverseGaussianAR(order=3, likelihood="density"), data, rng=1,
+                       progress=False)  # fmt: skip
+    assert f.convergence.converged
+    table = f.summary()
+    for name, value in zip(f.model.param_names, np.r_[ref.theta0, ref.thetap, ref.kappa],
+                           strict=True):  # fmt: skip
+        assert table.loc[name, "hdi94_lb"] <= value <= table.loc[name, "hdi94_ub"], name

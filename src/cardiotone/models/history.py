@@ -448,6 +448,13 @@ class HistoryRates(Model):
                 "bound to data (fitted models are; see HistoryRates.bind)"
             )
         batch, flat, ok = self._rows(theta)
+        unstable = ~stationary(flat[:, 6 : 6 + self.order])
+        if unstable.any():
+            raise BadInput(
+                f"simulate: the shift filter a = {flat[unstable][0, 6 : 6 + self.order].tolist()}"
+                " is outside the stationary region (a root of z^p - sum_j a_j z^(p-j) on or "
+                "outside the unit circle): simulated RR would explode"
+            )
         if not ok.all():
             raise BadInput(
                 f"simulate: theta row(s) {np.flatnonzero(~ok).tolist()} are outside the support"
