@@ -24,7 +24,9 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["history_eq16"]
+from . import thresholds as _thresholds
+
+__all__ = ["history_eq16", "history_ig", "log_ndtr"]
 
 
 def _log_c(lam: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -126,4 +128,291 @@ def history_eq16(r, X, a, lam, T, half: float) -> np.ndarray:
         _log_c(lam, T),
         float(half),
         half == 0,
+    )
+
+
+# ----------------------------------------------------------------- inverse-Gaussian thresholds
+_SQRT1_2 = 0.7071067811865476
+_HALF_LOG_2PI = 0.9189385332046728
+_SPLIT = _thresholds.SPLIT
+_MAXLOG = 709.782712893384  # log of the largest double
+_ASYMPTOTIC = -36.0  # below it log Phi by its asymptotic series (erfc would underflow near -38)
+
+
+@numba.njit(cache=True, nogil=True)
+def _log_ndtr_tail(x):
+    """log Phi(x) for x <= _ASYMPTOTIC: -x^2/2 - log(-x) - log(2 pi)/2 + log(1 - 1/x^2 +
+    3/x^4 - ...), the series cut where its terms fall below 1e-17."""
+    w = 1.0 / (x * x)
+    term = 1.0
+    tot = 0.0
+    k = 1
+    while True:
+        term *= -(2.0 * k - 1.0) * w
+        tot += term
+        if abs(term) < 1e-17:
+            break
+        k += 1
+    return -0.5 * x * x - math.log(-x) - _HALF_LOG_2PI + math.log1p(tot)
+
+
+@numba.njit(cache=True, nogil=True)
+def _erfc(t):
+    """erfc(t) for t >= 0, 0 where exp(-t^2) would underflow (as scipy's cephes erfc, so
+    log_ndtr is -0.0 exactly where scipy's is, instead of a subnormal)."""
+    return 0.0 if t * t > _MAXLOG else math.erfc(t)
+
+
+@numba.njit(cache=True, nogil=True)
+def log_ndtr(x):
+    """log Phi(x), the log of the standard normal CDF, as scipy.special.log_ndtr: log1p of
+    -erfc(x / sqrt 2) / 2 for x >= -1, the log of erfc(-x / sqrt 2) / 2 below, and the
+    asymptotic series where that erfc would underflow."""
+    if x >= -1.0:
+        return math.log1p(-0.5 * _erfc(x * _SQRT1_2))
+    if x > _ASYMPTOTIC:
+        return math.log(0.5 * math.erfc(-x * _SQRT1_2))
+    return _log_ndtr_tail(x)
+
+
+@numba.njit(cache=True, nogil=True)
+def _log_ndtr_pair(x):
+    """(log Phi(x), log Phi(-x)) from one erfc, each as accurate as log_ndtr."""
+    u = abs(x)
+    e = _erfc(u * _SQRT1_2)  # 2 Phi(-u)
+    near = math.log1p(-0.5 * e)  # log Phi(u)
+    far = math.log(0.5 * e) if -u > _ASYMPTOTIC else _log_ndtr_tail(-u)  # log Phi(-u)
+    return (near, far) if x >= 0.0 else (far, near)
+
+
+@numba.njit(cache=True, nogil=True)
+def _logaddexp(x, y):  # as numpy.logaddexp
+    if x == y:
+        return x + 0.6931471805599453
+    d = x - y
+    if d > 0.0:
+        return x + math.log1p(math.exp(-d))
+    if d <= 0.0:
+        return y + math.log1p(math.exp(d))
+    return x + y
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_logpdf(t, mu, kappa):
+    if not t > 0.0:
+        return -math.inf
+    return 0.5 * math.log(kappa / (2.0 * math.pi * math.pow(t, 3.0))) - kappa * (t - mu) ** 2 / (
+        2.0 * mu * mu * t
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_logcdf_sf(t, mu, kappa):
+    """log G(t) and log(1 - G(t)) of IG(mu, kappa) at t > 0 (thresholds.ig_logcdf/ig_logsf)."""
+    s = math.sqrt(kappa / t)
+    a = s * (t / mu - 1.0)
+    b = s * (t / mu + 1.0)
+    la, lma = _log_ndtr_pair(a)
+    c = 2.0 * kappa / mu + log_ndtr(-b)
+    return _logaddexp(la, c), lma + math.log1p(-min(math.exp(c - lma), 1.0))
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_logcdf(t, mu, kappa):
+    s = math.sqrt(kappa / t)
+    return _logaddexp(
+        log_ndtr(s * (t / mu - 1.0)), 2.0 * kappa / mu + log_ndtr(-s * (t / mu + 1.0))
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _gl_logsum_a(r, Lam, mu, kappa, lo, hi, x_n, logw_n):
+    """Panel a of thresholds._ig_log_conv_quad: u = log t on [lo, hi]."""
+    half = 0.5 * (hi - lo)
+    if not half > 0.0:
+        return -math.inf
+    mid = lo + half
+    n = x_n.shape[0]
+    terms = np.empty(n)
+    m = -math.inf
+    for k in range(n):
+        u = mid + half * x_n[k]
+        t = math.exp(u)
+        terms[k] = u + _ig_logpdf(t, mu, kappa) - Lam * (r - t) + logw_n[k]
+        m = max(m, terms[k])
+    if not math.isfinite(m):
+        return -math.inf
+    tot = 0.0
+    for k in range(n):
+        tot += math.exp(terms[k] - m)
+    return math.log(tot) + m + math.log(half)
+
+
+@numba.njit(cache=True, nogil=True)
+def _gl_logsum_b(r, Lam, mu, kappa, hi, x_n, logw_n):
+    """Panel b of thresholds._split_conv: s = r - t on [0, hi]."""
+    half = 0.5 * hi
+    if not half > 0.0:
+        return -math.inf
+    n = x_n.shape[0]
+    terms = np.empty(n)
+    m = -math.inf
+    for k in range(n):
+        x = half + half * x_n[k]
+        terms[k] = _ig_logpdf(r - x, mu, kappa) - Lam * x + logw_n[k]
+        m = max(m, terms[k])
+    if not math.isfinite(m):
+        return -math.inf
+    tot = 0.0
+    for k in range(n):
+        tot += math.exp(terms[k] - m)
+    return math.log(tot) + m + math.log(half)
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_log_conv_quad(r, Lam, mu, kappa, x_n, logw_n):
+    """log I(r) for r > 0 by the two panels of thresholds._ig_log_conv_quad."""
+    t_s = max(max(0.0, r - _SPLIT / Lam), min(r, 1.0 / Lam))
+    lo = math.log(kappa) - 7.0
+    hi = max(math.log(t_s), lo) if t_s > 0.0 else lo
+    pa = _gl_logsum_a(r, Lam, mu, kappa, lo, hi, x_n, logw_n)
+    return _logaddexp(pa, _gl_logsum_b(r, Lam, mu, kappa, r - t_s, x_n, logw_n))
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_consts(lam, T, kappa, log_lam, p, closed, log_m, mu_t):
+    """Lam and, per channel, log lam_i, P_i, whether z_i < 1 (closed form), log M_i and the
+    tilted mean mu_i' (filled in place), as thresholds._ig_log_conv and _channels form them."""
+    Lam = lam[0] + lam[1] + lam[2]
+    log_big = math.log(Lam)
+    for i in range(3):
+        log_lam[i] = math.log(lam[i]) if lam[i] > 0.0 else -math.inf
+        p[i] = math.exp(log_lam[i] - log_big)
+        mu = T[i]
+        z = 2.0 * mu * mu * Lam / kappa[i]
+        closed[i] = z < 1.0
+        root = math.sqrt(1.0 - z) if z < 1.0 else 1.0
+        log_m[i] = 2.0 * mu * Lam / (1.0 + root)
+        mu_t[i] = mu / root
+    return Lam
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_log_conv(r, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n):
+    """log I_i(r) for r > 0: the tilting closed form, else quadrature."""
+    if closed[i]:
+        return -Lam * r + log_m[i] + _ig_logcdf(r, mu_t[i], kappa[i])
+    return _ig_log_conv_quad(r, Lam, T[i], kappa[i], x_n, logw_n)
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_cdf_sf(r, Lam, T, kappa, p, closed, log_m, mu_t, x_n, logw_n):
+    """F(r) and 1 - F(r) of the Case I law with IG thresholds (thresholds._cdf_sf)."""
+    if not r > 0.0:
+        return 0.0, p[0] + p[1] + p[2]
+    f = 0.0
+    s = 0.0
+    for i in range(3):
+        if p[i] == 0.0:
+            continue
+        lg, lsf = _ig_logcdf_sf(r, T[i], kappa[i])
+        li = _ig_log_conv(r, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n)
+        f += p[i] * (math.exp(lg) - math.exp(li))
+        s += p[i] * math.exp(_logaddexp(lsf, li))
+    return min(max(f, 0.0), 1.0), s
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_logpdf_rr(y, Lam, T, kappa, log_lam, closed, log_m, mu_t, x_n, logw_n):
+    """log p(y) = log sum_i lam_i I_i(y) (thresholds.logpdf)."""
+    if not y > 0.0:
+        return -math.inf
+    terms = np.empty(3)
+    m = -math.inf
+    for i in range(3):
+        terms[i] = -math.inf
+        if log_lam[i] > -math.inf:
+            terms[i] = log_lam[i] + _ig_log_conv(
+                y, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n
+            )
+        m = max(m, terms[i])
+    if not math.isfinite(m):
+        return -math.inf
+    tot = 0.0
+    for i in range(3):
+        tot += math.exp(terms[i] - m)
+    return math.log(tot) + m
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_kernel(r, X, a, lam, T, kappa, half, x_n, logw_n):
+    B, M, p = a.shape[0], r.shape[0], X.shape[1]
+    per_element = lam.shape[1] > 1
+    out = np.empty((B, M))
+    log_lam, pr, log_m, mu_t = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    closed = np.empty(3, dtype=np.bool_)
+    for b in range(B):
+        Tb, kb = T[b], kappa[b]
+        Lam = _ig_consts(lam[b, 0], Tb, kb, log_lam, pr, closed, log_m, mu_t)
+        for m in range(M):
+            if per_element:
+                Lam = _ig_consts(lam[b, m], Tb, kb, log_lam, pr, closed, log_m, mu_t)
+            if not math.isfinite(Lam):
+                out[b, m] = -math.inf
+                continue
+            s = 0.0
+            for j in range(p):
+                s += a[b, j] * X[m, j]
+            if half == 0.0:
+                out[b, m] = _ig_logpdf_rr(
+                    r[m] - s, Lam, Tb, kb, log_lam, closed, log_m, mu_t, x_n, logw_n
+                )
+                continue
+            lo = max(r[m] - half, 0.0) - s
+            hi = r[m] + half - s
+            f_hi, s_hi = _ig_cdf_sf(hi, Lam, Tb, kb, pr, closed, log_m, mu_t, x_n, logw_n)
+            f_lo, s_lo = _ig_cdf_sf(lo, Lam, Tb, kb, pr, closed, log_m, mu_t, x_n, logw_n)
+            diff = s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo
+            out[b, m] = math.log(diff) if diff > 0.0 else -math.inf
+    return out
+
+
+def history_ig(r, X, a, lam, T, kappa, half: float) -> np.ndarray:
+    """log p or log bin probability of every interval under HistoryRates with
+    inverse-Gaussian thresholds, for every row.
+
+    Parameters
+    ----------
+    r : ndarray (M,)
+        The modelled intervals (s).
+    X : ndarray (M, p)
+        Their centred histories x_kj = RR_{k-j} - c.
+    a : ndarray (B, p)
+        Shift filters of the rows.
+    lam : ndarray (B, 3) or (B, M, 3)
+        Rates (>= 0, positive sum) of the rows, or of every interval of every row (rate
+        feedback; a non-finite sum gives -inf).
+    T, kappa : ndarray (B, 3)
+        Means and shapes of the IG threshold times of the rows.
+    half : float
+        Half the bin width (censored); 0 for the density.
+
+    Returns
+    -------
+    ndarray (B, M); -inf where the probability is 0.
+    """
+    f64 = np.float64
+    lam = np.asarray(lam, dtype=f64)
+    if lam.ndim == 2:
+        lam = lam[:, None, :]
+    return _ig_kernel(
+        np.ascontiguousarray(r, dtype=f64),
+        np.ascontiguousarray(X, dtype=f64),
+        np.ascontiguousarray(a, dtype=f64),
+        np.ascontiguousarray(lam),
+        np.ascontiguousarray(T, dtype=f64),
+        np.ascontiguousarray(kappa, dtype=f64),
+        float(half),
+        _thresholds._X,
+        _thresholds._LOG_W,
     )

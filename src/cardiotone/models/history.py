@@ -308,6 +308,9 @@ class HistoryRates(Model):
         if not self.rate_feedback and self.thresholds == "fixed" and method != "direct":
             lam, T, a = rows[:, 0:3], rows[:, 3:6], rows[:, 6 : 6 + self.order]
             return _kernels.history_eq16(prep.r, prep.X, a, lam, T, prep.half)
+        if not self.rate_feedback and self.thresholds == "inverse_gaussian" and method != "direct":
+            lam, T, a, _, _, kappa = self._split(rows)
+            return _kernels.history_ig(prep.r, prep.X, a, lam, T, kappa, prep.half)
         B, M = rows.shape[0], prep.r.size
         out = np.empty((B, M))
         per = 3 * (_thresholds.N_QUAD if self.thresholds != "fixed" else 1)

@@ -1,0 +1,139 @@
+"""The compiled history kernels against their numpy twins: ``history_ig`` (inverse-Gaussian
+thresholds) equals the direct route of HistoryRates (the ``thresholds`` kernels on the shifted
+edges) to 1e-12 over both regimes of the IG convolution, and its log_ndtr equals scipy's."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.special import log_ndtr
+
+from cardiotone import RRSeries
+from cardiotone.models import HistoryRates, _kernels
+from cardiotone.models import thresholds as th
+
+SHARES = np.array([0.3, 0.2, 0.5])
+T = np.array([0.35, 0.55, 0.8])
+KAPPA_SPREAD = np.array([1.0, 1.5, 0.7])
+
+
+def _data(rng, n=60):
+    """Intervals 0.25-1.6 s on a 1/128 s grid: with center 0.1 the shift a . x reaches past
+    the intervals, so shifted edges fall near and below zero."""
+    rr = np.round(rng.uniform(0.25, 1.6, n) * 128) / 128
+    return RRSeries.from_rr(rr, resolution=1 / 128)
+
+
+def _grid(model, rate_feedback=False):
+    """Rows over kappa 0.5-1e5, Lam 0.5-150 and two shift filters."""
+    rows = []
+    for kappa, Lam, a in itertools.product(
+        (0.5, 3.0, 30.0, 1e3, 1e5), (0.5, 5.0, 40.0, 150.0), ((0.6, 0.25), (-0.3, 0.1))
+    ):
+        row = [*(Lam * SHARES), *T, *a]
+        if rate_feedback:
+            row += [0.8, -0.4, -1.2, 0.5]
+        rows.append(row + list(kappa * KAPPA_SPREAD))
+    theta = np.array(rows)
+    z = 2 * T**2 * theta[:, [0, 1, 2]].sum(1, keepdims=True) / theta[:, -3:]
+    assert (z < 1).any() and (z >= 1).any()  # both the closed form and quadrature
+    assert model.support(theta).all()
+    return theta
+
+
+def _rounding_bound(model, theta, prep, direct):
+    """What rounding alone can move the direct route's terms by (absolute, in the log).
+
+    F (or 1 - F) at each edge is a sum of P_i G_i and P_i I_i (or P_i (1 - G_i), P_i I_i),
+    each exp of a log with an absolute error of eps (1 + |log|); the bin probability is their
+    difference at the two edges, so the error in its log is eps times the magnitudes that
+    cancel over the probability, plus the density times the rounding of the edges themselves
+    (64 eps: both routes' errors, each a few eps per log, e.g. log_ndtr's 2-3 eps).
+    Deep in the left tail (G_i - I_i cancelling at probabilities ~1e-60) this reaches 1e-10
+    relative for the direct route itself (against 80-digit mpmath, it and the kernel are off
+    by the same amounts there)."""
+    eps = np.finfo(float).eps
+    s, lam, T_, kappa = model._per_interval(theta, prep.X)
+    lam = lam if lam.ndim == 3 else lam[:, None, :]
+    edges = (np.maximum(prep.r - prep.half, 0.0) - s, prep.r + prep.half - s)
+    args = (lam, T_[:, None, :], kappa[:, None, :])
+    Lam, P = lam.sum(-1, keepdims=True), lam / lam.sum(-1, keepdims=True)
+    if prep.half == 0:  # the log of a sum of positive terms: their logs' errors, the slope
+        y = prep.r - s
+        with np.errstate(divide="ignore", invalid="ignore"):
+            li = th.log_conv(y[..., None], Lam, *args[1:], kind="inverse_gaussian")
+            h = 1e-7 * y
+            slope = (
+                th.logpdf(y + h, *args, kind="inverse_gaussian")
+                - th.logpdf(y - h, *args, kind="inverse_gaussian")
+            ) / (2 * h)
+            size = np.max(np.where(np.isfinite(li), 1.0 + np.abs(li), 0.0), axis=-1)
+            return 64 * eps * (size + np.abs(slope) * (np.abs(y) + np.abs(s) + prep.r))
+    upper = th.cdf(edges[1], *args, kind="inverse_gaussian") > 0.5
+    mag = np.zeros_like(s)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for y in edges:
+            y3 = y[..., None]
+            li = th.log_conv(y3, Lam, *args[1:], kind="inverse_gaussian")
+            lg = np.where(upper[..., None], th.ig_logsf(y3, *args[1:]), th.ig_logcdf(y3, *args[1:]))
+            size = (1.0 + np.abs(lg)) * np.exp(lg) + (1.0 + np.abs(li)) * np.exp(li)
+            mag += np.nansum(P * np.where(np.isfinite(size), size, 0.0), axis=-1)
+            dens = np.exp(th.logpdf(y, *args, kind="inverse_gaussian"))
+            mag += dens * (np.abs(y) + np.abs(s) + prep.r)
+        return 64 * eps * np.exp(np.log(mag) - direct)
+
+
+def _assert_close(fast, direct, model, theta, prep):
+    """The same -inf entries; 98% of the finite ones within 1e-12 relative, all of them within
+    1e-12 relative plus the direct route's rounding bound."""
+    np.testing.assert_array_equal(np.isneginf(fast), np.isneginf(direct))
+    fin = np.isfinite(direct)
+    err, tol = np.abs(fast[fin] - direct[fin]), 1e-12 * np.abs(direct[fin])
+    assert np.mean(err <= tol) > 0.98
+    tol = tol + _rounding_bound(model, theta, prep, direct)[fin]
+    assert np.all(err <= tol), np.max(err / tol)
+
+
+@pytest.mark.parametrize("likelihood", ["censored", "density"])
+def test_history_ig_equals_direct_route(likelihood, rng):
+    """1e-12 relative, plus (censored) the direct route's own rounding bound where its
+    differences cancel; at least 98% of the entries are held to 1e-12 alone."""
+    data = _data(rng)
+    model = HistoryRates(order=2, center=0.1, thresholds="inverse_gaussian", likelihood=likelihood)
+    theta = _grid(model)
+    fast = model.log_likelihood(theta, data, pointwise=True)
+    direct = model.log_likelihood(theta, data, pointwise=True, method="direct")
+    prep = model._prepare(data)
+    s = theta[:, 6:8] @ prep.X.T
+    assert (prep.r - prep.half - s < 0).any() and (np.abs(prep.r - s) < 0.05).any()
+    fin = np.isfinite(direct)
+    assert np.isneginf(direct).any() and fin.mean() > 0.5
+    _assert_close(fast[:, prep.cols], direct[:, prep.cols], model, theta, prep)
+
+
+def test_history_ig_rate_feedback_equals_numpy(rng):
+    """Per-interval rates (B, M, 3), as rate feedback forms them."""
+    data = _data(rng)
+    model = HistoryRates(order=2, center=0.1, thresholds="inverse_gaussian", rate_feedback=True)
+    theta = _grid(model, rate_feedback=True)
+    prep = model._prepare(data)
+    _, lam, T_, kappa = model._per_interval(theta, prep.X)
+    a = theta[:, 6:8]
+    fast = _kernels.history_ig(prep.r, prep.X, a, lam, T_, kappa, prep.half)
+    direct = model.log_likelihood(theta, data, pointwise=True, method="direct")
+    _assert_close(fast, direct[:, prep.cols], model, theta, prep)
+
+
+def test_log_ndtr_matches_scipy():
+    """Relative 1e-13 over [-40, 40], both sides of the branch points; outputs below 1e-300
+    in magnitude (scipy's erfc and libm's differ in the subnormals) compared absolutely."""
+    x = np.concatenate([np.linspace(-40.0, 40.0, 16001), [-36.0, -1.0, 0.0, 1e-300, -1e-300]])
+    x = np.concatenate([x, np.nextafter(x, -np.inf), np.nextafter(x, np.inf)])
+    ref = log_ndtr(x)
+    ours = np.array([_kernels.log_ndtr(v) for v in x])
+    np.testing.assert_allclose(ours, ref, rtol=1e-13, atol=1e-300)
+    pair = np.array([_kernels._log_ndtr_pair(v) for v in x])
+    np.testing.assert_allclose(pair[:, 0], ref, rtol=1e-13, atol=1e-300)
+    np.testing.assert_allclose(pair[:, 1], log_ndtr(-x), rtol=1e-13, atol=1e-300)
