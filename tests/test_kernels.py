@@ -8,7 +8,7 @@ import itertools
 
 import numpy as np
 import pytest
-from scipy.special import log_ndtr
+from scipy.special import log_ndtr, ndtr
 
 from cardiotone import RRSeries
 from cardiotone.models import HistoryRates, _kernels
@@ -134,6 +134,5 @@ def test_log_ndtr_matches_scipy():
     ref = log_ndtr(x)
     ours = np.array([_kernels.log_ndtr(v) for v in x])
     np.testing.assert_allclose(ours, ref, rtol=1e-13, atol=1e-300)
-    pair = np.array([_kernels._log_ndtr_pair(v) for v in x])
-    np.testing.assert_allclose(pair[:, 0], ref, rtol=1e-13, atol=1e-300)
-    np.testing.assert_allclose(pair[:, 1], log_ndtr(-x), rtol=1e-13, atol=1e-300)
+    pair = np.array([_kernels._phi_pair(v) for v in x])
+    np.testing.assert_allclose(pair, ndtr(np.stack([x, -x], 1)), rtol=1e-13, atol=1e-300)

@@ -136,6 +136,8 @@ _SQRT1_2 = 0.7071067811865476
 _HALF_LOG_2PI = 0.9189385332046728
 _SPLIT = _thresholds.SPLIT
 _MAXLOG = 709.782712893384  # log of the largest double
+_A_RIGHT = 9.0  # above it Phi(-a) < 2e-19: G rounds to 1
+_A_LEFT = -8.0  # below it a channel's G <= 2 phi(a) / |a| < 1.4e-15 may be left out
 _ASYMPTOTIC = -36.0  # below it log Phi by its asymptotic series (erfc would underflow near -38)
 
 
@@ -176,16 +178,6 @@ def log_ndtr(x):
 
 
 @numba.njit(cache=True, nogil=True)
-def _log_ndtr_pair(x):
-    """(log Phi(x), log Phi(-x)) from one erfc, each as accurate as log_ndtr."""
-    u = abs(x)
-    e = _erfc(u * _SQRT1_2)  # 2 Phi(-u)
-    near = math.log1p(-0.5 * e)  # log Phi(u)
-    far = math.log(0.5 * e) if -u > _ASYMPTOTIC else _log_ndtr_tail(-u)  # log Phi(-u)
-    return (near, far) if x >= 0.0 else (far, near)
-
-
-@numba.njit(cache=True, nogil=True)
 def _logaddexp(x, y):  # as numpy.logaddexp
     if x == y:
         return x + 0.6931471805599453
@@ -204,17 +196,6 @@ def _ig_logpdf(t, mu, kappa):
     return 0.5 * math.log(kappa / (2.0 * math.pi * math.pow(t, 3.0))) - kappa * (t - mu) ** 2 / (
         2.0 * mu * mu * t
     )
-
-
-@numba.njit(cache=True, nogil=True)
-def _ig_logcdf_sf(t, mu, kappa):
-    """log G(t) and log(1 - G(t)) of IG(mu, kappa) at t > 0 (thresholds.ig_logcdf/ig_logsf)."""
-    s = math.sqrt(kappa / t)
-    a = s * (t / mu - 1.0)
-    b = s * (t / mu + 1.0)
-    la, lma = _log_ndtr_pair(a)
-    c = 2.0 * kappa / mu + log_ndtr(-b)
-    return _logaddexp(la, c), lma + math.log1p(-min(math.exp(c - lma), 1.0))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -306,8 +287,51 @@ def _ig_log_conv(r, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n):
 
 
 @numba.njit(cache=True, nogil=True)
-def _ig_cdf_sf(r, Lam, T, kappa, p, closed, log_m, mu_t, x_n, logw_n):
-    """F(r) and 1 - F(r) of the Case I law with IG thresholds (thresholds._cdf_sf)."""
+def _phi_pair(x):
+    """(Phi(x), Phi(-x)) from one erfc; Phi(x) by its asymptotic log where erfc underflows
+    (subnormal values, as numpy's exp of scipy's log_ndtr gives)."""
+    e = _erfc(abs(x) * _SQRT1_2)  # 2 Phi(-|x|)
+    if x >= 0.0:
+        return 1.0 - 0.5 * e, 0.5 * e
+    return (0.5 * e if e > 0.0 else math.exp(_log_ndtr_tail(x))), 1.0 - 0.5 * e
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_channel(r, Lam, mu, kappa, closed, log_m, mu_t, x_n, logw_n):
+    """G(r) - I(r) and 1 - G(r) + I(r) of one channel at r > 0 (the summands of
+    thresholds._cdf_sf), in linear space: G = Phi(a) + E, 1 - G = max(Phi(-a) - E, 0) with
+    E = exp(2 kappa / mu + log Phi(-b)), and I = exp(-Lam r) M G'(r) (tilted) or quadrature.
+    Where a > _A_RIGHT, G is 1.0 in double (Phi(-a) < 2e-19) and 1 - G is dropped when its
+    bound phi(a) / a lies 40 e-folds below I; likewise G' = 1 where a' > _A_RIGHT."""
+    sq = math.sqrt(kappa / r)
+    if closed:
+        e0 = -Lam * r + log_m
+        a_t = sq * (r / mu_t - 1.0)
+        if a_t > _A_RIGHT:
+            li = e0
+            big_i = math.exp(e0)
+        else:
+            c_t = 2.0 * kappa / mu_t + log_ndtr(-sq * (r / mu_t + 1.0))
+            if a_t > -30.0:
+                big_i = math.exp(e0) * _phi_pair(a_t)[0] + math.exp(e0 + c_t)
+            else:
+                big_i = math.exp(e0 + _logaddexp(log_ndtr(a_t), c_t))
+            li = math.log(big_i) if big_i > 0.0 else -math.inf
+    else:
+        li = _ig_log_conv_quad(r, Lam, mu, kappa, x_n, logw_n)
+        big_i = math.exp(li)
+    a = sq * (r / mu - 1.0)
+    if a > _A_RIGHT and -0.5 * a * a - math.log(a) - _HALF_LOG_2PI < li - 40.0:
+        return 1.0 - big_i, big_i
+    pa, pma = _phi_pair(a)
+    e = math.exp(2.0 * kappa / mu + log_ndtr(-sq * (r / mu + 1.0)))
+    return pa + e - big_i, max(pma - e, 0.0) + big_i
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_cdf_sf(r, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n):
+    """F(r) and 1 - F(r) of the Case I law with IG thresholds (thresholds._cdf_sf); channels
+    marked in ``skip`` count as G = I = 0 (F gets 0 from them, 1 - F their P_i)."""
     if not r > 0.0:
         return 0.0, p[0] + p[1] + p[2]
     f = 0.0
@@ -315,33 +339,79 @@ def _ig_cdf_sf(r, Lam, T, kappa, p, closed, log_m, mu_t, x_n, logw_n):
     for i in range(3):
         if p[i] == 0.0:
             continue
-        lg, lsf = _ig_logcdf_sf(r, T[i], kappa[i])
-        li = _ig_log_conv(r, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n)
-        f += p[i] * (math.exp(lg) - math.exp(li))
-        s += p[i] * math.exp(_logaddexp(lsf, li))
+        if skip[i]:
+            s += p[i]
+            continue
+        c, d = _ig_channel(r, Lam, T[i], kappa[i], closed[i], log_m[i], mu_t[i], x_n, logw_n)
+        f += p[i] * c
+        s += p[i] * d
     return min(max(f, 0.0), 1.0), s
 
 
 @numba.njit(cache=True, nogil=True)
-def _ig_logpdf_rr(y, Lam, T, kappa, log_lam, closed, log_m, mu_t, x_n, logw_n):
-    """log p(y) = log sum_i lam_i I_i(y) (thresholds.logpdf)."""
+def _left_bounds(y, T, kappa, w, skip):
+    """Mark the channels whose threshold law is in its far left tail at y > 0 (a < _A_LEFT)
+    and return sum_i w_i * 2 phi(a_i) / |a_i| over them, a bound on their G_i(y) >= I_i(y)
+    (Phi(a) <= phi(a) / |a| and exp(2 kappa / mu) Phi(-b) <= phi(a) / b <= phi(a) / |a|)."""
+    bound = 0.0
+    for i in range(3):
+        skip[i] = False
+        if w[i] == 0.0 or not y > 0.0:
+            continue
+        a = math.sqrt(kappa[i] / y) * (y / T[i] - 1.0)
+        if a < _A_LEFT:
+            skip[i] = True
+            bound += w[i] * 2.0 * math.exp(-0.5 * a * a - _HALF_LOG_2PI) / -a
+    return bound
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_log_bin(lo, hi, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n):
+    """log(F(hi) - F(lo)) as thresholds.log_difference forms it. Channels far in their left
+    tail at hi are left out while the bound on what they add, 2 P_i G_i(hi) (to either
+    difference), stays below 1e-17 of the result (and cannot flip the F(hi) > 1/2 choice)."""
+    bound = 2.0 * _left_bounds(hi, T, kappa, p, skip)
+    for _ in range(2):
+        f_hi, s_hi = _ig_cdf_sf(hi, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n)
+        f_lo, s_lo = _ig_cdf_sf(lo, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n)
+        diff = s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo
+        if not (skip[0] or skip[1] or skip[2]):
+            break
+        if diff > 0.0 and bound <= 1e-17 * diff and abs(f_hi - 0.5) > bound:
+            break
+        skip[:] = False
+    return math.log(diff) if diff > 0.0 else -math.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _ig_logpdf_rr(y, Lam, T, kappa, lam, log_lam, closed, log_m, mu_t, skip, x_n, logw_n):
+    """log p(y) = log sum_i lam_i I_i(y) (thresholds.logpdf); channels far in their left tail
+    left out while lam_i times the bound on their I_i stays below 1e-17 of the sum."""
     if not y > 0.0:
         return -math.inf
+    bound = _left_bounds(y, T, kappa, lam, skip)
     terms = np.empty(3)
-    m = -math.inf
-    for i in range(3):
-        terms[i] = -math.inf
-        if log_lam[i] > -math.inf:
-            terms[i] = log_lam[i] + _ig_log_conv(
-                y, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n
-            )
-        m = max(m, terms[i])
-    if not math.isfinite(m):
-        return -math.inf
-    tot = 0.0
-    for i in range(3):
-        tot += math.exp(terms[i] - m)
-    return math.log(tot) + m
+    for _ in range(2):
+        m = -math.inf
+        for i in range(3):
+            terms[i] = -math.inf
+            if log_lam[i] > -math.inf and not skip[i]:
+                terms[i] = log_lam[i] + _ig_log_conv(
+                    y, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n
+                )
+            m = max(m, terms[i])
+        pruned = skip[0] or skip[1] or skip[2]
+        if not math.isfinite(m):
+            if not pruned:
+                return -math.inf
+        else:
+            tot = 0.0
+            for i in range(3):
+                tot += math.exp(terms[i] - m)
+            if not pruned or bound <= 1e-17 * tot * math.exp(m):
+                return math.log(tot) + m
+        skip[:] = False
+    return -math.inf
 
 
 @numba.njit(cache=True, nogil=True)
@@ -351,12 +421,14 @@ def _ig_kernel(r, X, a, lam, T, kappa, half, x_n, logw_n):
     out = np.empty((B, M))
     log_lam, pr, log_m, mu_t = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     closed = np.empty(3, dtype=np.bool_)
+    skip = np.empty(3, dtype=np.bool_)
     for b in range(B):
-        Tb, kb = T[b], kappa[b]
-        Lam = _ig_consts(lam[b, 0], Tb, kb, log_lam, pr, closed, log_m, mu_t)
+        Tb, kb, lam_b = T[b], kappa[b], lam[b, 0]
+        Lam = _ig_consts(lam_b, Tb, kb, log_lam, pr, closed, log_m, mu_t)
         for m in range(M):
             if per_element:
-                Lam = _ig_consts(lam[b, m], Tb, kb, log_lam, pr, closed, log_m, mu_t)
+                lam_b = lam[b, m]
+                Lam = _ig_consts(lam_b, Tb, kb, log_lam, pr, closed, log_m, mu_t)
             if not math.isfinite(Lam):
                 out[b, m] = -math.inf
                 continue
@@ -365,15 +437,12 @@ def _ig_kernel(r, X, a, lam, T, kappa, half, x_n, logw_n):
                 s += a[b, j] * X[m, j]
             if half == 0.0:
                 out[b, m] = _ig_logpdf_rr(
-                    r[m] - s, Lam, Tb, kb, log_lam, closed, log_m, mu_t, x_n, logw_n
+                    r[m] - s, Lam, Tb, kb, lam_b, log_lam, closed, log_m, mu_t, skip, x_n, logw_n
                 )
                 continue
             lo = max(r[m] - half, 0.0) - s
             hi = r[m] + half - s
-            f_hi, s_hi = _ig_cdf_sf(hi, Lam, Tb, kb, pr, closed, log_m, mu_t, x_n, logw_n)
-            f_lo, s_lo = _ig_cdf_sf(lo, Lam, Tb, kb, pr, closed, log_m, mu_t, x_n, logw_n)
-            diff = s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo
-            out[b, m] = math.log(diff) if diff > 0.0 else -math.inf
+            out[b, m] = _ig_log_bin(lo, hi, Lam, Tb, kb, pr, closed, log_m, mu_t, skip, x_n, logw_n)
     return out
 
 
