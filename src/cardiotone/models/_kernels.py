@@ -137,6 +137,7 @@ _HALF_LOG_2PI = 0.9189385332046728
 _SPLIT = _thresholds.SPLIT
 _MAXLOG = 709.782712893384  # log of the largest double
 _A_RIGHT = 9.0  # above it Phi(-a) < 2e-19: G rounds to 1
+_LOG_A_RIGHT = math.log(_A_RIGHT)
 _A_LEFT = -8.0  # below it a channel's G <= 2 phi(a) / |a| < 1.4e-15 may be left out
 _ASYMPTOTIC = -36.0  # below it log Phi by its asymptotic series (erfc would underflow near -38)
 
@@ -302,7 +303,8 @@ def _ig_channel(r, Lam, mu, kappa, closed, log_m, mu_t, x_n, logw_n):
     thresholds._cdf_sf), in linear space: G = Phi(a) + E, 1 - G = max(Phi(-a) - E, 0) with
     E = exp(2 kappa / mu + log Phi(-b)), and I = exp(-Lam r) M G'(r) (tilted) or quadrature.
     Where a > _A_RIGHT, G is 1.0 in double (Phi(-a) < 2e-19) and 1 - G is dropped when its
-    bound phi(a) / a lies 40 e-folds below I; likewise G' = 1 where a' > _A_RIGHT."""
+    bound phi(a) / a < phi(a) / _A_RIGHT lies 40 e-folds below I; likewise G' = 1 where
+    a' > _A_RIGHT."""
     sq = math.sqrt(kappa / r)
     if closed:
         e0 = -Lam * r + log_m
@@ -321,7 +323,7 @@ def _ig_channel(r, Lam, mu, kappa, closed, log_m, mu_t, x_n, logw_n):
         li = _ig_log_conv_quad(r, Lam, mu, kappa, x_n, logw_n)
         big_i = math.exp(li)
     a = sq * (r / mu - 1.0)
-    if a > _A_RIGHT and -0.5 * a * a - math.log(a) - _HALF_LOG_2PI < li - 40.0:
+    if a > _A_RIGHT and -0.5 * a * a - _LOG_A_RIGHT - _HALF_LOG_2PI < li - 40.0:
         return 1.0 - big_i, big_i
     pa, pma = _phi_pair(a)
     e = math.exp(2.0 * kappa / mu + log_ndtr(-sq * (r / mu + 1.0)))
