@@ -139,6 +139,7 @@ _MAXLOG = 709.782712893384  # log of the largest double
 _A_RIGHT = 9.0  # above it Phi(-a) < 2e-19: G rounds to 1
 _LOG_A_RIGHT = math.log(_A_RIGHT)
 _A_LEFT = -8.0  # below it a channel's G <= 2 phi(a) / |a| < 1.4e-15 may be left out
+_MILLS = 20.0  # from it Mills' ratio by its asymptotic series (terms below 1e-17 by the 10th)
 _ASYMPTOTIC = -36.0  # below it log Phi by its asymptotic series (erfc would underflow near -38)
 
 
@@ -288,6 +289,23 @@ def _ig_log_conv(r, Lam, i, T, kappa, closed, log_m, mu_t, x_n, logw_n):
 
 
 @numba.njit(cache=True, nogil=True)
+def _mills(b):
+    """Mills' ratio Phi(-b) / phi(b) for b >= _MILLS: (1 - 1/b^2 + 3/b^4 - ...) / b, cut where
+    its terms fall below 1e-17. exp(2 kappa / mu) Phi(-b) = phi(a) Mills(b) (b^2 - a^2 =
+    4 kappa / mu), which spares the erfc and the log of exp(2 kappa / mu + log Phi(-b)) and
+    the cancellation of its exponent's two large terms."""
+    w = 1.0 / (b * b)
+    term = 1.0
+    tot = 1.0
+    k = 1
+    while abs(term) >= 1e-17:
+        term *= -(2.0 * k - 1.0) * w
+        tot += term
+        k += 1
+    return tot / b
+
+
+@numba.njit(cache=True, nogil=True)
 def _phi_pair(x):
     """(Phi(x), Phi(-x)) from one erfc; Phi(x) by its asymptotic log where erfc underflows
     (subnormal values, as numpy's exp of scipy's log_ndtr gives)."""
@@ -313,41 +331,51 @@ def _ig_channel(r, Lam, mu, kappa, closed, log_m, mu_t, x_n, logw_n):
             li = e0
             big_i = math.exp(e0)
         else:
-            c_t = 2.0 * kappa / mu_t + log_ndtr(-sq * (r / mu_t + 1.0))
-            if a_t > -30.0:
-                big_i = math.exp(e0) * _phi_pair(a_t)[0] + math.exp(e0 + c_t)
+            b_t = sq * (r / mu_t + 1.0)
+            if b_t >= _MILLS:
+                tail = math.exp(e0 - 0.5 * a_t * a_t - _HALF_LOG_2PI) * _mills(b_t)
             else:
-                big_i = math.exp(e0 + _logaddexp(log_ndtr(a_t), c_t))
-            li = math.log(big_i) if big_i > 0.0 else -math.inf
+                tail = math.exp(e0 + 2.0 * kappa / mu_t + log_ndtr(-b_t))
+            if a_t > -30.0:
+                big_i = math.exp(e0) * _phi_pair(a_t)[0] + tail
+            else:
+                big_i = math.exp(e0 + log_ndtr(a_t)) + tail
+            li = math.nan  # log(big_i), formed below only if needed
     else:
         li = _ig_log_conv_quad(r, Lam, mu, kappa, x_n, logw_n)
         big_i = math.exp(li)
     a = sq * (r / mu - 1.0)
-    if a > _A_RIGHT and -0.5 * a * a - _LOG_A_RIGHT - _HALF_LOG_2PI < li - 40.0:
-        return 1.0 - big_i, big_i
+    if a > _A_RIGHT:
+        if math.isnan(li):
+            li = math.log(big_i) if big_i > 0.0 else -math.inf
+        if -0.5 * a * a - _LOG_A_RIGHT - _HALF_LOG_2PI < li - 40.0:
+            return 1.0 - big_i, big_i
     pa, pma = _phi_pair(a)
-    e = math.exp(2.0 * kappa / mu + log_ndtr(-sq * (r / mu + 1.0)))
+    b = sq * (r / mu + 1.0)
+    if b >= _MILLS:
+        e = math.exp(-0.5 * a * a - _HALF_LOG_2PI) * _mills(b)
+    else:
+        e = math.exp(2.0 * kappa / mu + log_ndtr(-b))
     return pa + e - big_i, max(pma - e, 0.0) + big_i
 
 
 @numba.njit(cache=True, nogil=True)
-def _ig_cdf_sf(r, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n):
-    """F(r) and 1 - F(r) of the Case I law with IG thresholds (thresholds._cdf_sf); channels
-    marked in ``skip`` count as G = I = 0 (F gets 0 from them, 1 - F their P_i)."""
-    if not r > 0.0:
-        return 0.0, p[0] + p[1] + p[2]
+def _ig_sums(r, Lam, T, kappa, p, closed, log_m, mu_t, skip, want, x_n, logw_n):
+    """The sums over the channels with skip[i] == want of P_i (G_i - I_i) and
+    P_i (1 - G_i + I_i) at r, whose totals are F(r) (before clipping to [0, 1]) and
+    1 - F(r) (thresholds._cdf_sf)."""
     f = 0.0
     s = 0.0
     for i in range(3):
-        if p[i] == 0.0:
+        if p[i] == 0.0 or skip[i] != want:
             continue
-        if skip[i]:
+        if not r > 0.0:
             s += p[i]
             continue
         c, d = _ig_channel(r, Lam, T[i], kappa[i], closed[i], log_m[i], mu_t[i], x_n, logw_n)
         f += p[i] * c
         s += p[i] * d
-    return min(max(f, 0.0), 1.0), s
+    return f, s
 
 
 @numba.njit(cache=True, nogil=True)
@@ -373,15 +401,25 @@ def _ig_log_bin(lo, hi, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n
     tail at hi are left out while the bound on what they add, 2 P_i G_i(hi) (to either
     difference), stays below 1e-17 of the result (and cannot flip the F(hi) > 1/2 choice)."""
     bound = 2.0 * _left_bounds(hi, T, kappa, p, skip)
-    for _ in range(2):
-        f_hi, s_hi = _ig_cdf_sf(hi, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n)
-        f_lo, s_lo = _ig_cdf_sf(lo, Lam, T, kappa, p, closed, log_m, mu_t, skip, x_n, logw_n)
-        diff = s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo
-        if not (skip[0] or skip[1] or skip[2]):
-            break
+    args = (Lam, T, kappa, p, closed, log_m, mu_t, skip)
+    f_hi, s_hi = _ig_sums(hi, *args, False, x_n, logw_n)
+    f_lo, s_lo = _ig_sums(lo, *args, False, x_n, logw_n)
+    if skip[0] or skip[1] or skip[2]:
+        rest = 0.0  # the left-out channels' P_i, their 1 - F share as G = I = 0
+        for i in range(3):
+            rest += p[i] if skip[i] else 0.0
+        upper = f_hi > 0.5
+        diff = s_lo - s_hi if upper else f_hi - f_lo
         if diff > 0.0 and bound <= 1e-17 * diff and abs(f_hi - 0.5) > bound:
-            break
-        skip[:] = False
+            s_hi += rest
+            s_lo += rest
+        else:  # not negligible after all: add them exactly
+            f_b, s_b = _ig_sums(hi, *args, True, x_n, logw_n)
+            f_hi, s_hi = f_hi + f_b, s_hi + s_b
+            f_b, s_b = _ig_sums(lo, *args, True, x_n, logw_n)
+            f_lo, s_lo = f_lo + f_b, s_lo + s_b
+    f_hi, f_lo = min(max(f_hi, 0.0), 1.0), min(max(f_lo, 0.0), 1.0)
+    diff = s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo
     return math.log(diff) if diff > 0.0 else -math.inf
 
 
