@@ -1,4 +1,5 @@
-"""Compiled per-interval likelihood kernel of the race with history (fixed thresholds).
+"""Compiled per-interval likelihood kernels of the race with history (fixed and
+inverse-Gaussian thresholds).
 
 With history every interval has its own law, so the sums over distinct values of Case I do
 not apply: the cost is (theta rows) x (intervals). For HistoryRates with fixed thresholds and
@@ -15,6 +16,19 @@ three-channel formula of :func:`._eq16.log_bin_prob`. The kernel forms the shift
 itself, so no (rows x intervals) temporaries are allocated. Its numpy twin is the direct route
 of :meth:`HistoryRates.log_likelihood` (``method="direct"``, the ``_eq16`` kernels on the
 shifted edges); the tests hold the two equal to 1e-12.
+
+Inverse-Gaussian thresholds (:func:`history_ig`): RR_k - s_k has the Case I law with IG
+thresholds, so the kernel evaluates :mod:`.thresholds` per element, F = sum_i P_i (G_i - I_i)
+and 1 - F = sum_i P_i (1 - G_i + I_i) at both edges combined as ``log_difference`` does (or
+log sum_i lam_i I_i for the density): I_i by the tilting closed form where z_i < 1, else by the
+same two 64-node Gauss-Legendre panels as ``_ig_log_conv_quad``. Sums are formed in linear
+space from one erfc per pair Phi(x), Phi(-x) (``log_ndtr`` is a scipy-equivalent log Phi for
+the remaining logs). Exact shortcuts only: G = 1.0 where a_i > 9; 1 - G_i dropped where its
+bound is 40 e-folds below I_i; a channel deep in its left tail (a_i < -8 at the upper edge)
+left out while its bound 2 P_i G_i <= 4 P_i phi(a_i) / |a_i| is below 1e-17 of the result.
+Equal to the direct route to 1e-12 except where that route's own differences cancel (bins
+far in the left tail, probabilities < 1e-50), where both are off the 80-digit value by the
+same ~1e-11-1e-10; the tests bound those entries by the route's rounding.
 """
 
 from __future__ import annotations
