@@ -26,9 +26,11 @@ space from one erfc per pair Phi(x), Phi(-x) (``log_ndtr`` is a scipy-equivalent
 the remaining logs). Exact shortcuts only: G = 1.0 where a_i > 9; 1 - G_i dropped where its
 bound is 40 e-folds below I_i; a channel deep in its left tail (a_i < -8 at the upper edge)
 left out while its bound 2 P_i G_i <= 4 P_i phi(a_i) / |a_i| is below 1e-17 of the result.
-Equal to the direct route to 1e-12 except where that route's own differences cancel (bins
-far in the left tail, probabilities < 1e-50), where both are off the 80-digit value by the
-same ~1e-11-1e-10; the tests bound those entries by the route's rounding.
+Equal to the direct route to 1e-12 relative except where the route's differences are
+ill-conditioned (~1% of the test grid: bins in a left tail, most with probabilities < 1e-50,
+or next to a kappa = 1e5 threshold law sharper than the bin), up to 2e-10 there; against
+80-digit mpmath the kernel and the direct route are off by like amounts at such entries, and
+the tests bound them by the direct route's rounding.
 """
 
 from __future__ import annotations
