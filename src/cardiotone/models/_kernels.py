@@ -208,11 +208,12 @@ def _logaddexp(x, y):  # as numpy.logaddexp
 
 
 @numba.njit(cache=True, nogil=True)
-def _ig_logpdf(t, mu, kappa):
-    if not t > 0.0:
-        return -math.inf
-    return 0.5 * math.log(kappa / (2.0 * math.pi * math.pow(t, 3.0))) - kappa * (t - mu) ** 2 / (
-        2.0 * mu * mu * t
+def _ig_logpdf_at(t, log_t, mu, kappa):
+    """log IG(mu, kappa) density at t > 0, given log t (the quadratures' nodes have it)."""
+    return (
+        0.5 * math.log(kappa / (2.0 * math.pi))
+        - 1.5 * log_t
+        - kappa * (t - mu) ** 2 / (2.0 * mu * mu * t)
     )
 
 
@@ -237,7 +238,7 @@ def _gl_logsum_a(r, Lam, mu, kappa, lo, hi, x_n, logw_n):
     for k in range(n):
         u = mid + half * x_n[k]
         t = math.exp(u)
-        terms[k] = u + _ig_logpdf(t, mu, kappa) - Lam * (r - t) + logw_n[k]
+        terms[k] = u + _ig_logpdf_at(t, u, mu, kappa) - Lam * (r - t) + logw_n[k]
         m = max(m, terms[k])
     if not math.isfinite(m):
         return -math.inf
@@ -258,7 +259,8 @@ def _gl_logsum_b(r, Lam, mu, kappa, hi, x_n, logw_n):
     m = -math.inf
     for k in range(n):
         x = half + half * x_n[k]
-        terms[k] = _ig_logpdf(r - x, mu, kappa) - Lam * x + logw_n[k]
+        t = r - x  # > 0: x < 2 half = r - t_s
+        terms[k] = _ig_logpdf_at(t, math.log(t), mu, kappa) - Lam * x + logw_n[k]
         m = max(m, terms[k])
     if not math.isfinite(m):
         return -math.inf
