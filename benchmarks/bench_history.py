@@ -6,12 +6,14 @@
   same run; censored and density. Target <= 10 ms (censored). Rows with kappa ~ 1e3 (every
   channel in the tilting closed form) and, untargeted, kappa ~ 1 (channels with
   z = 2 mu^2 Lam / kappa >= 1 go to the 2 x 64-node Gauss-Legendre quadrature).
-Quick mode uses 16 theta rows.
+The note gives the CPU time of one compiled call beside the wall times (on a shared machine
+the two differ by the load). Quick mode uses 16 theta rows.
 """
 
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 from _harness import Figure, best_time
@@ -51,6 +53,9 @@ def figures(quick: bool) -> list[Figure]:
         direct_ll = m.log_likelihood(th, data, pointwise=True, method="direct")
         fast = best_time(lambda m=m, th=th: m.log_likelihood(th, data), repeat=5)
         direct = best_time(lambda m=m, th=th: m.log_likelihood(th, data, method="direct"), repeat=2)
+        t0 = time.process_time()
+        m.log_likelihood(th, data)
+        cpu = time.process_time() - t0
         fin = np.isfinite(direct_ll) & (direct_ll != 0)
         err = np.max(np.abs(fast_ll[fin] - direct_ll[fin]) / np.abs(direct_ll[fin]))
         targeted = kappa > 10 and lik == "censored"
@@ -63,7 +68,7 @@ def figures(quick: bool) -> list[Figure]:
                 direct,
                 "<= 10 ms" if targeted else "none",
                 fast <= 0.01 if targeted else None,
-                f"max rel. difference {err:.1e}",
+                f"max rel. difference {err:.1e}; CPU time of one call {cpu * 1e3:.1f} ms",
             )
         )
     return figs

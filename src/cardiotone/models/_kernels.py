@@ -219,6 +219,7 @@ def _ig_logpdf_at(t, log_t, mu, kappa):
 
 @numba.njit(cache=True, nogil=True)
 def _ig_logcdf(t, mu, kappa):
+    """log G(t) of IG(mu, kappa) at t > 0, as thresholds.ig_logcdf."""
     s = math.sqrt(kappa / t)
     return _logaddexp(
         log_ndtr(s * (t / mu - 1.0)), 2.0 * kappa / mu + log_ndtr(-s * (t / mu + 1.0))
