@@ -57,7 +57,8 @@ def figures(quick: bool) -> list[Figure]:
         m.log_likelihood(th, data)
         cpu = time.process_time() - t0
         fin = np.isfinite(direct_ll) & (direct_ll != 0)
-        err = np.max(np.abs(fast_ll[fin] - direct_ll[fin]) / np.abs(direct_ll[fin]))
+        gap = np.abs(fast_ll[fin] - direct_ll[fin])
+        err = np.max(gap / np.abs(direct_ll[fin]))
         targeted = kappa > 10 and lik == "censored"
         figs.append(
             Figure(
@@ -68,7 +69,8 @@ def figures(quick: bool) -> list[Figure]:
                 direct,
                 "<= 10 ms" if targeted else "none",
                 fast <= 0.01 if targeted else None,
-                f"max rel. difference {err:.1e}; CPU time of one call {cpu * 1e3:.1f} ms",
+                f"max difference {gap.max():.1e} (rel. {err:.1e}); CPU time of one call "
+                f"{cpu * 1e3:.1f} ms",
             )
         )
     return figs
