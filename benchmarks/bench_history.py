@@ -4,6 +4,12 @@
   x 64 theta rows through the compiled kernel, against the direct numpy route (the ``_eq16``
   kernels on the shifted bin edges) in the same run, both best of 3 after a warm-up. Target
   <= 150 ms.
+- HistoryRates(order=2, thresholds="inverse_gaussian"), 1000 intervals x 64 rows: the compiled
+  kernel (``history_ig``) against the numpy route (the ``thresholds`` kernels on the shifted
+  edges), censored (target <= 10 ms) and density at kappa ~ 1e3 (every channel in the tilting
+  closed form), and censored at kappa ~ 1 (channels with z = 2 mu^2 Lam / kappa >= 1 go to the
+  2 x 64-node Gauss-Legendre quadrature; no target). The note gives the CPU time of one call
+  beside the wall time (on a shared machine the two differ by the load).
 - InverseGaussianAR(order=9), censored, 1000 x 64 (no target; the numpy route).
 - Converged fits of nsr001's first 1000 intervals: HistoryRates(order=2) (target <= 30 s) and
   IG-AR(9), package defaults; and HistoryRates(order=2) on the whole record (target <= 10 min).
@@ -48,6 +54,49 @@ def _fit(model, data, quick: bool):
     return wall, c.converged, note
 
 
+def _ig_thetas(rows, kappa, rng):
+    """lam around (5, 1.5, 10) /s, T = (0.45, 0.6, 0.8) s, a = (0.3, 0.1), kappa scaled."""
+    th = np.empty((rows, 11))
+    th[:, :3] = np.array([5.0, 1.5, 10.0]) * rng.uniform(0.5, 1.5, (rows, 3))
+    th[:, 3:6] = [0.45, 0.6, 0.8]
+    th[:, 6:8] = [0.3, 0.1]
+    th[:, 8:] = kappa * rng.uniform(0.5, 1.5, (rows, 3))
+    return th
+
+
+def _ig_figures(data, rows: int, rng) -> list[Figure]:
+    from cardiotone.models import HistoryRates
+
+    figs = []
+    for kappa, lik in ((1e3, "censored"), (1e3, "density"), (1.0, "censored")):
+        m = HistoryRates(order=2, thresholds="inverse_gaussian", likelihood=lik).bind(data)
+        th = _ig_thetas(rows, kappa, rng)
+        fast_ll = m.log_likelihood(th, data, pointwise=True)  # compiles / loads the cache
+        direct_ll = m.log_likelihood(th, data, pointwise=True, method="direct")
+        fast = best_time(lambda m=m, th=th: m.log_likelihood(th, data), repeat=3)
+        direct = best_time(lambda m=m, th=th: m.log_likelihood(th, data, method="direct"), repeat=3)
+        t0 = time.process_time()
+        m.log_likelihood(th, data)
+        cpu = time.process_time() - t0
+        fin = np.isfinite(direct_ll) & (direct_ll != 0)
+        gap = np.abs(fast_ll[fin] - direct_ll[fin])
+        targeted = kappa > 10 and lik == "censored"
+        figs.append(
+            Figure(
+                f"HistoryRates(2, IG) {lik} log-lik, kappa ~ {kappa:g}, "
+                f"{m._prepare(data).r.size} intervals x {rows} rows",
+                fast,
+                "numpy thresholds kernels on the shifted edges",
+                direct,
+                "<= 10 ms" if targeted else "-",
+                fast <= 0.01 if targeted else None,
+                f"max difference {gap.max():.1e} (rel. {np.max(gap / np.abs(direct_ll[fin])):.1e});"
+                f" CPU time of one call {cpu * 1e3:.1f} ms; best of 3 after a warm-up, both sides",
+            )
+        )
+    return figs
+
+
 def figures(quick: bool) -> list[Figure]:
     import cardiotone
     from cardiotone.models import HistoryRates, InverseGaussianAR
@@ -73,6 +122,7 @@ def figures(quick: bool) -> list[Figure]:
         )
     ]
     win = rec.window(0, beats=1000)
+    figs += _ig_figures(win, 16 if quick else 64, rng)
     igar = InverseGaussianAR(order=9)
     theta = np.tile(np.r_[0.03, 0.65, 0.25, np.zeros(7), 1000.0], (64, 1))
     theta[:, 1] *= rng.uniform(0.98, 1.0, 64)
