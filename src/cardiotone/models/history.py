@@ -25,9 +25,10 @@ it, which bounds every interval's mean wait by 1/lam_int, and the thresholds' sh
 stable filter.
 
 Likelihoods: ``censored`` (each RR known to its sampling bin, log(F_k(r + d/2) - F_k(r - d/2)),
-the default) or ``density``. Fixed thresholds without rate feedback take the region-lookup
-kernel of :mod:`._kernels` (compiled); everything else is evaluated per interval with the
-kernels of :mod:`._eq16` / :mod:`.thresholds` (``method="direct"`` forces that route).
+the default) or ``density``. Without rate feedback the compiled kernels of :mod:`._kernels` are
+used (the region lookup for fixed thresholds, ``history_ig`` for inverse-Gaussian ones);
+everything else is evaluated per interval with the kernels of :mod:`._eq16` /
+:mod:`.thresholds` (``method="direct"`` forces that route).
 """
 
 from __future__ import annotations
