@@ -59,6 +59,23 @@ def test_terms_are_scipy_inverse_gaussian(rng, likelihood):
     np.testing.assert_allclose(pw, ref, rtol=1e-9)
 
 
+@pytest.mark.parametrize("likelihood", ["density", "censored"])
+def test_compiled_kernel_equals_numpy_route(rng, likelihood):
+    """Rows over a wide range of kappa (tails of the bins included) and some with mu_k <= 0."""
+    data = _series(rng, 300)
+    m = InverseGaussianAR(order=2, likelihood=likelihood)
+    rows = np.tile(TH, (64, 1))
+    rows[:, 3] = np.exp(rng.uniform(np.log(5.0), np.log(1e5), 64))
+    rows[:, 0] += rng.normal(0, 0.03, 64)
+    rows[:4, 0] = -0.7  # mu_k <= 0 somewhere: -inf
+    fast = m.log_likelihood(rows, data, pointwise=True)
+    direct = m.log_likelihood(rows, data, pointwise=True, method="direct")
+    assert np.array_equal(np.isfinite(fast), np.isfinite(direct))
+    assert np.isinf(fast[:4]).any() and np.isfinite(fast[4:]).all()
+    ok = np.isfinite(fast)
+    np.testing.assert_allclose(fast[ok], direct[ok], rtol=1e-11, atol=1e-11)
+
+
 def test_simulation_rescales_to_uniform():
     m = InverseGaussianAR(order=2)
     data = m.simulate(TH, 2000, rng=4, resolution=1 / 128)

@@ -29,6 +29,7 @@ import numpy as np
 from .._validate import as_rng
 from ..errors import BadInput
 from . import thresholds as _thresholds
+from ._igar_kernel import igar_terms
 from .base import Model
 from .history import HistoryRates, check_history_data, prepare_history, stationary
 
@@ -134,15 +135,38 @@ class InverseGaussianAR(Model):
             out[:, sl] = np.where(mu > 0, val, -np.inf)
         return out
 
-    def log_likelihood(self, theta, data, *, pointwise: bool = False) -> np.ndarray:
-        """Conditional log-likelihood of the modelled intervals; pointwise terms have shape
-        (..., len(data) - order), 0 where an interval is conditioned on; -inf off the support."""
+    def log_likelihood(
+        self, theta, data, *, pointwise: bool = False, method: str = "auto"
+    ) -> np.ndarray:
+        """Conditional log-likelihood of the modelled intervals.
+
+        Parameters
+        ----------
+        theta : array_like (..., ndim) or dict
+        data : RRSeries
+        pointwise : bool
+            Per-interval terms, shape (..., len(data) - order), 0 where an interval is
+            conditioned on.
+        method : {"auto", "direct"}
+            ``auto``: the compiled kernel of :mod:`._igar_kernel`; ``direct``: numpy (the
+            log-space IG CDF and survival function of :mod:`.thresholds`).
+
+        Returns
+        -------
+        ndarray, shape theta.shape[:-1] (or (..., len(data) - order)); -inf off the support.
+        """
+        if method not in ("auto", "direct"):
+            raise BadInput(f"method={method!r}; choose 'auto' or 'direct'")
         prep = self._prepare(data)
         X = prep.X
         arr = self.as_theta(theta)
         flat = arr.reshape(-1, self.ndim)
         ok = self._admissible(flat)
-        terms = self._terms(flat[ok], prep, X)
+        rows = flat[ok]
+        if method == "auto":
+            terms = igar_terms(prep.r, X, rows[:, 0], rows[:, 1:-1], rows[:, -1], prep.half)
+        else:
+            terms = self._terms(rows, prep, X)
         if pointwise:
             out = np.full((flat.shape[0], prep.n_out), -np.inf)
             full = np.zeros((terms.shape[0], prep.n_out))
