@@ -207,6 +207,9 @@ def record_job(job) -> dict:
             value = {"error": f"{type(exc).__name__}: {exc}"}
         value["wall_s"] = time.perf_counter() - t0
         res[m] = value
+        now = read_json(path) if path.is_file() else {}  # other runners may have added models
+        if now.get("settings") == key:
+            res = {**now, **res}
         write_json(path, res)
     return res
 
