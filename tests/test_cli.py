@@ -100,3 +100,38 @@ def test_console_script_exit_status():
     )
     assert out.returncode == 2 and out.stderr.startswith("cardiotone: error: record 'nsr01'")
     assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (
+            ["fit", "nsr001", "--beats", "1000", "--seed", "3", "--quiet", "--out", "x"],
+            "cardiotone fit nsr001 --beats 1000 --model constant --likelihood censored "
+            "--seed 3 --chains 4",
+        ),
+        (
+            ["fit", "r.csv", "--rr-range", "0.3", "2", "--clean", "none", "--walkers", "12",
+             "--model", "feedback", "--force", "--max-steps", "50", "--duration", "60.5"],
+            "cardiotone fit r.csv --clean none --rr-range 0.3 2.0 --duration 60.5 --model "
+            "feedback --likelihood censored --walkers 12 --chains 4 --max-steps 50",
+        ),
+        (["demo", "--seed", "7", "--out", "d"], "cardiotone demo --beats 1000 --seed 7 --chains 4"),
+    ],
+)  # fmt: skip
+def test_replay_writes_the_options_that_change_the_result(argv, expected):
+    parser = cli.build_parser()
+    args = parser.parse_args(argv)
+    line = cli.replay(args)
+    assert line == expected
+    # the replayed line parses back to the same values of every option it carries
+    again = parser.parse_args(line.split()[1:])
+    for o in args._command.options:
+        if o.replay != "never":
+            assert getattr(again, o.dest) == getattr(args, o.dest), o.flags
+
+
+def test_replay_takes_the_seed_drawn_for_the_run():
+    args = cli.build_parser().parse_args(["fit", "nsr001"])
+    assert "--seed" not in cli.replay(args)
+    assert cli.replay(args, seed=11).endswith("--seed 11 --chains 4")

@@ -1,19 +1,23 @@
 """The ``cardiotone`` command line: thin wrappers that parse, call the library and print.
 
-Adding a subcommand takes one function decorated with :func:`subcommand`::
+Adding a subcommand takes one function decorated with :func:`subcommand`, listing the options it
+takes; the shared ones are defined once in :mod:`cardiotone._cliargs` (``RECORD``, ``WINDOW``,
+``SAMPLER``, ``MODEL``, ...), and :meth:`~cardiotone._cliargs.Option.but` adapts one::
 
-    def _hurst_arguments(p):
-        add_record_arguments(p)
-
-    @subcommand("hurst", help="Hurst exponent of a record", example="cardiotone hurst nsr001",
-                arguments=_hurst_arguments)
+    @subcommand(
+        "hurst",
+        help="Hurst exponent of a record",
+        example="cardiotone hurst nsr001",
+        options=(*RECORD, *WINDOW, option("--method", choices=("rs", "dfa"), default="rs")),
+    )
     def _hurst(args):
         rr = record_from_args(args)
         print(...)
 
-Every :class:`~cardiotone.errors.CardiotoneError` (and an ``OSError``, e.g. an unwritable
-output path) is printed as one line ``cardiotone: error: <message>`` on stderr with exit
-status 2; ``--debug`` shows the traceback instead.
+``replay(args)`` is the command line that repeats the run (written into reports). Every
+:class:`~cardiotone.errors.CardiotoneError` (and an ``OSError``, e.g. an unwritable output path)
+is printed as one line ``cardiotone: error: <message>`` on stderr with exit status 2;
+``--debug`` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -21,13 +25,33 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from . import __version__
+from ._cliargs import (
+    BEATS,
+    ENSEMBLE,
+    EXECUTOR,
+    FORCE,
+    LIKELIHOOD,
+    MODEL,
+    QUIET,
+    RECORD,
+    SAMPLER,
+    SEED,
+    START,
+    WINDOW,
+    Option,
+    add_options,
+    option,
+    positive_int,
+    record_from_args,
+)
+from ._cliargs import replay as _replay
 from .errors import CardiotoneError
 
-__all__ = ["add_record_arguments", "main", "record_from_args", "subcommand"]
+__all__ = ["build_parser", "main", "record_from_args", "replay", "subcommand"]
 
 
 @dataclass(frozen=True)
@@ -35,103 +59,32 @@ class _Command:
     name: str
     help: str
     example: str
-    arguments: Callable[[argparse.ArgumentParser], None]
+    options: tuple[Option, ...]
     run: Callable[[argparse.Namespace], int | None]
 
 
 _COMMANDS: list[_Command] = []
 
 
-def subcommand(
-    name: str,
-    *,
-    help: str,
-    example: str,
-    arguments: Callable[[argparse.ArgumentParser], None] | None = None,
-):
-    """Register ``run(args) -> int | None`` as the subcommand ``name``.
+def subcommand(name: str, *, help: str, example: str, options: Sequence[Option] = ()):
+    """Register ``run(args) -> int | None`` as the subcommand ``name`` taking ``options``.
 
-    ``arguments(parser)`` adds the subcommand's options; ``example`` is shown by its
-    ``--help``.
+    ``example`` is shown by its ``--help``.
     """
 
     def register(run):
-        _COMMANDS.append(_Command(name, help, example, arguments or (lambda p: None), run))
+        _COMMANDS.append(_Command(name, help, example, tuple(options), run))
         return run
 
     return register
 
 
-# --------------------------------------------------------------------------------------------
-# shared options for commands that take one record
-# --------------------------------------------------------------------------------------------
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
-    return v
-
-
-def add_record_arguments(p: argparse.ArgumentParser) -> None:
-    """Options that select a record and a window of it (see :func:`record_from_args`)."""
-    p.add_argument(
-        "record", help="PhysioNet record (nsr001, chf201, 16265, chf01) or an RR text/CSV file"
-    )
-    p.add_argument("--db", help="database (default: inferred from the record name)")
-    p.add_argument("--data-dir", help="folder searched first for the record's files")
-    p.add_argument("--no-download", action="store_true", help="never download from PhysioNet")
-    p.add_argument(
-        "--clean",
-        choices=("nn", "none"),
-        default="nn",
-        help="nn: intervals between consecutive N beats spanning no non-beat annotation "
-        "(default); none: every beat-to-beat interval",
-    )
-    p.add_argument(
-        "--rr-range",
-        nargs=2,
-        type=float,
-        metavar=("LO", "HI"),
-        help="keep only intervals with LO <= rr <= HI seconds",
-    )
-    p.add_argument("--units", choices=("auto", "s", "ms"), default="auto", help="RR file units")
-    p.add_argument("--column", help="RR file column (name or 0-based index)")
-    p.add_argument("--start", type=_positive_int, default=0, help="first interval (0-based)")
-    size = p.add_mutually_exclusive_group()
-    size.add_argument("--beats", type=_positive_int, help="number of intervals")
-    size.add_argument("--duration", type=float, help="seconds of recording")
-
-
-def record_from_args(args: argparse.Namespace):
-    """Load the record (or RR file) and window that :func:`add_record_arguments` describe."""
-    from pathlib import Path
-
-    if Path(args.record).is_file():
-        from .errors import BadInput
-        from .textfiles import load_rr_file
-
-        if args.rr_range is not None or args.clean != "nn":
-            raise BadInput(f"--clean and --rr-range apply to PhysioNet records, not {args.record}")
-        rr = load_rr_file(args.record, units=args.units, column=args.column)
-    else:
-        from .physionet import load_record
-
-        rr = load_record(
-            args.record,
-            db=args.db,
-            data_dir=args.data_dir,
-            clean=args.clean,
-            rr_range=args.rr_range,
-            download=not args.no_download,
-        )
-    if args.start or args.beats is not None or args.duration is not None:
-        rr = rr.window(args.start, beats=args.beats, duration=args.duration)
-    return rr
+def replay(args: argparse.Namespace, **values) -> str:
+    """The command line that repeats the subcommand run with ``args`` (``values`` override
+    parsed ones, e.g. a seed drawn for the run)."""
+    cmd = args._command
+    merged = argparse.Namespace(**(vars(args) | values))
+    return _replay(f"cardiotone {cmd.name}", merged, cmd.options)
 
 
 def _fmt(value, spec: str = "") -> str:
@@ -139,19 +92,15 @@ def _fmt(value, spec: str = "") -> str:
 
 
 # --------------------------------------------------------------------------------------------
-# subcommands
+# records
 # --------------------------------------------------------------------------------------------
-
-
-def _records_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("db", nargs="?", help="database (nsr2db, chf2db, nsrdb, chfdb); default all")
 
 
 @subcommand(
     "records",
     help="list the records of the known PhysioNet databases",
     example="cardiotone records nsr2db",
-    arguments=_records_arguments,
+    options=(option("db", nargs="?", help="database (nsr2db, chf2db, nsrdb, chfdb); default all"),),
 )
 def _records(args: argparse.Namespace) -> int:
     from .physionet import databases, list_records, record_stats
@@ -172,7 +121,7 @@ def _records(args: argparse.Namespace) -> int:
     "info",
     help="summary and cleaning report of a record",
     example="cardiotone info nsr001 --start 0 --beats 1000",
-    arguments=add_record_arguments,
+    options=(*RECORD, *WINDOW),
 )
 def _info(args: argparse.Namespace) -> int:
     rr = record_from_args(args)
@@ -200,39 +149,20 @@ def _info(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _sampler_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--seed",
-        type=_positive_int,
-        help="random seed (default: a fresh one, recorded in the report)",
-    )
-    p.add_argument("--walkers", type=_positive_int, help="walkers per ensemble")
-    p.add_argument("--chains", type=_positive_int, default=4, help="independent ensembles")
-    p.add_argument("--max-steps", type=_positive_int, help="largest chain length per walker")
-    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out folder")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def _fit_arguments(p: argparse.ArgumentParser) -> None:
-    from .workflow import MODEL_NAMES
-
-    add_record_arguments(p)
-    p.add_argument("--model", choices=MODEL_NAMES, default="constant", help="model to fit")
-    p.add_argument(
-        "--likelihood",
-        choices=("censored", "density"),
-        default="censored",
-        help="censored: each RR known to its sampling bin (default); density: [16]",
-    )
-    _sampler_arguments(p)
-    p.add_argument("--resume", action="store_true", help="continue the run stored in --out")
-    p.add_argument("--out", help="output folder (default results/<record>-<model>)")
-
-
 def _seed(args) -> int:
     import secrets
 
     return args.seed if args.seed is not None else secrets.randbelow(2**31)
+
+
+def _sampler_settings(args) -> dict:
+    """The workflow's keyword arguments that ``ENSEMBLE`` and ``QUIET`` set."""
+    return {
+        "walkers": args.walkers,
+        "chains": args.chains,
+        "max_steps": args.max_steps,
+        "progress": not args.quiet,
+    }
 
 
 def _print_run(result) -> None:
@@ -267,7 +197,22 @@ def _warnings_as_lines(run):
     help="fit a model to a record and write a posterior report (fit.nc, summary.csv, "
     "report.html, report.json, figures/)",
     example="cardiotone fit nsr001 --beats 1000 --out results/nsr001",
-    arguments=_fit_arguments,
+    options=(
+        *RECORD,
+        *WINDOW,
+        MODEL.but(help="model to fit"),
+        LIKELIHOOD,
+        *SAMPLER,
+        FORCE,
+        QUIET,
+        option(
+            "--resume",
+            replay="never",
+            action="store_true",
+            help="continue the run stored in --out",
+        ),
+        option("--out", replay="never", help="output folder (default results/<record>-<model>)"),
+    ),
 )
 def _fit(args: argparse.Namespace) -> int:
     from pathlib import Path
@@ -279,45 +224,30 @@ def _fit(args: argparse.Namespace) -> int:
     name = data.record or Path(args.record).stem
     out = args.out or f"results/{name}-{args.model}"
     seed = _seed(args)
-    window = f" --start {args.start}" if args.start else ""
-    window += f" --beats {args.beats}" if args.beats is not None else ""
-    window += f" --duration {args.duration}" if args.duration is not None else ""
-    command = (
-        f"cardiotone fit {args.record}{window} --model {args.model} --likelihood "
-        f"{args.likelihood} --seed {seed} --chains {args.chains}"
-        + (f" --walkers {args.walkers}" if args.walkers else "")
-        + (f" --max-steps {args.max_steps}" if args.max_steps else "")
-        + (f" --db {args.db}" if args.db else "")
-    )
     result = _warnings_as_lines(
         lambda: run_fit(
             model,
             data,
             out,
             seed=seed,
-            walkers=args.walkers,
-            chains=args.chains,
-            max_steps=args.max_steps,
             force=args.force,
             resume=args.resume,
-            progress=not args.quiet,
-            command=command,
+            command=replay(args, seed=seed),
+            **_sampler_settings(args),
         )
     )
     _print_run(result)
     return 0
 
 
-def _report_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("folder", help="a folder written by 'cardiotone fit'")
-    p.add_argument("--seed", type=_positive_int, default=0, help="seed of the report's draws")
-
-
 @subcommand(
     "report",
     help="rebuild report.html, report.json and figures/ of a fit folder from its fit.nc",
     example="cardiotone report results/nsr001",
-    arguments=_report_arguments,
+    options=(
+        option("folder", help="a folder written by 'cardiotone fit'"),
+        SEED.but(default=0, help="seed of the report's draws"),
+    ),
 )
 def _report(args: argparse.Namespace) -> int:
     from .workflow import rebuild_report
@@ -327,16 +257,14 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _compare_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("folders", nargs="+", help="two or more folders written by 'cardiotone fit'")
-    p.add_argument("--out", default="compare.csv", help="CSV file for the table")
-
-
 @subcommand(
     "compare",
     help="compare fits of the same data by PSIS-LOO (prints and writes the table)",
     example="cardiotone compare results/nsr001-constant results/nsr001-feedback",
-    arguments=_compare_arguments,
+    options=(
+        option("folders", nargs="+", help="two or more folders written by 'cardiotone fit'"),
+        option("--out", default="compare.csv", help="CSV file for the table"),
+    ),
 )
 def _compare(args: argparse.Namespace) -> int:
     from .workflow import compare_runs
@@ -347,36 +275,32 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_arguments(p: argparse.ArgumentParser) -> None:
-    from .workflow import MODEL_NAMES
-
-    p.add_argument("--model", choices=MODEL_NAMES, default="constant", help="model")
-    p.add_argument(
-        "--param",
-        action="append",
-        metavar="NAME=VALUE",
-        default=[],
-        help="a parameter value (rates 1/s, times s); repeat for each",
-    )
-    p.add_argument("-n", type=_positive_int, required=True, help="number of intervals")
-    p.add_argument("--seed", type=_positive_int, help="random seed")
-    p.add_argument(
-        "--fs",
-        type=float,
-        default=128.0,
-        help="annotation sampling rate: RR become multiples of 1/fs (default 128 Hz, "
-        "as nsr2db); 0 keeps exact values",
-    )
-    p.add_argument("--out", required=True, help="CSV file to write (columns time_s, rr_s)")
-
-
 @subcommand(
     "simulate",
     help="simulate RR intervals from a model with given parameters into a CSV file",
     example="cardiotone simulate --model constant --param lam_sym=2 --param lam_int=3 "
     "--param lam_vag=1.5 --param T_sym=0.55 --param T_int=0.7 --param T_vag=0.85 "
     "-n 1000 --seed 1 --out sim.csv",
-    arguments=_simulate_arguments,
+    options=(
+        MODEL,
+        option(
+            "--param",
+            action="append",
+            metavar="NAME=VALUE",
+            default=[],
+            help="a parameter value (rates 1/s, times s); repeat for each",
+        ),
+        option("-n", type=positive_int, required=True, help="number of intervals"),
+        SEED.but(help="random seed"),
+        option(
+            "--fs",
+            type=float,
+            default=128.0,
+            help="annotation sampling rate: RR become multiples of 1/fs (default 128 Hz, "
+            "as nsr2db); 0 keeps exact values",
+        ),
+        option("--out", required=True, help="CSV file to write (columns time_s, rr_s)"),
+    ),
 )
 def _simulate(args: argparse.Namespace) -> int:
     from .errors import BadInput
@@ -397,22 +321,21 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _hurst_arguments(p: argparse.ArgumentParser) -> None:
-    add_record_arguments(p)
-    p.add_argument(
-        "--method",
-        choices=("rs", "rs-corrected", "dfa"),
-        default="rs",
-        help="rs: rescaled range; rs-corrected: with the Anis-Lloyd-Peters "
-        "correction; dfa: detrended fluctuation analysis, order 1",
-    )
-
-
 @subcommand(
     "hurst",
     help="Hurst exponent (R/S) or DFA exponent of a record",
     example="cardiotone hurst nsr001 --beats 10000 --method dfa",
-    arguments=_hurst_arguments,
+    options=(
+        *RECORD,
+        *WINDOW,
+        option(
+            "--method",
+            choices=("rs", "rs-corrected", "dfa"),
+            default="rs",
+            help="rs: rescaled range; rs-corrected: with the Anis-Lloyd-Peters "
+            "correction; dfa: detrended fluctuation analysis, order 1",
+        ),
+    ),
 )
 def _hurst(args: argparse.Namespace) -> int:
     from .checks import fractal
@@ -436,14 +359,7 @@ def _hurst(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demo_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--beats", type=_positive_int, default=1000, help="intervals to simulate")
-    _sampler_arguments(p)
-    p.add_argument(
-        "--out",
-        default="results/demo",
-        help="output folder (default results/demo, overwritten by each demo)",
-    )
+DEMO_SEED = 20261214
 
 
 @subcommand(
@@ -451,66 +367,42 @@ def _demo_arguments(p: argparse.ArgumentParser) -> None:
     help="simulate a record from known tones, fit it and write a report showing truth against "
     "posterior (needs no data)",
     example="cardiotone demo --out results/demo",
-    arguments=_demo_arguments,
+    options=(
+        option(
+            "--beats",
+            replay="always",
+            type=positive_int,
+            default=1000,
+            help="intervals to simulate",
+        ),
+        SEED.but(help=f"random seed (default {DEMO_SEED})"),
+        *ENSEMBLE,
+        FORCE,
+        QUIET,
+        option(
+            "--out",
+            replay="never",
+            default="results/demo",
+            help="output folder (default results/demo, overwritten by each demo)",
+        ),
+    ),
 )
 def _demo(args: argparse.Namespace) -> int:
     from .workflow import demo
 
-    seed = args.seed if args.seed is not None else 20261214
-    command = (
-        f"cardiotone demo --beats {args.beats} --seed {seed} --chains {args.chains}"
-        + (f" --walkers {args.walkers}" if args.walkers else "")
-        + (f" --max-steps {args.max_steps}" if args.max_steps else "")
-    )
+    seed = args.seed if args.seed is not None else DEMO_SEED
     result = _warnings_as_lines(
         lambda: demo(
             args.out,
             beats=args.beats,
             seed=seed,
-            walkers=args.walkers,
-            chains=args.chains,
-            max_steps=args.max_steps,
             force=args.force or args.out == "results/demo",
-            progress=not args.quiet,
-            command=command,
+            command=replay(args, seed=seed),
+            **_sampler_settings(args),
         )
     )
     _print_run(result)
     return 0
-
-
-def _cohort_arguments(p: argparse.ArgumentParser) -> None:
-    from .cohort import EXECUTORS
-    from .workflow import MODEL_NAMES
-
-    p.add_argument("db", nargs="+", metavar="DB", help="databases to fit (nsr2db chf2db ...)")
-    p.add_argument("--records", nargs="+", metavar="R", help="only these records of the DBs")
-    p.add_argument("--model", choices=MODEL_NAMES, default="constant", help="model to fit")
-    p.add_argument(
-        "--likelihood",
-        choices=("censored", "density"),
-        default="censored",
-        help="censored: each RR known to its sampling bin (default); density: [16]",
-    )
-    p.add_argument("--start", type=_positive_int, default=0, help="first interval of each window")
-    p.add_argument("--beats", type=_positive_int, help="intervals per record (default: all)")
-    p.add_argument(
-        "--out", required=True, help="output folder: one folder per record, cohort.csv/.html"
-    )
-    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (1: sequential)")
-    p.add_argument("--executor", choices=EXECUTORS, default="process", help="where fits run")
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster of --jobs workers)",
-    )
-    p.add_argument(
-        "--seed", type=_positive_int, default=0, help="base seed (each record's derives from it)"
-    )
-    p.add_argument("--walkers", type=_positive_int, help="walkers per ensemble")
-    p.add_argument("--chains", type=_positive_int, default=4, help="independent ensembles")
-    p.add_argument("--max-steps", type=_positive_int, help="largest chain length per walker")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 @subcommand(
@@ -519,7 +411,27 @@ def _cohort_arguments(p: argparse.ArgumentParser) -> None:
     "cohort.csv/.html; resumable, in parallel with --jobs or on a Dask cluster; exit 1 if "
     "any record failed",
     example="cardiotone cohort nsr2db chf2db --beats 1000 --out results/cohort --jobs 2",
-    arguments=_cohort_arguments,
+    options=(
+        option("db", nargs="+", metavar="DB", help="databases to fit (nsr2db chf2db ...)"),
+        option("--records", nargs="+", metavar="R", help="only these records of the DBs"),
+        MODEL.but(help="model to fit"),
+        LIKELIHOOD,
+        START.but(help="first interval of each window"),
+        BEATS.but(help="intervals per record (default: all)"),
+        option(
+            "--out", required=True, help="output folder: one folder per record, cohort.csv/.html"
+        ),
+        option("--jobs", type=positive_int, default=1, help="worker processes (1: sequential)"),
+        EXECUTOR,
+        option(
+            "--scheduler",
+            metavar="ADDRESS",
+            help="Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster of --jobs workers)",
+        ),
+        SEED.but(default=0, help="base seed (each record's derives from it)"),
+        *ENSEMBLE,
+        QUIET,
+    ),
 )
 def _cohort(args: argparse.Namespace) -> int:
     from .cohort import cohort_records, fit_cohort
@@ -532,13 +444,10 @@ def _cohort(args: argparse.Namespace) -> int:
         start=args.start,
         beats=args.beats,
         seed=args.seed,
-        walkers=args.walkers,
-        chains=args.chains,
-        max_steps=args.max_steps,
         jobs=args.jobs,
         executor=args.executor,
         scheduler=args.scheduler,
-        progress=not args.quiet,
+        **_sampler_settings(args),
     )
     for _, row in res.table[res.table["status"] == "failed"].iterrows():
         print(f"cardiotone: failed {row['record']}: {row['error']}", file=sys.stderr)
@@ -571,8 +480,8 @@ def build_parser() -> argparse.ArgumentParser:
             epilog=f"example:\n  {cmd.example}",
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        cmd.arguments(p)
-        p.set_defaults(_run=cmd.run)
+        add_options(p, cmd.options)
+        p.set_defaults(_command=cmd)
     return parser
 
 
@@ -580,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 2 error)."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args._run(args) or 0)
+        return int(args._command.run(args) or 0)
     except BrokenPipeError:  # e.g. `cardiotone records | head`: stop quietly
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (swallow the flush at exit)
         return 0
