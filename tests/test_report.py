@@ -24,9 +24,9 @@ from cardiotone.report import (
     _ppc,
     _rr_band,
     atomic_write,
-    display_unit,
     write_report,
 )
+from cardiotone.units import display_unit
 
 
 @pytest.fixture(scope="module")

@@ -167,7 +167,7 @@ def _sampler_settings(args) -> dict:
 
 def _print_run(result) -> None:
     """The tone posteriors as a small table, the convergence line and the report's path."""
-    from .report import display_unit
+    from .units import display_unit
 
     table = result.summary
     print(f"{'quantity':<10} {'median':>10} {'94% HDI':>23}  unit")

@@ -12,6 +12,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from .units import display_unit
+
 __all__ = [
     "CHANNEL_COLORS",
     "acf_plot",
@@ -62,16 +64,12 @@ def png_bytes(fig, *, dpi: int = 100) -> bytes:
 
 def _label(name: str) -> str:
     """Axis label with the display unit of a parameter (rates in spikes/s, times in ms)."""
-    from .report import display_unit
-
     unit = display_unit(name)[0]
     return f"{name} ({unit})" if unit else name
 
 
 def _scale(name: str) -> float:
     """Display factor of a parameter (thresholds are shown in ms)."""
-    from .report import display_unit
-
     return display_unit(name)[1]
 
 

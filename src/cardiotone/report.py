@@ -22,11 +22,11 @@ import numpy as np
 
 from ._io import atomic_write
 from ._validate import as_rng
+from .units import display_unit
 
 __all__ = [
     "Report",
     "atomic_write",
-    "display_unit",
     "render_html",
     "report_content",
     "write_report",
@@ -59,21 +59,8 @@ class Report:
 
 
 # --------------------------------------------------------------------------------------------
-# units and numbers
+# numbers
 # --------------------------------------------------------------------------------------------
-
-
-def display_unit(name: str) -> tuple[str, float]:
-    """Display unit and factor of a posterior variable (rates spikes/s, times ms)."""
-    if name.startswith("T_") or name == "mean_rr":
-        return "ms", 1e3
-    if name.startswith("lam_") or name in {"sym", "parasym"}:
-        return "spikes/s", 1.0
-    if name.startswith("P_"):
-        return "fraction", 1.0
-    if name == "mean_hr":
-        return "beats/min", 1.0
-    return "", 1.0
 
 
 def _num(x) -> float | None:
