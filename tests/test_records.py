@@ -202,11 +202,19 @@ def test_rr_range_filter_on_a_record(nsr001):
     assert r.cleaning.n_kept == int(((nsr001.rr >= 0.6) & (nsr001.rr <= 1.0)).sum())
 
 
-def test_series_pickles_for_process_pools(nsr001):
+class _Holder:  # what a process pool sends: a plain object holding a series, no __reduce__
+    def __init__(self, data):
+        self.data = data
+
+
+def test_series_pickles_natively(nsr001):
     import pickle
 
+    from cardiotone.records import CleaningReport, FrozenMap, RRSeries
+
+    assert "__reduce__" not in vars(RRSeries) and "__reduce__" not in vars(CleaningReport)
     part = nsr001.window(0, beats=500)
-    back = pickle.loads(pickle.dumps(part))
+    back = pickle.loads(pickle.dumps(_Holder(part))).data
     np.testing.assert_array_equal(back.rr, part.rr)
     np.testing.assert_array_equal(back.times, part.times)
     np.testing.assert_array_equal(back.symbols, part.symbols)
@@ -216,5 +224,14 @@ def test_series_pickles_for_process_pools(nsr001):
         part.resolution,
         part.fs,
     )
-    assert dict(back.meta) == dict(part.meta)
+    assert dict(back.meta) == dict(part.meta) and isinstance(back.meta, FrozenMap)
     assert back.cleaning == part.cleaning and back.sha256 == part.sha256
+    # as immutable as the original
+    for a in (back.rr, back.times, back.symbols):
+        assert not a.flags.writeable
+    with pytest.raises(TypeError):
+        back.meta["age"] = 1
+    with pytest.raises(TypeError):
+        back.cleaning.removed["x"] = 1
+    with pytest.raises(AttributeError):
+        back.meta._items = {}

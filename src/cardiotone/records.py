@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -12,13 +12,44 @@ import numpy as np
 from ._validate import finite_array
 from .errors import BadInput, TooFewIntervals
 
-__all__ = ["CleaningReport", "RRSeries", "RecordSummary"]
+__all__ = ["CleaningReport", "FrozenMap", "RRSeries", "RecordSummary"]
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, copy=True)
     a.setflags(write=False)
     return a
+
+
+class FrozenMap(Mapping):
+    """A read-only mapping (a copy of the one given) that pickles, as
+    :class:`types.MappingProxyType` does not: so records cross process pools as they are."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping | None = None):
+        object.__setattr__(self, "_items", dict(items or {}))
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"{type(self).__name__} is read-only")
+
+    def __getitem__(self, key):
+        return self._items[key]
+
+    def __iter__(self) -> Iterator:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._items!r})"
+
+    def __getstate__(self):
+        return self._items
+
+    def __setstate__(self, items):
+        object.__setattr__(self, "_items", items)
 
 
 @dataclass(frozen=True)
@@ -46,14 +77,10 @@ class CleaningReport:
     n_beats: int
     n_raw: int
     n_kept: int
-    removed: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    removed: Mapping[str, int] = field(default_factory=FrozenMap)
 
     def __post_init__(self):
-        object.__setattr__(self, "removed", MappingProxyType(dict(self.removed)))
-
-    def __reduce__(self):  # mapping proxies do not pickle; rebuild from plain data
-        plain = (self.rule, self.n_annotations, self.n_beats, self.n_raw, self.n_kept)
-        return (type(self), (*plain, dict(self.removed)))
+        object.__setattr__(self, "removed", FrozenMap(self.removed))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-dict form (for JSON)."""
@@ -139,7 +166,7 @@ class RRSeries:
     resolution: float | None = None
     db: str | None = None
     record: str | None = None
-    meta: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    meta: Mapping[str, Any] = field(default_factory=FrozenMap)
     cleaning: CleaningReport | None = None
 
     def __post_init__(self):
@@ -157,7 +184,7 @@ class RRSeries:
         object.__setattr__(self, "rr", _frozen(rr))
         object.__setattr__(self, "times", _frozen(times))
         object.__setattr__(self, "symbols", _frozen(symbols))
-        object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
+        object.__setattr__(self, "meta", FrozenMap(self.meta))
 
     @classmethod
     def from_rr(
@@ -183,21 +210,11 @@ class RRSeries:
             **kwargs,
         )
 
-    def __reduce__(self):  # mapping proxies do not pickle (process pools); rebuild from data
-        return (
-            type(self),
-            (
-                self.times,
-                self.rr,
-                self.symbols,
-                self.fs,
-                self.resolution,
-                self.db,
-                self.record,
-                dict(self.meta),
-                self.cleaning,
-            ),
-        )
+    def __setstate__(self, state):  # unpickled arrays come back writeable: read-only again
+        for name, value in state.items():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(self, name, value)
 
     def __len__(self) -> int:
         return int(self.rr.size)
