@@ -321,7 +321,8 @@ def test_injected_fetch_function(isolated, mirror):
 
 
 def test_beat_symbols_are_wfdbs_qrs_set():
-    from cardiotone.physionet import BEAT_SYMBOLS, _wfdb
+    from cardiotone.cleaning import BEAT_SYMBOLS
+    from cardiotone.physionet import _wfdb
 
     with _wfdb() as wfdb:
         table = wfdb.io.annotation.ann_label_table

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from cardiotone import load_record
-from cardiotone.physionet import clean_intervals, list_records, record_stats
+from cardiotone.cleaning import clean_intervals
+from cardiotone.physionet import list_records, record_stats
 
 MIRROR = {"nsr2db": "ecg", "chf2db": "ecg", "nsrdb": "atr"}
 

@@ -75,7 +75,8 @@ def _sha256(path: Path) -> str:
 
 
 def _mirrored_entry(root: Path, db: str, spec: dict) -> dict:
-    from cardiotone.physionet import BEAT_SYMBOLS, parse_comments, read_annotations, read_header
+    from cardiotone.cleaning import BEAT_SYMBOLS
+    from cardiotone.physionet import parse_comments, read_annotations, read_header
 
     folder = root / db
     records = (folder / "RECORDS").read_text().split()
