@@ -23,7 +23,7 @@ ifeq ($(origin CARDIOTONE_DATA), undefined)
   endif
 endif
 
-.PHONY: demo test test-all bench analyses lint clean venv
+.PHONY: demo test test-all bench analyses lint clean venv docs
 
 venv: $(STAMP)
 
@@ -51,9 +51,21 @@ bench: $(STAMP)
 analyses: $(STAMP)
 	$(PY) analyses/run_all.py
 
+# The documentation site (Sphinx + numpydoc + myst-nb) into docs/_build/html; the tutorial
+# notebook is executed, and any warning fails the build. Needs the docs extra.
+DOCS_STAMP := $(VENV)/.installed-docs
+$(DOCS_STAMP): pyproject.toml $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,docs]'
+	@touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	@start=$$(date +%s); \
+	$(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html && \
+	echo "docs: docs/_build/html/index.html ($$(( $$(date +%s) - start )) s)"
+
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests analyses benchmarks
 	$(VENV)/bin/ruff format --check src tests analyses benchmarks
 
 clean:
-	rm -rf $(VENV) build src/*.egg-info .pytest_cache
+	rm -rf $(VENV) build src/*.egg-info .pytest_cache docs/_build docs/_generated

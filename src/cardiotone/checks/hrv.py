@@ -119,8 +119,11 @@ def sd1_sd2(rr) -> Poincare:
 def lomb_scargle(t, y, freqs) -> np.ndarray:
     """Classical Lomb-Scargle periodogram [3] of each row of ``y`` sampled at ``t``.
 
-    P(f) = 1/2 [ (sum_k y_k cos w(t_k - tau))^2 / sum_k cos^2 w(t_k - tau)
-               + (sum_k y_k sin w(t_k - tau))^2 / sum_k sin^2 w(t_k - tau) ],
+    ::
+
+        P(f) = 1/2 [ (sum_k y_k cos w(t_k - tau))^2 / sum_k cos^2 w(t_k - tau)
+                   + (sum_k y_k sin w(t_k - tau))^2 / sum_k sin^2 w(t_k - tau) ],
+
     w = 2 pi f, tan(2 w tau) = sum sin 2wt / sum cos 2wt. ``y`` is used as given (its baseline
     is taken to be 0). Equals ``scipy.signal.lombscargle(t, y, 2*pi*freqs)`` (no floating
     mean, unnormalised) row by row; for evenly sampled data it is |sum y e^{-iwt}|^2 / N.
