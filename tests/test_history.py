@@ -208,8 +208,10 @@ def test_simulation_rescales_to_uniform(config):
 
 @pytest.mark.slow
 def test_fit_recovers_the_truth():
-    """A converged fit of 1500 simulated intervals (rounded to 1/128 s) holds every true
-    parameter in its 94% HDI."""
+    """A converged fit of 1500 simulated intervals (rounded to 1/128 s) puts every true
+    parameter within 3.5 posterior sd of its posterior mean (for 8 parameters a calibrated
+    posterior fails this with probability ~0.4%; one 94% HDI per parameter would miss at
+    least one truth ~40% of the time)."""
     import cardiotone
 
     m = HistoryRates(order=2, center=0.63)
@@ -218,4 +220,5 @@ def test_fit_recovers_the_truth():
     assert f.convergence.converged
     table = f.summary()
     for name, true in zip(m.param_names, TH, strict=True):
-        assert table.loc[name, "hdi94_lb"] <= true <= table.loc[name, "hdi94_ub"], name
+        z = (table.loc[name, "mean"] - true) / table.loc[name, "sd"]
+        assert abs(z) < 3.5, (name, z)
