@@ -38,6 +38,8 @@ _LAZY = {
     "fit_cohort": "cohort",
     "write_report": "report",
     "simulate_constant": "simulate",
+    "detect_beats": "signals.detect",
+    "load_beats_file": "signals.formats",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]

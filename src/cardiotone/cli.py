@@ -111,14 +111,26 @@ def record_from_args(args: argparse.Namespace):
     """Load the record (or RR file) and window that :func:`add_record_arguments` describe."""
     from pathlib import Path
 
-    if Path(args.record).is_file():
+    from .signals.load import load_signal_record
+
+    rr = load_signal_record(
+        args.record,
+        detect=getattr(args, "detect", False),
+        clean=args.clean,
+        rr_range=args.rr_range,
+    )
+    if rr is None and Path(args.record).is_file():
         from .errors import BadInput
+        from .signals.formats import load_beats_file
         from .textfiles import load_rr_file
 
         if args.rr_range is not None or args.clean != "nn":
             raise BadInput(f"--clean and --rr-range apply to PhysioNet records, not {args.record}")
-        rr = load_rr_file(args.record, units=args.units, column=args.column)
-    else:
+        if args.column is not None:
+            rr = load_rr_file(args.record, units=args.units, column=args.column)
+        else:
+            rr = load_beats_file(args.record, units=args.units)
+    elif rr is None:
         from .physionet import load_record
 
         rr = load_record(
@@ -183,6 +195,8 @@ def _info(args: argparse.Namespace) -> int:
     print(f"source {meta.get('source')}" + (f" [{meta['origin']}]" if "origin" in meta else ""))
     if "units" in meta:
         print(f"units  {meta['units']}")
+    if "detection_summary" in meta:
+        print(meta["detection_summary"])
     bad = [f for f, ok in meta.get("sha256_ok", {}).items() if ok is False]
     if bad:
         print(f"WARNING: sha256 differs from the registry for {', '.join(bad)}")
@@ -223,6 +237,11 @@ def _fit_arguments(p: argparse.ArgumentParser) -> None:
         choices=("censored", "density"),
         default="censored",
         help="censored: each RR known to its sampling bin (default); density: [16]",
+    )
+    p.add_argument(
+        "--detect",
+        action="store_true",
+        help="detect beats in the record's ECG even when it has annotations",
     )
     _sampler_arguments(p)
     p.add_argument("--resume", action="store_true", help="continue the run stored in --out")
@@ -288,6 +307,7 @@ def _fit(args: argparse.Namespace) -> int:
         + (f" --walkers {args.walkers}" if args.walkers else "")
         + (f" --max-steps {args.max_steps}" if args.max_steps else "")
         + (f" --db {args.db}" if args.db else "")
+        + (" --detect" if args.detect else "")
     )
     result = _warnings_as_lines(
         lambda: run_fit(
@@ -305,6 +325,32 @@ def _fit(args: argparse.Namespace) -> int:
         )
     )
     _print_run(result)
+    return 0
+
+
+def _detect_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("source", help="WFDB record path (no extension) or EDF/EDF+ file")
+    p.add_argument("--channels", nargs="+", help="ECG leads by name or index (default: by name)")
+    p.add_argument("--out", required=True, help="CSV file for the beats (one row per beat)")
+    p.add_argument("--force", action="store_true", help="overwrite --out")
+
+
+@subcommand(
+    "detect",
+    help="detect the beats of an ECG record (consensus of XQRS and NeuroKit2 detectors over "
+    "the leads, arterial pulses where present) and write them with their interval classes",
+    example="cardiotone detect mitdb/100 --out beats.csv",
+    arguments=_detect_arguments,
+)
+def _detect(args: argparse.Namespace) -> int:
+    from .signals.detect import detect_beats
+    from .signals.load import write_beats_csv
+
+    chans = [int(c) if c.isdigit() else c for c in args.channels] if args.channels else None
+    det = detect_beats(args.source, channels=chans)
+    path = write_beats_csv(det, args.out, force=args.force)
+    print(det.summary())
+    print(f"beats: {path}")
     return 0
 
 

@@ -1,0 +1,545 @@
+"""Beats from ECG (and arterial pressure) by consensus of published detectors across leads.
+
+No new QRS detector is written here. Each lead is run through wfdb.processing's XQRS and
+NeuroKit2's detectors; an arterial-pressure channel adds its pulses (NeuroKit2's systolic-peak
+finder), moved back by their median delay after the R wave. Then:
+
+1. every candidate is moved to the R apex of its lead (the largest absolute deviation of the
+   cleaned lead within +-75 ms), so detectors that mark the onset, the apex or the slope of
+   the QRS agree to a sample or two;
+2. in each 10 s window every voter (one detector on one lead, or the pressure pulses) gets a
+   weight, its mean agreement with the other voters (the F1 of their matched beats within
+   150 ms: the bSQI of Li, Clifford and Mark 2008, which the best entries of the 2014
+   PhysioNet/CinC Challenge used to pick leads); a voter agreeing with nobody counts nothing;
+3. candidates within 60 ms of one another form a cluster; a cluster is a beat when the
+   weights of the voters in it reach half the window's total weight (weights squared, so a
+   few good voters outvote many poor ones);
+4. a window where no voter agrees with the others (best weight below ``min_quality``) is
+   noise: its candidates are not beats and the intervals touching it are excluded, with the
+   segment reported.
+
+References
+----------
+Q. Li, R. G. Mark, G. D. Clifford, Physiol. Meas. 29 (2008) 15-32 (bSQI); A. E. W. Johnson et
+al., Physiol. Meas. 36 (2015) 1665 (the 2014 Challenge's multimodal detection); D. Makowski et
+al., Behav. Res. Methods 53 (2021) 1689 (NeuroKit2); wfdb-python's XQRS.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from importlib.metadata import version
+
+import numpy as np
+
+from ..errors import BadInput
+from ..records import CleaningReport, RRSeries
+from . import ectopic as _ectopic
+from .formats import Signal, choose_channels, read_signal
+
+__all__ = ["DETECTORS", "BeatDetection", "detect_beats"]
+
+#: The detectors run on every lead: wfdb's XQRS and NeuroKit2's methods.
+DETECTORS = ("xqrs", "neurokit", "pantompkins1985", "kalidas2017", "hamilton2002", "elgendi2010")
+_NK_CLEAN = {"pantompkins1985", "hamilton2002", "elgendi2010"}  # own cleaning in NeuroKit2
+WINDOW_S = 10.0
+APEX_S = 0.075
+CLUSTER_S = 0.06
+MATCH_S = 0.15
+REFRACTORY_S = 0.25
+VOTE_POWER = 12.0
+
+
+@dataclass(frozen=True, eq=False)
+class BeatDetection:
+    """Beats detected in a signal and the classes of the intervals between them.
+
+    Attributes
+    ----------
+    times : ndarray of float
+        Seconds (from the start of the signal) of every detected beat, at the R apex.
+    samples : ndarray of int
+        The same beats as sample indices.
+    fs : float
+        Sampling frequency (Hz); the beat times are multiples of ``1 / fs``.
+    excluded : ndarray of bool, shape (len(times) - 1,)
+        True where the interval is not sinus-to-sinus (or touches noise).
+    reasons : tuple of str, one per interval
+        Why each interval is excluded (``""`` where kept).
+    classes : ndarray of str, one per interval
+        ``normal``, ``ectopic``, ``missed``, ``extra``, ``longshort``, ``morphology`` or
+        ``noise`` (see :mod:`cardiotone.signals.ectopic`).
+    votes : ndarray of float
+        The weighted vote fraction each beat won (0.5..1).
+    noise : tuple of (float, float)
+        Segments (s) judged noise on every lead: no beats are taken there.
+    pressure : PressureBeats or None
+        Per-beat systolic, mean and diastolic pressure when an arterial channel exists.
+    channels : str
+        Which channels were used and how they were chosen.
+    provenance : dict
+        Detectors, leads, settings, package versions, voter weights summary, timings.
+    """
+
+    times: np.ndarray
+    samples: np.ndarray
+    fs: float
+    excluded: np.ndarray
+    reasons: tuple[str, ...]
+    classes: np.ndarray
+    votes: np.ndarray
+    noise: tuple[tuple[float, float], ...]
+    pressure: object | None
+    channels: str
+    source: str
+    record: str | None
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Number of intervals of each class."""
+        names, n = np.unique(self.classes, return_counts=True)
+        return {str(a): int(b) for a, b in zip(names, n, strict=True)}
+
+    def rr(self) -> RRSeries:
+        """The kept (sinus-to-sinus) intervals as an RRSeries, resolution 1/fs, ready for fit.
+
+        Excluded intervals are left out, not interpolated (as ``clean="nn"`` does for
+        annotations); ``cleaning`` reports how many and why.
+        """
+        keep = ~self.excluded
+        if keep.sum() < 2:
+            from ..errors import TooFewIntervals
+
+            raise TooFewIntervals(
+                f"{self.source}: {int(keep.sum())} sinus interval(s) detected; at least 2"
+            )
+        d = np.diff(self.samples)
+        removed: dict[str, int] = {}
+        for r in self.reasons:
+            if r:
+                removed[r] = removed.get(r, 0) + 1
+        report = CleaningReport(
+            rule="detected beats, non-sinus intervals excluded",
+            n_annotations=int(self.samples.size),
+            n_beats=int(self.samples.size),
+            n_raw=int(d.size),
+            n_kept=int(keep.sum()),
+            removed=removed,
+        )
+        meta = {
+            "source": self.source,
+            "detection": self.channels,
+            "units": f"detected beats at {self.fs:g} Hz",
+            "provenance": self.provenance,
+        }
+        return RRSeries(
+            times=self.samples[1:][keep] / self.fs,
+            rr=d[keep] / self.fs,
+            symbols=np.full(int(keep.sum()), "N"),
+            fs=self.fs,
+            resolution=1.0 / self.fs,
+            record=self.record,
+            meta=meta,
+            cleaning=report,
+        )
+
+    def to_frame(self):
+        """A DataFrame, one row per beat: time (s), sample, vote, and the class and reason of
+        the interval ending at the beat (empty for the first)."""
+        import pandas as pd
+
+        cls = np.r_[[""], self.classes]
+        why = ["", *self.reasons]
+        frame = pd.DataFrame(
+            {
+                "time_s": self.times,
+                "sample": self.samples,
+                "vote": np.round(self.votes, 4),
+                "interval_class": cls,
+                "excluded": np.r_[False, self.excluded],
+                "reason": why,
+            }
+        )
+        if self.pressure is not None:
+            for k in ("systolic", "mean", "diastolic"):
+                frame[f"{k}_mmHg"] = np.round(getattr(self.pressure, k), 3)
+        return frame
+
+    def summary(self) -> str:
+        """A few lines: beats, classes, noise, channels."""
+        n_int = self.excluded.size
+        lines = [
+            f"detected {self.times.size} beats in {self.source} ({self.channels})",
+            f"intervals {n_int}: kept {int((~self.excluded).sum())}, excluded "
+            f"{int(self.excluded.sum())}",
+        ]
+        for k, v in sorted(self.counts.items()):
+            if k != "normal":
+                lines.append(f"  {k}: {v}")
+        if self.noise:
+            total = sum(b - a for a, b in self.noise)
+            lines.append(f"noise on every lead: {len(self.noise)} segment(s), {total:.0f} s")
+        d = self.provenance.get("dropped_leads")
+        if d:
+            lines.append("leads not used: " + "; ".join(f"{k} ({v})" for k, v in d.items()))
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# running the published detectors
+# --------------------------------------------------------------------------------------------
+
+
+def _quietly(fn, *args, **kwargs):
+    """Call a third-party detector with its numeric and deprecation warnings silenced (XQRS
+    and NeuroKit2 warn on flat stretches and on pandas API changes, not on our input)."""
+    with warnings.catch_warnings():
+        for cat in (RuntimeWarning, FutureWarning, DeprecationWarning, UserWarning):
+            warnings.simplefilter("ignore", cat)
+        return fn(*args, **kwargs)
+
+
+def _xqrs(x, fs):
+    from wfdb import processing
+
+    def run():
+        xq = processing.XQRS(sig=x, fs=fs)
+        xq.detect(verbose=False)
+        return np.asarray(xq.qrs_inds, dtype=np.int64)
+
+    return _quietly(run)
+
+
+def _neurokit(x, fs, method):
+    import neurokit2 as nk
+
+    def run():
+        clean = nk.ecg_clean(
+            x, sampling_rate=fs, method=method if method in _NK_CLEAN else "neurokit"
+        )
+        return np.asarray(nk.ecg_findpeaks(clean, sampling_rate=fs, method=method)["ECG_R_Peaks"])
+
+    return _quietly(run).astype(np.int64)
+
+
+def _cleaned(x, fs):
+    """The lead without baseline wander and mains (NeuroKit2's default ECG cleaning)."""
+    import neurokit2 as nk
+
+    return _quietly(nk.ecg_clean, x, sampling_rate=fs, method="neurokit")
+
+
+def _pulses(p, fs):
+    """Systolic peaks of an arterial-pressure channel (NeuroKit2's pulse-wave peak finder)."""
+    import neurokit2 as nk
+
+    def run():
+        clean = nk.ppg_clean(p, sampling_rate=fs)
+        return np.asarray(nk.ppg_findpeaks(clean, sampling_rate=fs)["PPG_Peaks"])
+
+    return _quietly(run).astype(np.int64)
+
+
+def _lead_problem(x, fs) -> str | None:
+    """Why a lead cannot be used at all (flat, clipped, non-finite), or None."""
+    if not np.all(np.isfinite(x)):
+        return "non-finite samples"
+    if np.ptp(x) == 0 or np.mean(np.diff(x) == 0) > 0.9:
+        return "flat"
+    lo, hi = x.min(), x.max()
+    at_rail = np.mean((x == lo) | (x == hi))
+    if at_rail > 0.05:
+        return f"clipped ({100 * at_rail:.0f}% of samples at the rails)"
+    return None
+
+
+def _apex(y, cand, half):
+    """Move each candidate to the largest |y| within +-half samples; sorted and unique."""
+    if cand.size == 0:
+        return cand
+    n = y.size
+    cand = cand[(cand >= 0) & (cand < n)]
+    offs = np.arange(-half, half + 1)
+    idx = np.clip(cand[:, None] + offs, 0, n - 1)
+    best = idx[np.arange(cand.size), np.argmax(np.abs(y[idx]), axis=1)]
+    return np.unique(best)
+
+
+# --------------------------------------------------------------------------------------------
+# consensus
+# --------------------------------------------------------------------------------------------
+
+
+def _matched(a, b, tol):
+    """For each element of sorted ``a``: is there an element of sorted ``b`` within tol?"""
+    if a.size == 0 or b.size == 0:
+        return np.zeros(a.size, dtype=bool)
+    j = np.searchsorted(b, a)
+    lo = b[np.clip(j - 1, 0, b.size - 1)]
+    hi = b[np.clip(j, 0, b.size - 1)]
+    return np.minimum(np.abs(a - lo), np.abs(hi - a)) <= tol
+
+
+def _weights(cands, groups, n_win, win, tol):
+    """Per-window quality of every voter, shape (V, n_win): its mean agreement (the F1 of
+    matched beats, bSQI) with the other detectors on the same lead; a voter alone in its group
+    (the pressure pulses, or one detector per lead) is compared with every other voter."""
+    V = len(cands)
+    groups = np.asarray(groups)
+    count = np.stack([np.bincount(c // win, minlength=n_win)[:n_win] for c in cands])
+    f1 = np.zeros((V, V, n_win))
+    for a in range(V):
+        for b in range(a + 1, V):
+            ma = np.bincount(cands[a][_matched(cands[a], cands[b], tol)] // win, minlength=n_win)
+            mb = np.bincount(cands[b][_matched(cands[b], cands[a], tol)] // win, minlength=n_win)
+            tot = count[a] + count[b]
+            f = np.divide(ma[:n_win] + mb[:n_win], tot, out=np.zeros(n_win), where=tot > 0)
+            f1[a, b] = f1[b, a] = f
+    out = np.zeros((V, n_win))
+    for a in range(V):
+        peers = np.flatnonzero((groups == groups[a]) & (np.arange(V) != a))
+        if peers.size == 0:
+            peers = np.flatnonzero(np.arange(V) != a)
+        if peers.size:
+            out[a] = f1[a, peers].mean(axis=0)
+    return out
+
+
+def _vote(cands, weights, win, gap, power=VOTE_POWER):
+    """Clusters of candidates (gaps > ``gap`` samples split them) and their weighted vote."""
+    t = np.concatenate(cands)
+    v = np.concatenate([np.full(c.size, i) for i, c in enumerate(cands)])
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    if t.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
+    cid = np.r_[0, np.cumsum(np.diff(t) > gap)]
+    n_cl = int(cid[-1]) + 1
+    w = weights**power
+    n_win = weights.shape[1]
+    centre = np.zeros(n_cl)
+    np.add.at(centre, cid, t)
+    size = np.bincount(cid, minlength=n_cl)
+    centre = centre / size
+    k = np.minimum((centre // win).astype(np.int64), n_win - 1)
+    # each voter counts once per cluster
+    pair = np.unique(cid * len(cands) + v)
+    pc, pv = pair // len(cands), pair % len(cands)
+    got = np.zeros(n_cl)
+    np.add.at(got, pc, w[pv, k[pc]])
+    total = w.sum(axis=0)[k]
+    frac = np.divide(got, total, out=np.zeros(n_cl), where=total > 0)
+    # the beat sits at the median candidate of its cluster
+    med = np.empty(n_cl, dtype=np.int64)
+    bounds = np.r_[0, np.flatnonzero(np.diff(cid)) + 1, t.size]
+    for i in range(n_cl):
+        seg = t[bounds[i] : bounds[i + 1]]
+        med[i] = seg[(seg.size - 1) // 2]
+    return med, frac, k
+
+
+def _refractory(beats, frac, gap):
+    """Of two beats closer than ``gap`` samples keep the one nearer the middle of its
+    neighbours (an artifact or a T wave breaks the rhythm; the QRS keeps it), one pair at a
+    time from the start."""
+    beats, frac = beats.copy(), frac.copy()
+    keep = np.ones(beats.size, dtype=bool)
+    close = np.flatnonzero(np.diff(beats) < gap)
+    for i in close:
+        a = i if keep[i] else None
+        if a is None or not keep[i + 1]:
+            continue
+        prev = beats[:i][keep[:i]]
+        nxt = beats[i + 2 :][keep[i + 2 :]]
+        if prev.size and nxt.size:
+            mid = 0.5 * (prev[-1] + nxt[0])
+            drop = i if abs(beats[i] - mid) > abs(beats[i + 1] - mid) else i + 1
+        else:
+            drop = i if frac[i] < frac[i + 1] else i + 1
+        keep[drop] = False
+    return beats[keep], frac[keep]
+
+
+def _pressure_voter(pulses, ecg_beats, fs):
+    """Pulse peaks moved back by their median delay after the preceding ECG beat."""
+    if pulses.size < 3 or ecg_beats.size < 3:
+        return None, None
+    j = np.searchsorted(ecg_beats, pulses) - 1
+    ok = j >= 0
+    lag = pulses[ok] - ecg_beats[j[ok]]
+    lag = lag[(lag > 0.05 * fs) & (lag < 0.5 * fs)]
+    if lag.size < 3:
+        return None, None
+    d = int(np.median(lag))
+    return np.unique(pulses - d), d / fs
+
+
+def detect_beats(
+    source,
+    *,
+    fs: float | None = None,
+    channels=None,
+    detectors=DETECTORS,
+    use_pressure: bool = True,
+    min_quality: float = 0.6,
+    window: float = WINDOW_S,
+) -> BeatDetection:
+    """Detect heart beats in an ECG signal (with arterial pressure where present).
+
+    Parameters
+    ----------
+    source : path, Signal or array
+        A WFDB record path (without extension; ``db/record`` under ``$CARDIOTONE_DATA`` also
+        works), an EDF/EDF+ file, or an array ``(n_samples,)`` / ``(n_samples, n_leads)`` of
+        ECG samples with ``fs=``.
+    fs : float, optional
+        Sampling frequency of an array source (Hz).
+    channels : str, int or sequence, optional
+        ECG leads by name or index; default every channel named like an ECG lead.
+    detectors : sequence of str
+        Detectors run on every lead: ``"xqrs"`` (wfdb) and NeuroKit2's ``ecg_findpeaks``
+        methods (default :data:`DETECTORS`).
+    use_pressure : bool
+        Let an arterial-pressure channel's pulses vote, and measure per-beat pressure.
+    min_quality : float
+        A window whose best voter agrees with the others less than this (bSQI) is noise.
+    window : float
+        Seconds per quality window.
+
+    Returns
+    -------
+    BeatDetection
+
+    Raises
+    ------
+    BadInput
+        No ECG channel, every lead flat or clipped, fs below 100 Hz, an unknown detector.
+    """
+    t_start = time.perf_counter()
+    sig = read_signal(source, fs=fs) if not isinstance(source, Signal) else source
+    unknown = [d for d in detectors if d not in DETECTORS]
+    if unknown or not detectors:
+        raise BadInput(f"unknown detector(s) {unknown}; choose from {DETECTORS}")
+    ecg, pressure, said = choose_channels(sig, channels)
+    fs_ = sig.fs
+    dropped = {}
+    leads = []
+    for i in ecg:
+        why = _lead_problem(sig.data[:, i], fs_)
+        if why:
+            dropped[sig.names[i]] = why
+        else:
+            leads.append(i)
+    if not leads:
+        raise BadInput(
+            f"{sig.source}: no usable ECG lead ("
+            + "; ".join(f"{k}: {v}" for k, v in dropped.items())
+            + ")"
+        )
+    half = int(round(APEX_S * fs_))
+    tol = int(round(MATCH_S * fs_))
+    win = int(round(window * fs_))
+    n = sig.n_samples
+    n_win = int(np.ceil(n / win))
+    cands, voters, groups, cleaned, timings = [], [], [], {}, {}
+    for i in leads:
+        x = sig.data[:, i]
+        y = _cleaned(x, fs_)
+        cleaned[i] = y
+        for det in detectors:
+            t0 = time.perf_counter()
+            raw = _xqrs(x, fs_) if det == "xqrs" else _neurokit(x, fs_, det)
+            timings[f"{sig.names[i]}:{det}"] = round(time.perf_counter() - t0, 3)
+            cands.append(_apex(y, raw, half))
+            voters.append(f"{sig.names[i]}:{det}")
+            groups.append(i)
+    gap = int(round(CLUSTER_S * fs_))
+    weights = _weights(cands, groups, n_win, win, tol)
+    beats, frac, k = _vote(cands, weights, win, gap)
+    pulse_delay = None
+    if use_pressure and pressure:
+        p = sig.data[:, pressure[0]]
+        if _lead_problem(p, fs_) is None:
+            t0 = time.perf_counter()
+            pv, pulse_delay = _pressure_voter(_pulses(p, fs_), beats[frac >= 0.5], fs_)
+            timings[f"{sig.names[pressure[0]]}:pulses"] = round(time.perf_counter() - t0, 3)
+            if pv is not None:
+                # pulse times are not R apexes: snap each to the apex of the best lead nearby
+                cands.append(_apex(cleaned[leads[0]], pv, half))
+                voters.append(f"{sig.names[pressure[0]]}:pulses")
+                groups.append(-1)
+                weights = _weights(cands, groups, n_win, win, tol)
+                beats, frac, k = _vote(cands, weights, win, gap)
+    globals()["_LAST_W"] = weights
+    quality = weights.max(axis=0)
+    noisy_win = quality < min_quality
+    accept = (frac >= 0.5) & ~noisy_win[k]
+    beats, frac = beats[accept], frac[accept]
+    beats, frac = _refractory(beats, frac, int(round(REFRACTORY_S * fs_)))
+    noise = _segments(noisy_win, win, n, fs_)
+    best = max(
+        leads, key=lambda i: float(np.mean(weights[voters.index(f"{sig.names[i]}:{detectors[0]}")]))
+    )
+    classes, reasons = _ectopic.classify(beats, fs_, [cleaned[i] for i in leads], noise=noise)
+    pbeats = None
+    if use_pressure and pressure:
+        from .pressure import per_beat_pressure
+
+        pbeats = per_beat_pressure(sig.data[:, pressure[0]], beats, fs_)
+    provenance = {
+        "detectors": list(detectors),
+        "leads": [sig.names[i] for i in leads],
+        "dropped_leads": dropped,
+        "voters": voters,
+        "mean_voter_weight": {
+            v: round(float(w), 4) for v, w in zip(voters, weights.mean(1), strict=True)
+        },
+        "reference_lead": sig.names[best],
+        "pressure_channel": sig.names[pressure[0]] if pressure else None,
+        "pulse_delay_s": pulse_delay,
+        "settings": {
+            "window_s": window,
+            "apex_s": APEX_S,
+            "cluster_s": CLUSTER_S,
+            "match_s": MATCH_S,
+            "min_quality": min_quality,
+            "vote": "weighted half, weights = bSQI^2",
+        },
+        "versions": {p: version(p) for p in ("wfdb", "neurokit2")},
+        "timings_s": {**timings, "total": round(time.perf_counter() - t_start, 3)},
+        "fs": fs_,
+    }
+    return BeatDetection(
+        times=beats / fs_,
+        samples=beats,
+        fs=fs_,
+        excluded=reasons != "",
+        reasons=tuple(str(r) for r in reasons),
+        classes=classes,
+        votes=frac,
+        noise=noise,
+        pressure=pbeats,
+        channels=said,
+        source=sig.source,
+        record=sig.record,
+        provenance=provenance,
+    )
+
+
+def _segments(mask, win, n, fs):
+    """Runs of True windows as (start, end) seconds."""
+    out = []
+    k = 0
+    while k < mask.size:
+        if mask[k]:
+            j = k
+            while j + 1 < mask.size and mask[j + 1]:
+                j += 1
+            out.append((k * win / fs, min((j + 1) * win, n) / fs))
+            k = j + 1
+        else:
+            k += 1
+    return tuple(out)

@@ -1,0 +1,148 @@
+"""Classes of detected intervals: normal, ectopic, missed, extra, long/short (Lipponen and
+Tarvainen 2019), QRS morphology, and noise.
+
+The interval classes come from NeuroKit2's implementation of Lipponen and Tarvainen's method
+(``signal_fixpeaks(method="kubios")``, the method of Kubios HRV), run once on the detected
+beats (not iterated: its indices must stay those of our beats). Its corrections are not used:
+non-sinus intervals are excluded, not interpolated, as ``clean="nn"`` does for annotations.
+
+Morphology adds what interval timing misses (bigeminy, interpolated or late ventricular
+beats): each beat's QRS (+-60 ms of the cleaned lead, z-scored) is correlated with a template,
+the median QRS of the beats the timing calls normal. A beat whose correlation, the largest over
+the leads, falls below ``min_corr`` is ventricular-like, and both intervals touching it are
+excluded.
+
+Interval ``j`` joins beat ``j`` and beat ``j + 1``. An ectopic or extra beat excludes both
+intervals touching it; a missed beat or a long/short interval excludes the interval itself.
+
+References
+----------
+J. A. Lipponen, M. P. Tarvainen, J. Med. Eng. Technol. 43 (2019) 173-181.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+__all__ = ["CLASSES", "REASONS", "classify", "morphology_correlation", "timing_classes"]
+
+#: Interval classes, in the order of precedence when several apply.
+CLASSES = ("noise", "extra", "missed", "ectopic", "morphology", "longshort", "normal")
+REASONS = {
+    "noise": "touches a segment that is noise on every lead",
+    "extra": "extra beat (Lipponen-Tarvainen)",
+    "missed": "missed beat (Lipponen-Tarvainen)",
+    "ectopic": "ectopic beat (Lipponen-Tarvainen)",
+    "morphology": "QRS unlike the sinus template",
+    "longshort": "long or short interval (Lipponen-Tarvainen)",
+    "normal": "",
+}
+QRS_S = 0.06
+MIN_CORR = 0.75
+
+
+def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
+    """Boolean masks over the intervals (len(beats) - 1) for the Lipponen-Tarvainen classes
+    ``ectopic``, ``missed``, ``extra``, ``longshort``, and over the beats for ``ectopic_beat``.
+    """
+    import neurokit2 as nk
+
+    beats = np.asarray(beats, dtype=np.int64)
+    n_int = beats.size - 1
+    out = {k: np.zeros(n_int, dtype=bool) for k in ("ectopic", "missed", "extra", "longshort")}
+    out["ectopic_beat"] = np.zeros(beats.size, dtype=bool)
+    if beats.size < 4:
+        return out
+    with warnings.catch_warnings():
+        for cat in (RuntimeWarning, FutureWarning, DeprecationWarning):
+            warnings.simplefilter("ignore", cat)
+        art, _ = nk.signal_fixpeaks(beats, sampling_rate=fs, iterative=False, method="kubios")
+
+    # NeuroKit2 indexes by peak: its rr[i] ends at peak i, i.e. our interval i - 1. An index
+    # flagged "ectopic" is the peak after the ectopic beat (the middle of the dRR sign
+    # pattern: with a premature beat at peak i - 1, rr[i - 1] is short and rr[i] long), so the
+    # ectopic beat is peak i - 1 and the intervals touching it are ours i - 2 and i - 1. An
+    # "extra" index is the extra peak itself (it ends the short interval).
+    def flag(key, k):
+        if 0 <= k < n_int:
+            out[key][k] = True
+
+    for i in map(int, art["ectopic"]):
+        flag("ectopic", i - 2)
+        flag("ectopic", i - 1)
+        if i >= 1:
+            out["ectopic_beat"][i - 1] = True
+    for i in map(int, art["extra"]):
+        flag("extra", i - 1)
+        flag("extra", i)
+        out["ectopic_beat"][min(i, beats.size - 1)] = True
+    for key in ("missed", "longshort"):
+        for i in map(int, art[key]):
+            flag(key, i - 1)
+    return out
+
+
+def morphology_correlation(beats, leads, fs: float, *, normal=None) -> np.ndarray:
+    """Correlation of each beat's QRS with the median QRS of the ``normal`` beats, the largest
+    over the (cleaned) leads (a ventricular beat is unlike the template on every lead; noise
+    usually spoils one), shape (len(beats),)."""
+    beats = np.asarray(beats, dtype=np.int64)
+    half = int(round(QRS_S * fs))
+    offs = np.arange(-half, half + 1)
+    normal = np.ones(beats.size, dtype=bool) if normal is None else normal
+    if normal.sum() < 5:
+        normal = np.ones(beats.size, dtype=bool)
+    corr = np.full(beats.size, -np.inf)
+    for y in leads:
+        idx = np.clip(beats[:, None] + offs, 0, y.size - 1)
+        seg = y[idx]
+        seg = seg - seg.mean(axis=1, keepdims=True)
+        norm = np.linalg.norm(seg, axis=1, keepdims=True)
+        seg = np.divide(seg, norm, out=np.zeros_like(seg), where=norm > 0)
+        tmpl = np.median(seg[normal], axis=0)
+        tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
+        corr = np.maximum(corr, seg @ tmpl)
+    return corr
+
+
+def classify(beats, fs: float, leads, *, noise=(), min_corr: float = MIN_CORR):
+    """Class and exclusion reason of every interval between detected beats.
+
+    Parameters
+    ----------
+    beats : array of int
+        Beat sample indices, increasing.
+    fs : float
+    leads : list of arrays
+        Cleaned ECG leads (for morphology); empty to skip it.
+    noise : sequence of (start_s, end_s)
+        Segments where no lead is usable; intervals touching one are ``noise``.
+    min_corr : float
+        Morphology threshold on the template correlation.
+
+    Returns
+    -------
+    classes : ndarray of str (len(beats) - 1)
+    reasons : ndarray of str, ``""`` for normal intervals
+    """
+    beats = np.asarray(beats, dtype=np.int64)
+    n_int = max(beats.size - 1, 0)
+    masks = timing_classes(beats, fs)
+    if leads and beats.size >= 5:
+        corr = morphology_correlation(beats, leads, fs, normal=~masks["ectopic_beat"])
+        odd = corr < min_corr
+        masks["morphology"] = odd[:-1] | odd[1:]
+    else:
+        masks["morphology"] = np.zeros(n_int, dtype=bool)
+    nz = np.zeros(n_int, dtype=bool)
+    t = beats / fs
+    for a, b in noise:
+        nz |= (t[1:] > a) & (t[:-1] < b)
+    masks["noise"] = nz
+    classes = np.full(n_int, "normal", dtype="U10")
+    for c in reversed(CLASSES[:-1]):  # lowest precedence first, overwritten by higher ones
+        classes[masks[c]] = c
+    reasons = np.array([REASONS[c] for c in classes], dtype=object).astype(str)
+    return classes, reasons
