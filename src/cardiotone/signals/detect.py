@@ -50,6 +50,8 @@ CLUSTER_S = 0.06
 MATCH_S = 0.15
 REFRACTORY_S = 0.25
 VOTE_POWER = 12.0
+SEARCH_BACK_VOTE = 0.2
+SEARCH_BACK_PASSES = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,12 +249,14 @@ def _lead_problem(x, fs) -> str | None:
     """Why a lead cannot be used at all (flat, clipped, non-finite), or None."""
     if not np.all(np.isfinite(x)):
         return "non-finite samples"
-    if np.ptp(x) == 0 or np.mean(np.diff(x) == 0) > 0.9:
+    if np.ptp(x) == 0:
         return "flat"
     lo, hi = x.min(), x.max()
     at_rail = np.mean((x == lo) | (x == hi))
     if at_rail > 0.05:
         return f"clipped ({100 * at_rail:.0f}% of samples at the rails)"
+    if np.mean(np.diff(x) == 0) > 0.9:
+        return "flat"
     return None
 
 
@@ -349,8 +353,7 @@ def _refractory(beats, frac, gap):
     keep = np.ones(beats.size, dtype=bool)
     close = np.flatnonzero(np.diff(beats) < gap)
     for i in close:
-        a = i if keep[i] else None
-        if a is None or not keep[i + 1]:
+        if not (keep[i] and keep[i + 1]):
             continue
         prev = beats[:i][keep[:i]]
         nxt = beats[i + 2 :][keep[i + 2 :]]
@@ -361,6 +364,67 @@ def _refractory(beats, frac, gap):
             drop = i if frac[i] < frac[i + 1] else i + 1
         keep[drop] = False
     return beats[keep], frac[keep]
+
+
+def _local_median(beats):
+    """Running median (21 intervals) of the intervals between ``beats``, one per interval."""
+    import pandas as pd
+
+    rr = np.diff(beats).astype(float)
+    return pd.Series(rr).rolling(21, center=True, min_periods=1).median().to_numpy()
+
+
+def _drop_extra(beats, frac, *, sure=0.9):
+    """Remove weakly voted beats that split a normal interval into two short ones (both under
+    0.7 of the local median, their sum within 25% of it): artifacts that most voters took."""
+    if beats.size < 5:
+        return beats, frac
+    med = _local_median(beats)
+    rr = np.diff(beats)
+    i = np.arange(1, beats.size - 1)  # inner beats: interval i-1 before, i after
+    m = 0.5 * (med[i - 1] + med[i])
+    odd = (rr[i - 1] < 0.7 * m) & (rr[i] < 0.7 * m) & (np.abs(rr[i - 1] + rr[i] - m) < 0.25 * m)
+    odd &= frac[i] < sure
+    keep = np.ones(beats.size, dtype=bool)
+    keep[i[odd]] = False
+    return beats[keep], frac[keep]
+
+
+def _vote_rest(cands, weights, win, gap, spare):
+    """The clusters of :func:`_vote` picked by ``spare`` (their samples and votes)."""
+    med, frac, _ = _vote(cands, weights, win, gap)
+    return med[spare], frac[spare]
+
+
+def _search_back(beats, frac, spare, spare_frac):
+    """Add back a rejected cluster (vote >= SEARCH_BACK_VOTE) lying inside an interval over
+    1.5 times the local median, at least 0.3 of the median from both ends (a beat most
+    detectors missed: wide or small ventricular beats), the best-voted first."""
+    if beats.size < 5 or spare.size == 0:
+        return beats, frac
+    fresh = ~np.isin(spare, beats)
+    spare, spare_frac = spare[fresh], spare_frac[fresh]
+    med = _local_median(beats)
+    j = np.searchsorted(beats, spare) - 1
+    ok = (j >= 0) & (j < beats.size - 1)
+    j, spare, spare_frac = j[ok], spare[ok], spare_frac[ok]
+    rr = beats[j + 1] - beats[j]
+    m = med[j]
+    fit = (rr > 1.5 * m) & (spare - beats[j] > 0.3 * m) & (beats[j + 1] - spare > 0.3 * m)
+    if not fit.any():
+        return beats, frac
+    order = np.argsort(-spare_frac[fit], kind="stable")
+    add, add_f, used = [], [], set()
+    for s_, f_, jj in zip(spare[fit][order], spare_frac[fit][order], j[fit][order], strict=True):
+        if jj in used:
+            continue
+        used.add(jj)
+        add.append(s_)
+        add_f.append(f_)
+    b = np.r_[beats, add]
+    f = np.r_[frac, add_f]
+    o = np.argsort(b, kind="stable")
+    return b[o], f[o]
 
 
 def _pressure_voter(pulses, ecg_beats, fs):
@@ -473,12 +537,19 @@ def detect_beats(
                 groups.append(-1)
                 weights = _weights(cands, groups, n_win, win, tol)
                 beats, frac, k = _vote(cands, weights, win, gap)
-    globals()["_LAST_W"] = weights
     quality = weights.max(axis=0)
     noisy_win = quality < min_quality
-    accept = (frac >= 0.5) & ~noisy_win[k]
-    beats, frac = beats[accept], frac[accept]
-    beats, frac = _refractory(beats, frac, int(round(REFRACTORY_S * fs_)))
+    usable = ~noisy_win[k]
+    accept = (frac >= 0.5) & usable
+    spare = (frac >= SEARCH_BACK_VOTE) & ~accept & usable
+    beats, frac = _refractory(beats[accept], frac[accept], int(round(REFRACTORY_S * fs_)))
+    beats, frac = _drop_extra(beats, frac)
+    spare_b, spare_f = _vote_rest(cands, weights, win, gap, spare)
+    for _ in range(SEARCH_BACK_PASSES):  # one beat per long interval and pass
+        n_before = beats.size
+        beats, frac = _search_back(beats, frac, spare_b, spare_f)
+        if beats.size == n_before:
+            break
     noise = _segments(noisy_win, win, n, fs_)
     best = max(
         leads, key=lambda i: float(np.mean(weights[voters.index(f"{sig.names[i]}:{detectors[0]}")]))

@@ -84,9 +84,7 @@ def _sha256(path: Path) -> str:
 def _quiet_wfdb():
     """Import wfdb with its pandas deprecation warnings silenced (as physionet._wfdb)."""
     with warnings.catch_warnings():
-        warnings.filterwarnings(
-            "ignore", message="The inplace keyword", category=DeprecationWarning
-        )
+        warnings.filterwarnings("ignore", message="The inplace keyword")
         import wfdb
 
         yield wfdb
@@ -364,8 +362,8 @@ def load_beats_file(path, *, units: str = "auto", resolution: float | None = Non
         if np.any(d <= 0):
             k = int(np.flatnonzero(d <= 0)[0])
             raise BadInput(
-                f"beat file {path}: beat times are not increasing (row {k + 2}: {x[k + 1]!r} "
-                f"after {x[k]!r})"
+                f"beat file {path}: beat times are not increasing (line {rows[k + 2][0]}: "
+                f"{x[k + 1]:g} after {x[k]:g})"
             )
         meta["units"] = "beat times in seconds (column " + repr(header[col]) + ")"
         return RRSeries(
