@@ -107,7 +107,7 @@ def morphology_correlation(beats, leads, fs: float, *, normal=None) -> np.ndarra
     return corr
 
 
-def classify(beats, fs: float, leads, *, noise=(), min_corr: float = MIN_CORR):
+def classify(beats, fs: float, leads, *, noise=(), min_corr: float | None = None):
     """Class and exclusion reason of every interval between detected beats.
 
     Parameters
@@ -132,7 +132,7 @@ def classify(beats, fs: float, leads, *, noise=(), min_corr: float = MIN_CORR):
     masks = timing_classes(beats, fs)
     if leads and beats.size >= 5:
         corr = morphology_correlation(beats, leads, fs, normal=~masks["ectopic_beat"])
-        odd = corr < min_corr
+        odd = corr < (MIN_CORR if min_corr is None else min_corr)
         masks["morphology"] = odd[:-1] | odd[1:]
     else:
         masks["morphology"] = np.zeros(n_int, dtype=bool)

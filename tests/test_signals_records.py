@@ -1,0 +1,70 @@
+"""The issue's goals on every given annotated record (slow: XQRS and NeuroKit2 on 2 leads of
+30 min each). Records below a goal are strict xfails naming the measured figure, so that the
+suite turns red the day they pass without the marker being removed."""
+
+from __future__ import annotations
+
+import pytest
+
+from cardiotone import detect_beats
+from cardiotone.signals.evaluate import interval_labels, reference_beats, score_beats
+from cardiotone.signals.formats import read_signal
+
+pytestmark = pytest.mark.slow
+
+_CACHE: dict = {}
+
+
+def _detected(name):
+    if name not in _CACHE:
+        sig = read_signal(name)
+        _CACHE[name] = (sig, detect_beats(sig))
+    return _CACHE[name]
+
+
+def _short(reason):
+    return pytest.mark.xfail(strict=True, reason=reason)
+
+
+@pytest.mark.parametrize(
+    ("name", "goal"),
+    [
+        ("mitdb/100", 0.995),
+        ("mitdb/101", 0.995),
+        ("mitdb/103", 0.995),
+        pytest.param("mitdb/105", 0.995, marks=_short("+P 99.26% < 99.5% (noise episodes)")),
+        ("mitdb/106", 0.995),
+        pytest.param("mitdb/108", 0.98, marks=_short("Se 97.6%, +P 96.1% < 98%")),
+        pytest.param("mitdb/208", 0.995, marks=_short("Se 99.32% < 99.5%")),
+        ("challenge2014/1003", 0.995),
+    ],
+)
+def test_detection_goal(name, goal):
+    sig, det = _detected(name)
+    ref, _ = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
+    s = score_beats(ref, det.samples, sig.fs, sig.n_samples)
+    assert s.se >= goal and s.ppv >= goal, s
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["mitdb/106", pytest.param("mitdb/208", marks=_short("V-touching excluded 8%, N-N 2.9%"))],
+)
+def test_ectopic_validation(name):
+    sig, det = _detected(name)
+    ref, sym = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
+    nn, touches_v = interval_labels(det.samples, ref, sym, sig.fs)
+    assert det.excluded[touches_v].mean() >= 0.90
+    assert det.excluded[nn].mean() <= 0.01
+
+
+@pytest.mark.parametrize("name", ["mitdb/100", "mitdb/103"])
+def test_end_to_end_nn_agreement(name):
+    from cardiotone.signals.formats import _resolve_wfdb
+    from cardiotone.signals.load import _from_annotations
+
+    _, det = _detected(name)
+    ann = _from_annotations(_resolve_wfdb(name), clean="nn", rr_range=None).rr
+    rr = det.rr().rr
+    assert abs(rr.mean() - ann.mean()) <= 1e-3
+    assert abs(rr.std(ddof=1) / ann.std(ddof=1) - 1) <= 0.02
