@@ -48,7 +48,12 @@ def test_detection_goal(name, goal):
 
 @pytest.mark.parametrize(
     "name",
-    ["mitdb/106", pytest.param("mitdb/208", marks=_short("V-touching excluded 8%, N-N 2.9%"))],
+    [
+        "mitdb/106",
+        pytest.param(
+            "mitdb/208", marks=_short("N-N wrongly excluded 5.5% > 1% (V-touching 99.9%)")
+        ),
+    ],
 )
 def test_ectopic_validation(name):
     sig, det = _detected(name)

@@ -6,11 +6,12 @@ The interval classes come from NeuroKit2's implementation of Lipponen and Tarvai
 beats (not iterated: its indices must stay those of our beats). Its corrections are not used:
 non-sinus intervals are excluded, not interpolated, as ``clean="nn"`` does for annotations.
 
-Morphology adds what interval timing misses (bigeminy, interpolated or late ventricular
-beats): each beat's QRS (+-60 ms of the cleaned lead, z-scored) is correlated with a template,
-the median QRS of the beats the timing calls normal. A beat whose correlation, the largest over
-the leads, falls below ``min_corr`` is ventricular-like, and both intervals touching it are
-excluded.
+Morphology adds what interval timing misses (bigeminy, frequent or interpolated ventricular
+beats, which widen the Lipponen-Tarvainen thresholds): a beat is ventricular-like when its QRS
+(+-60 ms of the cleaned lead, z-scored) correlates below ``min_corr`` with the median QRS of
+the beats the timing calls normal, on every lead, or when its QRS is wider than the sinus
+beats' (energy outside +-40 ms of +-100 ms) by more than ``WIDTH_EXCESS`` on the lead where
+the sinus QRS is narrowest. Both intervals touching it are excluded.
 
 Interval ``j`` joins beat ``j`` and beat ``j + 1``. An ectopic or extra beat excludes both
 intervals touching it; a missed beat or a long/short interval excludes the interval itself.
@@ -26,7 +27,16 @@ import warnings
 
 import numpy as np
 
-__all__ = ["CLASSES", "REASONS", "classify", "morphology_correlation", "timing_classes"]
+__all__ = [
+    "CLASSES",
+    "REASONS",
+    "classify",
+    "morphology_correlation",
+    "qrs_width",
+    "sinus_template_beats",
+    "timing_classes",
+    "wide_qrs",
+]
 
 #: Interval classes, in the order of precedence when several apply.
 CLASSES = ("noise", "extra", "missed", "ectopic", "morphology", "longshort", "normal")
@@ -41,6 +51,7 @@ REASONS = {
 }
 QRS_S = 0.06
 MIN_CORR = 0.75
+WIDTH_EXCESS = 0.12
 
 
 def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
@@ -84,27 +95,66 @@ def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
     return out
 
 
+def _segments(beats, y, half):
+    idx = np.clip(beats[:, None] + np.arange(-half, half + 1), 0, y.size - 1)
+    return y[idx]
+
+
+def sinus_template_beats(beats, fs: float, *, timing_ectopic=None) -> np.ndarray:
+    """Beats that start the template: not premature (the interval before is at least the
+    running median of 21 intervals) and not ectopic by timing. With frequent ventricular
+    beats (bigeminy) these are mostly the sinus beats after the pauses."""
+    import pandas as pd
+
+    beats = np.asarray(beats, dtype=np.int64)
+    rr = np.diff(beats).astype(float)
+    med = pd.Series(rr).rolling(21, center=True, min_periods=1).median().to_numpy()
+    before = np.r_[False, rr >= med]
+    if timing_ectopic is not None:
+        before &= ~timing_ectopic
+    return before if before.sum() >= 5 else np.ones(beats.size, dtype=bool)
+
+
 def morphology_correlation(beats, leads, fs: float, *, normal=None) -> np.ndarray:
-    """Correlation of each beat's QRS with the median QRS of the ``normal`` beats, the largest
-    over the (cleaned) leads (a ventricular beat is unlike the template on every lead; noise
-    usually spoils one), shape (len(beats),)."""
+    """Correlation of each beat's QRS (+-60 ms, mean removed, unit norm) with the sinus
+    template of each lead, the largest over the (cleaned) leads (a ventricular beat is unlike
+    the template on every lead; noise usually spoils one), shape (len(beats),).
+
+    The template is the median QRS of the ``normal`` beats."""
     beats = np.asarray(beats, dtype=np.int64)
     half = int(round(QRS_S * fs))
-    offs = np.arange(-half, half + 1)
     normal = np.ones(beats.size, dtype=bool) if normal is None else normal
     if normal.sum() < 5:
         normal = np.ones(beats.size, dtype=bool)
     corr = np.full(beats.size, -np.inf)
     for y in leads:
-        idx = np.clip(beats[:, None] + offs, 0, y.size - 1)
-        seg = y[idx]
+        seg = _segments(beats, y, half)
         seg = seg - seg.mean(axis=1, keepdims=True)
         norm = np.linalg.norm(seg, axis=1, keepdims=True)
         seg = np.divide(seg, norm, out=np.zeros_like(seg), where=norm > 0)
         tmpl = np.median(seg[normal], axis=0)
-        tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
-        corr = np.maximum(corr, seg @ tmpl)
+        corr = np.maximum(corr, seg @ (tmpl / max(np.linalg.norm(tmpl), 1e-12)))
     return corr
+
+
+def qrs_width(beats, y, fs: float) -> np.ndarray:
+    """Fraction of the signal energy of +-100 ms around each beat (median removed) lying
+    outside +-40 ms: near 0 for a narrow QRS, large for a wide (ventricular) one."""
+    h = int(round(0.1 * fs))
+    seg = _segments(np.asarray(beats, dtype=np.int64), y, h)
+    e = (seg - np.median(seg, axis=1, keepdims=True)) ** 2
+    core = np.abs(np.arange(-h, h + 1)) <= int(round(0.04 * fs))
+    tot = e.sum(axis=1)
+    return 1.0 - np.divide(e[:, core].sum(axis=1), tot, out=np.ones_like(tot), where=tot > 0)
+
+
+def wide_qrs(beats, leads, fs: float, *, normal) -> np.ndarray:
+    """Beats whose QRS is wider than the sinus beats' by more than WIDTH_EXCESS on the lead
+    where the sinus QRS is narrowest."""
+    widths = [qrs_width(beats, y, fs) for y in leads]
+    base = [float(np.median(w[normal])) for w in widths]
+    k = int(np.argmin(base))
+    return widths[k] - base[k] > WIDTH_EXCESS
 
 
 def classify(beats, fs: float, leads, *, noise=(), min_corr: float | None = None):
@@ -133,6 +183,8 @@ def classify(beats, fs: float, leads, *, noise=(), min_corr: float | None = None
     if leads and beats.size >= 5:
         corr = morphology_correlation(beats, leads, fs, normal=~masks["ectopic_beat"])
         odd = corr < (MIN_CORR if min_corr is None else min_corr)
+        sinus = sinus_template_beats(beats, fs, timing_ectopic=masks["ectopic_beat"])
+        odd |= wide_qrs(beats, leads, fs, normal=sinus)
         masks["morphology"] = odd[:-1] | odd[1:]
     else:
         masks["morphology"] = np.zeros(n_int, dtype=bool)
