@@ -46,7 +46,6 @@ B. Emmanuel, the paper's "Model with feedback" section; J. T. Ottesen, J. Math. 
 
 from __future__ import annotations
 
-import itertools
 import warnings
 from dataclasses import dataclass
 
@@ -59,6 +58,7 @@ from . import _eq16, _pieces
 from . import thresholds as _thresholds
 from ._grouped import GroupTables
 from ._partial import PartialModel
+from .delays import delay_grid
 
 __all__ = ["FeedbackRates", "delay_grid", "sigmoid_sym", "sigmoid_vag"]
 
@@ -85,18 +85,9 @@ DEFAULTS = {
     "rrref_sym": RRREF,
     "rrref_vag": RRREF,
 }
-_SAFE = {  # stand-in values for rows outside the support (their result is -inf anyway)
-    "sym": 1.0,
-    "lam_int": 1.0,
-    "parasym": 1.0,
-    "T_sym": 0.3,
-    "T_int": 0.4,
-    "T_vag": 0.5,
-    "beta_sym": 7.0,
-    "beta_vag": 7.0,
-    "rrref_sym": RRREF,
-    "rrref_vag": RRREF,
-}
+# stand-in values for rows outside the support (their result is -inf anyway)
+_SAFE = dict(sym=1.0, lam_int=1.0, parasym=1.0, T_sym=0.3, T_int=0.4, T_vag=0.5, beta_sym=7.0)
+_SAFE.update(beta_vag=7.0, rrref_sym=RRREF, rrref_vag=RRREF)
 _SAFE.update({f"kappa_{c}": 1.0 for c in ("sym", "int", "vag")})
 _CHUNK = 2_000_000  # elements per (theta row x interval x piece) block in seconds mode
 _RANDOM_COST = 32  # random thresholds: per-element temporaries of channels x quadrature nodes
@@ -154,6 +145,9 @@ class FeedbackRates(PartialModel):
     fixed : dict, optional
         Values of parameters held fixed; unspecified ones take the paper's defaults
         (beta = 7, RRref = 0.58125 s, (tau_vag, tau_sym) = (2, 8)).
+    drive : {"rr", "pressure"}
+        What the baroreflex senses: the RR interval (the paper's RR form), or the recorded
+        arterial pressure (Ottesen's form, ``models.pressure_feedback``).
     """
 
     name = "feedback"
@@ -162,6 +156,19 @@ class FeedbackRates(PartialModel):
     defaults = DEFAULTS
     default_free = ("sym", "lam_int", "parasym", "T_sym", "T_int", "T_vag")
     never_free = frozenset({"tau_sym", "tau_vag"})
+    _ref = ("rrref_sym", "rrref_vag")  # the sigmoids' reference parameters
+    _sign = (1.0, -1.0)  # S rises with the sensed value, V falls
+
+    def __new__(cls, *args, drive: str = "rr", **kwargs):
+        if drive not in ("rr", "pressure"):
+            raise BadInput(f"drive={drive!r}; use 'rr' or 'pressure'")
+        if drive == "pressure" and cls is FeedbackRates:
+            from .pressure_feedback import PressureFeedbackRates as cls
+        return super().__new__(cls)
+
+    def _drive(self, data):
+        """The sensed series of the sympathetic and vagal sigmoids, one value per interval."""
+        return data.rr, data.rr
 
     def __init__(
         self,
@@ -170,6 +177,7 @@ class FeedbackRates(PartialModel):
         likelihood: str = "censored",
         free=None,
         fixed=None,
+        drive: str = "rr",
     ):
         if delay_unit not in ("beats", "seconds"):
             raise BadInput(f"delay_unit={delay_unit!r}; use 'beats' or 'seconds'")
@@ -214,20 +222,21 @@ class FeedbackRates(PartialModel):
         p = self.full(theta)
         ok = (p["sym"] >= 0) & (p["parasym"] >= 0) & (p["lam_int"] > 0)
         ok &= (p["T_sym"] > 0) & (p["T_sym"] < p["T_int"]) & (p["T_int"] < p["T_vag"])
-        for k in ("beta_sym", "beta_vag", "rrref_sym", "rrref_vag", *self._kappas):
+        for k in ("beta_sym", "beta_vag", *self._ref, *self._kappas):
             ok &= p[k] > 0
         ok &= np.all(np.isfinite(np.stack(list(p.values()), axis=-1)), axis=-1)
         if data is not None and self._kind(data) == "density" and not self._kappas:
             ok &= p["T_sym"] <= data.rr.min()
         return ok
 
-    @staticmethod
-    def _lam(p, sensed_s, sensed_v, extra_dims: int):
-        """Rates (B, ..., 3) for sensed RR arrays (...) and parameter rows (B,)."""
-        keys = ("sym", "parasym", "lam_int", "rrref_sym", "beta_sym", "rrref_vag", "beta_vag")
+    def _lam(self, p, sensed_s, sensed_v, extra_dims: int):
+        """Rates (B, ..., 3) for sensed arrays (...) and parameter rows (B,)."""
+        rs, rv = self._ref
+        keys = ("sym", "parasym", "lam_int", rs, "beta_sym", rv, "beta_vag")
         col = {k: p[k].reshape(p[k].shape + (1,) * extra_dims) for k in keys}
-        ls = col["sym"] * sigmoid_sym(sensed_s, col["rrref_sym"], col["beta_sym"])
-        lv = col["parasym"] * sigmoid_vag(sensed_v, col["rrref_vag"], col["beta_vag"])
+        ss, sv = self._sign
+        ls = col["sym"] * expit(ss * col["beta_sym"] * np.log(sensed_s / col[rs]))
+        lv = col["parasym"] * expit(sv * col["beta_vag"] * np.log(sensed_v / col[rv]))
         li = np.broadcast_to(col["lam_int"], ls.shape)
         return np.stack([ls, li, lv], axis=-1)
 
@@ -297,7 +306,8 @@ class FeedbackRates(PartialModel):
             j = np.arange(len(data))
             ok = self._history_ok(data, j - tmax)
             jm = j[ok]
-            trip = np.stack([rr[jm], rr[jm - self.tau_sym], rr[jm - self.tau_vag]], axis=1)
+            xs, xv = self._drive(data)
+            trip = np.stack([rr[jm], xs[jm - self.tau_sym], xv[jm - self.tau_vag]], axis=1)
             uniq, inverse, counts = np.unique(trip, axis=0, return_inverse=True, return_counts=True)
             sens_s, a = np.unique(trip[:, 1], return_inverse=True)
             sens_v, b = np.unique(trip[:, 2], return_inverse=True)
@@ -412,8 +422,9 @@ class FeedbackRates(PartialModel):
         fast = prep.groups is not None and not self._kappas
         if not pointwise and method == "auto" and fast:
             col = {k: v[:, None] for k, v in p.items()}
-            ls = col["sym"] * expit(col["beta_sym"] * (prep.log_s - np.log(col["rrref_sym"])))
-            lv = col["parasym"] * expit(col["beta_vag"] * (np.log(col["rrref_vag"]) - prep.log_v))
+            (rs, rv), (ss, sv) = self._ref, self._sign
+            ls = col["sym"] * expit(ss * col["beta_sym"] * (prep.log_s - np.log(col[rs])))
+            lv = col["parasym"] * expit(sv * col["beta_vag"] * (prep.log_v - np.log(col[rv])))
             total = prep.groups.log_likelihood(ls, col["lam_int"], lv, self._T(p, 0))
             return np.where(ok, total, -np.inf).reshape(batch)
         logp = self._distinct_logp(p, prep)
@@ -583,23 +594,3 @@ class FeedbackRates(PartialModel):
         spike, from U ~ U(0, 1)), then fixed T_i or IG(T_i, kappa_i) drawn afresh."""
         ch = np.sum(U[:, None] * lam.sum(-1)[:, None] > np.cumsum(lam, -1)[:, :2], -1)
         return T[rows, ch] if shape is None else rng.wald(T[rows, ch], shape[rows, ch])
-
-
-def delay_grid(tau_sym, tau_vag, **model_kwargs) -> dict[str, FeedbackRates]:
-    """One FeedbackRates per (tau_sym, tau_vag) on the product grid, keyed
-    ``"tau_sym=a,tau_vag=b"``: fit each (``cardiotone.fit``) and compare or weight them by
-    PSIS-LOO (``cardiotone.compare``: elpd differences and stacking weights). All other options
-    go to every model; a ``fixed`` dict is shared (its delays are overridden by the grid).
-
-    Why a grid: delays in beats are integers, so the likelihood is not continuous in them and
-    emcee's stretch moves cannot propose them; one fit per delay pair is exact for every pair on
-    the grid, and LOO compares the pairs on the same intervals (those after the largest delay).
-    ``analyses/09_feedback_nsr001.py`` runs a 4 x 4 grid on nsr001."""
-    fixed = dict(model_kwargs.pop("fixed", None) or {})
-    out = {}
-    for a, b in itertools.product(np.atleast_1d(tau_sym), np.atleast_1d(tau_vag)):
-        a, b = (int(x) if float(x).is_integer() else float(x) for x in (a, b))
-        out[f"tau_sym={a},tau_vag={b}"] = FeedbackRates(
-            **model_kwargs, fixed={**fixed, "tau_sym": a, "tau_vag": b}
-        )
-    return out

@@ -137,6 +137,12 @@ class BeatDetection:
             "units": f"detected beats at {self.fs:g} Hz",
             "provenance": self.provenance,
         }
+        if self.pressure is not None:  # the pulse ejected during each kept interval
+            meta["pressure"] = {
+                "times": self.samples[1:][keep] / self.fs,
+                "systolic": self.pressure.per_interval("systolic")[keep],
+                "mean": self.pressure.per_interval("mean")[keep],
+            }
         return RRSeries(
             times=self.samples[1:][keep] / self.fs,
             rr=d[keep] / self.fs,
