@@ -1,0 +1,107 @@
+"""Pressure-driven baroreflex on challenge2014/1003: beats detected from the ECG (with the ART
+pulses voting), per-beat systolic pressure, then FeedbackRates driven by the pressure
+(Ottesen's sigmoids in mmHg) against the RR-driven form with the same delays and against
+ConstantRates, by PSIS-LOO and time rescaling (KS distance of the PIT).
+
+Full run: three fits of ~870 intervals, a few minutes each on a loaded 2-core machine.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import figure, parse, save_figure, write_json, write_table
+
+STEM = "14_pressure_baroreflex"
+RECORD = "challenge2014/1003"
+DELAYS = {"tau_sym": 2, "tau_vag": 1}
+
+
+def main(argv=None) -> int:
+    from cardiotone import compare, detect_beats, fit
+    from cardiotone.checks.goodness import goodness
+    from cardiotone.models import ConstantRates, FeedbackRates
+    from cardiotone.models.pressure_feedback import sensed_pressure
+
+    args = parse(STEM, __doc__.splitlines()[0], argv)
+    det = detect_beats(RECORD)
+    data = det.rr()
+    if args.quick:
+        data = data.window(0, beats=80)
+    steps = 100 if args.quick else 4000
+    models = {
+        "constant": ConstantRates(),
+        "feedback (RR)": FeedbackRates(fixed=DELAYS),
+        "feedback (pressure)": FeedbackRates(drive="pressure", fixed=DELAYS),
+    }
+    fits, rows = {}, []
+    for i, (name, model) in enumerate(models.items()):
+        print(f"{STEM}: fitting {name}", file=sys.stderr, flush=True)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            f = fit(model, data, rng=1000 + i, max_steps=steps, chains=2, progress=False)
+        fits[name] = f
+        g = goodness(f, draws=50, rng=i)
+        med = dict(zip(model.param_names, np.median(f.draws(), axis=0).tolist(), strict=True))
+        rows.append(
+            {
+                "model": name,
+                "converged": bool(f.convergence.converged),
+                "warnings": len(caught),
+                "KS distance (median)": float(np.median(g.distance)),
+                "KS band": g.band,
+                "acf1 (median)": float(np.median(g.acf1)),
+                **{f"{k} median": v for k, v in med.items()},
+            }
+        )
+    loo = compare(fits).reset_index(names="model")
+    table = pd.DataFrame(rows)
+    write_table(
+        table,
+        args.out,
+        "fits",
+        f"Fits of {RECORD} ({len(data)} detected NN intervals; delays {DELAYS} beats).",
+    )
+    write_table(
+        loo[["model", "elpd", "elpd_diff", "dse", "weight", "n_intervals"]],
+        args.out,
+        "loo",
+        "PSIS-LOO comparison on the intervals every model has.",
+    )
+    # the pressure and the fitted sigmoids
+    p = sensed_pressure(data)
+    fp = fits["feedback (pressure)"]
+    fig, ax = figure(1, 2, size=(10, 3.5))
+    ax[0, 0].plot(data.times / 60, p, lw=0.6)
+    ax[0, 0].set(xlabel="min", ylabel="systolic pressure (mmHg)", title=RECORD)
+    grid = np.linspace(p.min() - 5, p.max() + 5, 200)
+    med = dict(zip(fp.model.param_names, np.median(fp.draws(), axis=0), strict=True))
+    sym, par = float(med["sym"]), float(med["parasym"])
+    ax[0, 1].plot(grid, sym / (1 + (grid / 93) ** 7), label="lambda_sym = SYM T_S(P)")
+    ax[0, 1].plot(grid, par / (1 + (grid / 93) ** -7), label="lambda_vag = PARASYM T_P(P)")
+    ax[0, 1].axvspan(np.quantile(p, 0.05), np.quantile(p, 0.95), color="0.9")
+    ax[0, 1].set(xlabel="sensed pressure (mmHg)", ylabel="rate (1/s)", title="fitted sigmoids")
+    ax[0, 1].legend(fontsize=7)
+    save_figure(fig, args.out, "pressure_sigmoids")
+    best = loo.iloc[0]["model"]
+    write_json(args.out / "summary.json", {
+        "quick": args.quick,
+        "record": RECORD,
+        "n": len(data),
+        "best_by_loo": best,
+        "loo": loo[["model", "elpd", "elpd_diff", "dse"]].to_dict(orient="records"),
+        "fits": rows,
+    })  # fmt: skip
+    print(table.to_string(index=False))
+    print(loo.to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
