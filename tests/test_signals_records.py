@@ -73,3 +73,23 @@ def test_end_to_end_nn_agreement(name):
     rr = det.rr().rr
     assert abs(rr.mean() - ann.mean()) <= 1e-3
     assert abs(rr.std(ddof=1) / ann.std(ddof=1) - 1) <= 0.02
+
+
+@pytest.mark.parametrize("name", ["mitdb/100", "mitdb/103"])
+def test_constant_model_posteriors_agree(name):
+    """Fits of the detected and of the annotated NN series: each posterior median lies inside
+    the other fit's 94% HDI, for every parameter."""
+    import cardiotone
+    from cardiotone.models import ConstantRates
+    from cardiotone.signals.formats import _resolve_wfdb
+    from cardiotone.signals.load import _from_annotations
+
+    _, det = _detected(name)
+    ann = _from_annotations(_resolve_wfdb(name), clean="nn", rr_range=None)
+    fits = [
+        cardiotone.fit(ConstantRates(), rr, rng=7, chains=2, progress=False).summary()
+        for rr in (det.rr(), ann)
+    ]
+    for a, b in (fits, fits[::-1]):
+        inside = (a["median"] >= b["hdi94_lb"]) & (a["median"] <= b["hdi94_ub"])
+        assert inside.all(), a.loc[~inside, ["median"]].join(b[["hdi94_lb", "hdi94_ub"]])
