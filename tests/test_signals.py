@@ -360,3 +360,17 @@ def test_cli_detect_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("cardiotone: error:") and "Traceback" not in err
     assert not (tmp_path / "b.csv").exists()
+
+
+def test_signal_records_with_annotations_use_them(mitdb, tmp_path):
+    from cardiotone.signals.load import has_signals, load_signal_record
+
+    rr = load_signal_record("mitdb/100")
+    assert rr.cleaning.rule == "nn" and rr.fs == 360.0 and "annotations" in rr.meta["units"]
+    assert has_signals("mitdb/100") and not has_signals("nsr2db/nsr001")
+    assert load_signal_record("nsr001") is None  # a registry record: the usual loader's
+    f = tmp_path / "rr.txt"
+    f.write_text("800\n810\n")
+    assert load_signal_record(f) is None
+    with pytest.raises(BadInput, match="no signal samples"):
+        load_signal_record(f, detect=True)
