@@ -1,5 +1,6 @@
 """Beat detection: a 30-min 360 Hz two-lead record (mitdb 100) through the consensus against
-XQRS alone on one lead in the same run (target <= 3 s); quick mode uses 2 minutes.
+XQRS alone on one lead in the same run (target <= 3 s), after a warm-up call that pays the
+imports (NeuroKit2 takes seconds to import); quick mode uses 2 minutes.
 
 The 24-h 128 Hz Holter-length figure of the issue is not measured here yet.
 """
@@ -21,6 +22,7 @@ def figures(quick: bool) -> list[Figure]:
 
     sig = read_signal(Path(os.environ["CARDIOTONE_DATA"]) / "mitdb" / "100")
     minutes = 2 if quick else 30
+    detect_beats(replace(sig, data=sig.data[: int(20 * sig.fs)]))  # imports, caches: warm-up
     sig = replace(sig, data=sig.data[: int(minutes * 60 * sig.fs)])
     t0 = time.perf_counter()
     det = detect_beats(sig)
