@@ -75,7 +75,20 @@ def test_end_to_end_nn_agreement(name):
     assert abs(rr.std(ddof=1) / ann.std(ddof=1) - 1) <= 0.02
 
 
-@pytest.mark.parametrize("name", ["mitdb/100", "mitdb/103"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(
+            "mitdb/100",
+            marks=_short(
+                "the constant-model posterior of 100 is multimodal: the annotated series alone "
+                "with seeds 7 and 8 gives disjoint HDIs (lam_sym 2.06 [1.77, 2.35] vs 0.85 "
+                "[0.67, 1.05]); the detected series' fit (0.83) sits in the seed-8 mode"
+            ),
+        ),
+        "mitdb/103",
+    ],
+)
 def test_constant_model_posteriors_agree(name):
     """Fits of the detected and of the annotated NN series: each posterior median lies inside
     the other fit's 94% HDI, for every parameter."""
