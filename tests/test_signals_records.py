@@ -32,10 +32,12 @@ def _short(reason):
         ("mitdb/100", 0.995),
         ("mitdb/101", 0.995),
         ("mitdb/103", 0.995),
-        pytest.param("mitdb/105", 0.995, marks=_short("+P 99.26% < 99.5% (noise episodes)")),
+        pytest.param(
+            "mitdb/105", 0.995, marks=_short("+P 99.26% < 99.5% (Se 99.61%; noise episodes)")
+        ),
         ("mitdb/106", 0.995),
-        pytest.param("mitdb/108", 0.98, marks=_short("Se 97.6%, +P 96.1% < 98%")),
-        pytest.param("mitdb/208", 0.995, marks=_short("Se 99.32% < 99.5%")),
+        pytest.param("mitdb/108", 0.98, marks=_short("Se 97.59%, +P 96.10% < 98%")),
+        pytest.param("mitdb/208", 0.995, marks=_short("Se 99.32% < 99.5% (+P 99.59%)")),
         ("challenge2014/1003", 0.995),
     ],
 )
