@@ -214,14 +214,26 @@ def record_from_args(args: argparse.Namespace):
     """Load the record (or RR file) and window that :data:`RECORD` and :data:`WINDOW` describe."""
     from pathlib import Path
 
-    if Path(args.record).is_file():
+    from .signals.load import load_signal_record
+
+    rr = load_signal_record(
+        args.record,
+        detect=getattr(args, "detect", False),
+        clean=args.clean,
+        rr_range=args.rr_range,
+    )
+    if rr is None and Path(args.record).is_file():
         from .errors import BadInput
+        from .signals.formats import load_beats_file
         from .textfiles import load_rr_file
 
         if args.rr_range is not None or args.clean != "nn":
             raise BadInput(f"--clean and --rr-range apply to PhysioNet records, not {args.record}")
-        rr = load_rr_file(args.record, units=args.units, column=args.column)
-    else:
+        if args.column is not None:
+            rr = load_rr_file(args.record, units=args.units, column=args.column)
+        else:
+            rr = load_beats_file(args.record, units=args.units)
+    elif rr is None:
         from .physionet import load_record
 
         rr = load_record(

@@ -132,6 +132,8 @@ def _info(args: argparse.Namespace) -> int:
     print(f"source {meta.get('source')}" + (f" [{meta['origin']}]" if "origin" in meta else ""))
     if "units" in meta:
         print(f"units  {meta['units']}")
+    if "detection_summary" in meta:
+        print(meta["detection_summary"])
     bad = [f for f, ok in meta.get("sha256_ok", {}).items() if ok is False]
     if bad:
         print(f"WARNING: sha256 differs from the registry for {', '.join(bad)}")
@@ -202,6 +204,11 @@ def _warnings_as_lines(run):
         *WINDOW,
         MODEL.but(help="model to fit"),
         LIKELIHOOD,
+        option(
+            "--detect",
+            action="store_true",
+            help="detect beats in the record's ECG even when it has annotations",
+        ),
         *SAMPLER,
         FORCE,
         QUIET,
@@ -237,6 +244,30 @@ def _fit(args: argparse.Namespace) -> int:
         )
     )
     _print_run(result)
+    return 0
+
+
+@subcommand(
+    "detect",
+    help="detect the beats of an ECG record (consensus of XQRS and NeuroKit2 detectors over "
+    "the leads, arterial pulses where present) and write them with their interval classes",
+    example="cardiotone detect mitdb/100 --out beats.csv",
+    options=(
+        option("source", help="WFDB record path (no extension) or EDF/EDF+ file"),
+        option("--channels", nargs="+", help="ECG leads by name or index (default: by name)"),
+        option("--out", required=True, help="CSV file for the beats (one row per beat)"),
+        FORCE.but(help="overwrite --out"),
+    ),
+)
+def _detect(args: argparse.Namespace) -> int:
+    from .signals.detect import detect_beats
+    from .signals.load import write_beats_csv
+
+    chans = [int(c) if c.isdigit() else c for c in args.channels] if args.channels else None
+    det = detect_beats(args.source, channels=chans)
+    path = write_beats_csv(det, args.out, force=args.force)
+    print(det.summary())
+    print(f"beats: {path}")
     return 0
 
 
