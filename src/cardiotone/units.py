@@ -24,8 +24,10 @@ def display_unit(name: str) -> tuple[str, float]:
     factor : float
         What the stored value is multiplied by to be shown in ``unit``.
     """
-    if name.startswith("T_") or name == "mean_rr":
+    if name.startswith("T_") or name in {"mean_rr", "mean_wait", "theta0"}:
         return "ms", 1e3
+    if name.startswith("b_"):
+        return "1/s per s of RR", 1.0
     if name.startswith("lam_") or name in {"sym", "parasym"}:
         return "spikes/s", 1.0
     if name.startswith("P_"):
