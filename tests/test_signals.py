@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from cardiotone import RRSeries, detect_beats, load_beats_file
+from cardiotone.cleaning import BEAT_SYMBOLS
 from cardiotone.cli import main
 from cardiotone.errors import BadInput, OutputExists
-from cardiotone.physionet import BEAT_SYMBOLS, read_annotations
+from cardiotone.physionet import read_annotations
 from cardiotone.signals import ectopic, formats, pressure
 from cardiotone.signals.formats import read_signal
 

@@ -39,15 +39,20 @@ Defaults (rates in 1/s, times in s)
 ``phase_*``
     uniform on [0, 2 pi].
 ``a_*`` (HistoryRates: threshold shift per second of past-RR deviation)
-    uniform on [-3, 3]; the model's support keeps only stable filters (its stationarity rule),
-    so the prior actually used is uniform on the stable region inside this box. Real records
-    need a_1 near 1 (lag-1 correlation ~0.9); |a| = 3 is far beyond any stable AR(1).
+    a_1 uniform on [-3, 3], a_j (j >= 2) on [-1, 1]; the model's support keeps only stable
+    filters (its stationarity rule), so the prior actually used is uniform on the stable region
+    inside this box. Real records need a_1 near 1 (lag-1 correlation ~0.9; least-squares
+    AR(9) fits of the 83 cohort windows have theta_1 in -0.18..1.16 and |theta_j| <= 0.63 for
+    j >= 2). The later lags are held to [-1, 1] because the stable region has vanishing volume
+    in a wider box (AR(9): 5e-6 of [-3, 3]^9 against 2e-3 of [-3, 3] x [-1, 1]^8), so that
+    draws from the prior can reach it at all.
 ``b_*`` (HistoryRates rate feedback: log-rate change per second of past-RR deviation, 1/s)
     uniform on [-50, 50]: at +-50/s a 20 ms longer interval changes the rate e-fold, far
     stronger than any baroreflex gain; the sign says whether the channel acts as a
     baroreflex limb.
 ``theta0``, ``theta_*`` (IG-AR mean: mu_k = theta0 + sum theta_j RR_{k-j})
-    uniform on [-3, 3] (s and dimensionless); stability is the model's support.
+    theta0 and theta_1 uniform on [-3, 3] (s and dimensionless), theta_j (j >= 2) on [-1, 1]
+    as for ``a_*``; stability (and mu_k > 0) is the model's support.
 ``kappa`` (IG-AR shape, s)
     log-uniform on [0.1, 1e7]: Var RR = mu^3 / kappa, so at mu = 0.8 s the RR's sd spans
     2.3 s (no regularity) down to 0.23 ms (below the 7.8 ms resolution of 128 Hz annotations).
@@ -108,10 +113,12 @@ RULES: tuple[PriorRule, ...] = (
     PriorRule("amp_", "uniform", (0.0, 1.0), "relative modulation depth keeping rates >= 0"),
     PriorRule("freq_", "uniform", (0.01, 0.49), "modulation frequency 0.01-0.5 Hz"),
     PriorRule("phase_", "uniform", (0.0, 2.0 * np.pi), "phase over a full cycle"),
-    PriorRule("a_", "uniform", (-3.0, 6.0), "threshold-shift filter; stable region by support"),
+    PriorRule("a_1", "uniform", (-3.0, 6.0), "threshold-shift filter, lag 1; stable by support"),
+    PriorRule("a_", "uniform", (-1.0, 2.0), "threshold-shift filter, lags >= 2; stable by support"),
     PriorRule("b_", "uniform", (-50.0, 100.0), "log-linear rate feedback gain (1/s)"),
     PriorRule("theta0", "uniform", (-3.0, 6.0), "IG-AR intercept (s)"),
-    PriorRule("theta_", "uniform", (-3.0, 6.0), "IG-AR coefficients; stable region by support"),
+    PriorRule("theta_1", "uniform", (-3.0, 6.0), "IG-AR coefficient, lag 1; stable by support"),
+    PriorRule("theta_", "uniform", (-1.0, 2.0), "IG-AR coefficients, lags >= 2; stable by support"),
     PriorRule("kappa", "loguniform", (0.1, 1e7), "IG-AR shape: RR sd 2.3 s to 0.23 ms at 0.8 s"),
 )
 

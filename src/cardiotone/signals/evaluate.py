@@ -1,6 +1,6 @@
 """Scoring detected beats against reference annotations (AAMI EC57 conventions).
 
-Beats only (the symbols of :data:`cardiotone.physionet.BEAT_SYMBOLS`), matched by
+Beats only (the symbols of :data:`cardiotone.cleaning.BEAT_SYMBOLS`), matched by
 ``wfdb.processing.compare_annotations`` within a 150 ms window, with 10 s margins at both ends
 of the record left out, as the issue's anchors were measured.
 """
@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..physionet import BEAT_SYMBOLS
+from ..cleaning import BEAT_SYMBOLS
 
 __all__ = ["Score", "interval_labels", "reference_beats", "score_beats"]
 

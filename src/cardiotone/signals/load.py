@@ -33,7 +33,8 @@ def has_signals(source) -> bool:
 
 
 def _from_annotations(w: Path, *, clean, rr_range) -> RRSeries:
-    from ..physionet import clean_intervals, read_annotations, read_header
+    from ..cleaning import clean_intervals
+    from ..physionet import read_annotations, read_header
 
     fs, comments = read_header(w.with_name(w.name + ".hea"))
     samples, symbols = read_annotations(w.with_name(w.name + ".atr"))
