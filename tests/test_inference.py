@@ -112,14 +112,80 @@ def test_datatree_groups_and_layout(small):
     names = set(small.model.param_names) | {"P_sym", "P_int", "P_vag", "mean_rr", "mean_hr"}
     assert names <= set(post.data_vars)
     c = small.convergence
-    assert post.sizes["chain"] == c.chains == 2
-    assert post.sizes["draw"] == c.n_draws
+    assert post.sizes["chain"] == c.chains * c.nwalkers == 2 * 16  # one chain per walker
+    np.testing.assert_array_equal(post["ensemble"].values, np.repeat([0, 1], 16))
+    np.testing.assert_array_equal(post["walker"].values, np.tile(np.arange(16), 2))
+    np.testing.assert_array_equal(post["step"].values, np.arange(c.burn, c.n_steps, c.thin))
+    assert post.sizes["draw"] * c.nwalkers == c.n_draws
     assert c.n_draws == c.nwalkers * len(range(c.burn, c.n_steps, c.thin))
     np.testing.assert_array_equal(tree["observed_data"]["rr"].values, small.data.rr)
     p = post["P_sym"] + post["P_int"] + post["P_vag"]
     np.testing.assert_allclose(p.values, 1.0, rtol=1e-12)
     acc = tree["sample_stats"]["acceptance"].values
     assert np.all((acc >= 0) & (acc <= 1)) and 0.05 < acc.mean() < 0.9
+
+
+def test_arviz_on_the_stored_posterior_gives_the_reported_figures(small):
+    """az.rhat / az.ess on the stored posterior are exactly what Convergence (and the report)
+    print: the posterior is laid out as ArviZ expects for an ensemble sampler."""
+    import arviz as az
+
+    post = small.posterior
+    c = small.convergence
+    rhat, ess = az.rhat(post), az.ess(post, method="bulk")
+    for p in small.model.param_names:
+        np.testing.assert_allclose(float(rhat[p]), c.rhat[p], rtol=1e-12)
+        np.testing.assert_allclose(float(ess[p]), c.ess_bulk[p], rtol=1e-12)
+
+
+def _ar1_chains(rng, drift, c=4, n=1000, w=16, phi=0.5):
+    """AR(1) walkers (unit stationary sd) of one parameter plus a drift common to every walker
+    of every ensemble, ``drift`` stationary sd from the first step to the last."""
+    eps = rng.standard_normal((c, n, w, 1)) * np.sqrt(1 - phi**2)
+    z = np.empty_like(eps)
+    z[:, 0] = rng.standard_normal((c, w, 1))
+    for t in range(1, n):
+        z[:, t] = phi * z[:, t - 1] + eps[:, t]
+    z += drift * np.linspace(-0.5, 0.5, n)[None, :, None, None]
+    return z, -0.5 * np.sum(z**2, axis=-1)
+
+
+@pytest.mark.parametrize(("drift", "fails"), [(0.0, False), (1.0, True), (2.0, True)])
+def test_rhat_splits_in_time(rng, drift, fails):
+    """A drift common to all walkers fails split R-hat (the walker-major layout gave 1.000 at
+    1 sd and 1.0001 at 2 sd); stationary chains pass."""
+    from cardiotone import _mcmc
+
+    pri = priors_mod.Priors(("a",), (st.norm(0, 10),))
+    d = _mcmc.diagnose(*_ar1_chains(rng, drift), pri, ["a"])
+    assert any(f.startswith("R-hat") for f in d.failed) == fails, (d.rhat, d.failed)
+    if fails:
+        assert d.rhat[0] > 1.02
+    else:
+        assert d.rhat[0] < 1.005 and d.converged, d.failed
+
+
+def test_ensembles_that_disagree_are_named(rng):
+    """One ensemble offset by 0.5 sd fails the between-ensemble R-hat, and the message gives
+    each ensemble's median; one sitting in a minor mode 30 below the others in log density
+    fails it by that gap even where its draws overlap the rest."""
+    from cardiotone import _mcmc
+
+    pri = priors_mod.Priors(("a",), (st.norm(0, 10),))
+    z, lp = _ar1_chains(rng, 0.0)
+    assert _mcmc.diagnose(z, lp, pri, ["a"]).converged
+    shifted = z.copy()
+    shifted[3] += 0.5
+    d = _mcmc.diagnose(shifted, -0.5 * np.sum(shifted**2, axis=-1), pri, ["a"])
+    msg = [f for f in d.failed if f.startswith("ensembles disagree")]
+    assert msg and "ensemble medians" in msg[0], d.failed
+    assert d.ensemble_rhat[0] > 1.01 and d.ensemble_medians.shape == (4, 1)
+    assert d.ensemble_medians[3, 0] - d.ensemble_medians[:3, 0].mean() > 0.4
+    low = lp.copy()
+    low[2] -= 30.0
+    d = _mcmc.diagnose(z, low, pri, ["a"])
+    assert d.ensemble_rhat[0] < 1.01
+    assert any("ensemble 2 is 30.0 below" in f for f in d.failed), d.failed
 
 
 def test_posterior_mean_rr_matches_sample_mean(small):
@@ -153,7 +219,10 @@ def test_provenance(small):
     assert prov["priors"]["lam_vag"] == "loguniform(0.01, 50)"
     assert prov["data"]["sha256"] == small.data.sha256
     assert prov["sampler"]["seed_entropy"] == "7"
-    assert prov["sampler"]["chain_layout"].startswith("chain = ensemble")
+    assert prov["sampler"]["chain_layout"].startswith("chain = walker")
+    starts = prov["sampler"]["ensemble_starts"]
+    assert [s["search"] for s in starts] == [0, 1]  # each ensemble from its own search
+    assert starts[0]["log_density"] == prov["sampler"]["mode_log_density"]
     assert {"numpy", "emcee", "arviz", "cardiotone"} <= set(prov["versions"])
     assert prov["convergence"]["converged"] is True
     assert prov["wall_time_s"] > 0
@@ -232,7 +301,8 @@ def test_compare_aligns_intervals_and_warns_on_short_runs(small):
         )
     ll = short.posterior["log_likelihood"]["rr"]
     assert ll.sizes["interval"] == len(small.data) - 3
-    assert ll.sizes["draw"] == 40 and ll.nbytes <= 8 * 997 * 2 * 40
+    assert ll.sizes["chain"] == 24 and ll.sizes["draw"] == 3  # 2 * 40 draws // 24 chains
+    assert ll.nbytes <= 8 * 997 * 2 * 40
     assert small.posterior["log_likelihood"]["rr"].nbytes <= 2**29
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", LooWarning)

@@ -35,10 +35,11 @@ __all__ = [
     "lagging_walkers",
     "replace_lagging",
     "run_block",
+    "walker_chains",
 ]
 
 TAU_FACTOR = 50  # chain length (after burn-in) > 50 tau for every parameter
-RHAT_MAX = 1.01  # rank-normalised split R-hat across ensembles
+RHAT_MAX = 1.01  # rank-normalised split R-hat (per walker, in time; and between ensembles)
 ESS_MIN = 400  # bulk ESS
 LAG_TAIL = 1e-9  # a walker is "lagging" when its log density sits beyond this chi^2 tail
 LAG_WINDOW = 100  # steps over which a lagging walker's median log density is taken
@@ -112,13 +113,17 @@ def find_mode(
     placed where the data are (``model.start_candidates``), and evolves it with scipy's
     vectorised differential evolution (strategy ``currenttobest1bin``: it found the best
     optimum in 8 of 8 seeds on nsr001's first 1000 intervals, where ``best1bin`` did in 5 and
-    ``rand1bin`` in 5); the best end point is refined by Nelder-Mead. The mode only places the
-    walkers; burn-in does the rest.
+    ``rand1bin`` in 5); the best end point is refined by Nelder-Mead. The end points only
+    place the walkers (burn-in does the rest), and each independent ensemble starts at a
+    different one (:func:`cardiotone.fit`), so that a search ending in another mode shows as
+    ensembles that disagree instead of going unseen.
 
     Returns
     -------
-    z_mode : ndarray (ndim,)
-    lp_mode : float
+    z_ends : ndarray (restarts, ndim)
+        The searches' end points, best first (the first refined by Nelder-Mead).
+    lp_ends : ndarray (restarts,)
+        Their log posterior densities.
     """
     x = draw_in_support(post.model, post.priors, post.data, candidates, rng)  # no mass: raises
     x = np.concatenate([x, post.model.start_candidates(x, post.data, rng)])
@@ -162,12 +167,14 @@ def find_mode(
             rng=rng,
         )
         ends.append(res)
-    best = min(ends, key=lambda r: r.fun)
+    ends.sort(key=lambda r: r.fun)
     ndim = z.shape[1]
     opts = {"maxfev": 300 * ndim, "xatol": 1e-5, "fatol": 1e-4, "adaptive": True}
-    refined = minimize(objective, best.x, method="Nelder-Mead", options=opts)
-    best = min((best, refined), key=lambda r: r.fun)
-    return np.asarray(best.x, dtype=np.float64), -float(best.fun)
+    refined = minimize(objective, ends[0].x, method="Nelder-Mead", options=opts)
+    if refined.fun < ends[0].fun:
+        ends[0] = refined
+    z_ends = np.array([np.asarray(r.x, dtype=np.float64) for r in ends])
+    return z_ends, -np.array([float(r.fun) for r in ends])
 
 
 def initial_ball(post: LogPosterior, z_mode, nwalkers: int, rng, *, scale: float = 0.1):
@@ -292,7 +299,12 @@ class Diagnostics:
     ``tau`` (steps) is the integrated autocorrelation time per parameter, estimated on the
     kept part with the autocorrelation averaged over every walker of every ensemble (emcee's
     estimator). ``rhat`` and ``ess_bulk``/``ess_tail`` are ArviZ's rank-normalised split
-    R-hat and ESS on the thinned draws laid out as the Fit's posterior (chain = ensemble).
+    R-hat and ESS on the thinned draws laid out as the Fit's posterior: one chain per walker,
+    draws in time order (:func:`walker_chains`). ``ensemble_rhat`` is the same R-hat with one
+    chain per ensemble (its walkers pooled step by step, :func:`ensemble_pooled`): the
+    ensembles start from independent mode searches, and it measures whether they agree.
+    ``ensemble_medians`` (ensemble, parameter) and ``ensemble_lp`` (median log density per
+    ensemble) show where each one sits.
     """
 
     n_steps: int
@@ -302,6 +314,9 @@ class Diagnostics:
     rhat: np.ndarray
     ess_bulk: np.ndarray
     ess_tail: np.ndarray
+    ensemble_rhat: np.ndarray
+    ensemble_medians: np.ndarray
+    ensemble_lp: np.ndarray
     failed: tuple[str, ...]
 
     @property
@@ -309,10 +324,20 @@ class Diagnostics:
         return not self.failed
 
 
-def walker_major(a: np.ndarray) -> np.ndarray:
-    """(C, n, W, ...) -> (C, W * n, ...): draw index = walker * n + step."""
+def walker_chains(a: np.ndarray) -> np.ndarray:
+    """(C, n, W, ...) -> (C * W, n, ...): ArviZ's layout for ensemble samplers (as
+    ``arviz.from_emcee``), one chain per walker (chain = ensemble * W + walker) and the draws in
+    time order, so that split R-hat compares early with late steps and ESS sees each walker's
+    autocorrelation."""
     c, n, w = a.shape[:3]
-    return np.swapaxes(a, 1, 2).reshape(c, w * n, *a.shape[3:])
+    return np.swapaxes(a, 1, 2).reshape(c * w, n, *a.shape[3:])
+
+
+def ensemble_pooled(a: np.ndarray) -> np.ndarray:
+    """(C, n, W, ...) -> (C, n * W, ...): one chain per ensemble, the draws step by step (draw
+    = step * W + walker), so that a split still divides early from late steps."""
+    c, n, w = a.shape[:3]
+    return a.reshape(c, n * w, *a.shape[3:])
 
 
 def integrated_time(z: np.ndarray) -> np.ndarray:
@@ -331,12 +356,24 @@ def _steps(tau: np.ndarray, n: int, factor: float) -> int:
     return int(np.ceil(factor * t)) if np.isfinite(t) else n
 
 
+def split_rhat(x: np.ndarray) -> np.ndarray:
+    """ArviZ's rank-normalised split R-hat of x (chain, draw, ndim) per parameter."""
+    import arviz_stats as azs
+
+    return np.asarray(azs.rhat(x, chain_axis=0, draw_axis=1))
+
+
 def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int = 0):
     """Burn-in, thinning and the convergence criteria (a :class:`Diagnostics`) for chains z
-    (C, L, W, ndim) with log densities lp (C, L, W): length > 50 tau, R-hat, bulk ESS, and no
-    lagging walker in the kept part. Burn-in is at least 2 tau, lasts until every walker has
-    reached the bulk (:func:`_lag_burn`) and covers ``min_burn`` steps (walkers moved by
-    :func:`replace_lagging` at that step)."""
+    (C, L, W, ndim) with log densities lp (C, L, W): length > 50 tau, R-hat (one chain per
+    walker, split in time), bulk ESS, the ensembles' agreement and no lagging walker in the
+    kept part. Burn-in is at least 2 tau, lasts until every walker has reached the bulk
+    (:func:`_lag_burn`) and covers ``min_burn`` steps (walkers moved by
+    :func:`replace_lagging` at that step).
+
+    The ensembles disagree when their R-hat (:attr:`Diagnostics.ensemble_rhat`) reaches
+    1.01, or when one's median log density lies more than half of :func:`lag_threshold`
+    below another's (a different mode); the message names both, and nothing is averaged."""
     import arviz_stats as azs
 
     n, ndim = z.shape[1], z.shape[-1]
@@ -348,31 +385,60 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
     burn = max(burn, min_burn)  # a move is followed by a whole block (>= 100 steps)
     t = float(np.max(tau))
     thin = max(1, min(int(t // 2) if np.isfinite(t) else n, (n - burn) // 8))  # >= 8 per walker
-    x = walker_major(priors.from_unconstrained(z[:, burn::thin])[0])
-    rhat = np.asarray(azs.rhat(x, chain_axis=0, draw_axis=1))
+    kept = priors.from_unconstrained(z[:, burn::thin])[0]  # (C, n_kept, W, ndim)
+    x = walker_chains(kept)
+    rhat = split_rhat(x)
     ess_b = np.asarray(azs.ess(x, method="bulk", chain_axis=0, draw_axis=1))
     ess_t = np.asarray(azs.ess(x, method="tail", prob=(0.05, 0.95), chain_axis=0, draw_axis=1))
+    ens_rhat = split_rhat(ensemble_pooled(kept))
+    ens_med = np.median(kept, axis=(1, 2))  # (C, ndim)
+    ens_lp = np.median(lp[:, burn:], axis=(1, 2))  # (C,)
     failed = []
-    kept = n - burn
+    kept_steps = n - burn
     j = int(np.argmax(tau))
-    if not kept > TAU_FACTOR * tau[j]:
+    if not kept_steps > TAU_FACTOR * tau[j]:
         failed.append(
-            f"length: {kept} steps kept after burn-in, not > {TAU_FACTOR} tau = "
+            f"length: {kept_steps} steps kept after burn-in, not > {TAU_FACTOR} tau = "
             f"{TAU_FACTOR * tau[j]:.0f} (tau = {tau[j]:.1f} for {names[j]})"
         )
-    j = int(np.nanargmax(np.where(np.isfinite(rhat), rhat, np.inf)))
+    j = _worst(rhat, np.inf)
     if not rhat[j] < RHAT_MAX:
         failed.append(f"R-hat: {rhat[j]:.4f} for {names[j]}, not < {RHAT_MAX}")
     j = int(np.nanargmin(np.where(np.isfinite(ess_b), ess_b, -np.inf)))
     if not ess_b[j] >= ESS_MIN:
         failed.append(f"bulk ESS: {ess_b[j]:.0f} for {names[j]}, not >= {ESS_MIN}")
+    disagree = _disagreement(ens_rhat, ens_med, ens_lp, names, ndim)
+    if disagree:
+        failed.append(disagree)
     lag = lagging_walkers(lp[:, burn:], ndim)
     if lag.any():
         failed.append(
             f"lagging walkers: {int(lag.sum())} walker(s) with median log density more than "
             f"{lag_threshold(ndim):.0f} below the others (stuck in a minor mode)"
         )
-    return Diagnostics(n, burn, thin, tau, rhat, ess_b, ess_t, tuple(failed))
+    return Diagnostics(
+        n, burn, thin, tau, rhat, ess_b, ess_t, ens_rhat, ens_med, ens_lp, tuple(failed)
+    )
+
+
+def _worst(rhat: np.ndarray, fill: float) -> int:
+    """Index of the largest R-hat, a non-finite one counting as ``fill``."""
+    return int(np.argmax(np.where(np.isfinite(rhat), rhat, fill)))
+
+
+def _disagreement(ens_rhat, ens_med, ens_lp, names, ndim) -> str:
+    """The 'ensembles disagree' criterion's message, or '' when they agree."""
+    low, high = int(np.argmin(ens_lp)), int(np.argmax(ens_lp))
+    gap = float(ens_lp[high] - ens_lp[low])
+    j = _worst(ens_rhat, np.inf)
+    if ens_rhat[j] < RHAT_MAX and gap <= 0.5 * lag_threshold(ndim):
+        return ""
+    medians = ", ".join(f"{m:.4g}" for m in ens_med[:, j])
+    return (
+        f"ensembles disagree: R-hat between the {ens_med.shape[0]} ensembles "
+        f"{ens_rhat[j]:.4f} for {names[j]} (ensemble medians {medians}); median log density "
+        f"of ensemble {low} is {gap:.1f} below ensemble {high}'s"
+    )
 
 
 def next_length(diag: Diagnostics, max_steps: int) -> int:

@@ -39,10 +39,11 @@ FIGURE_CAPTIONS = {
     "quantiles, bin by bin, of the histograms of simulated records of the observed length, one "
     "per posterior draw; the black line is their median. Bins are aligned to the measurement "
     "resolution.",
-    "trace": "Trace of every parameter, one colour per independent ensemble (chain), with the "
-    "per-chain marginal densities. Well-mixed chains overlap and show no trend.",
-    "rank": "Rank plots: for each chain, the histogram of its draws' ranks among all draws. "
-    "Flat histograms (near the dotted line) mean the chains sample the same distribution.",
+    "trace": "Trace of every parameter, one colour per independent ensemble (its walkers "
+    "interleaved step by step, in time order), with the per-ensemble marginal densities. "
+    "Well-mixed ensembles overlap and show no trend.",
+    "rank": "Rank plots: for each ensemble, the histogram of its draws' ranks among all draws. "
+    "Flat histograms (near the dotted line) mean the ensembles sample the same distribution.",
     "pair": "Pair plot of the posterior: how rates and thresholds trade off against each other.",
     "origin": "Per-beat origin probabilities over time: the posterior mean probability that "
     "each beat was triggered by the sympathetic, intrinsic or vagal channel, given its RR.",
@@ -152,21 +153,30 @@ def _model(model: Mapping[str, Any]) -> str:
 
 def _convergence(conv: Mapping[str, Any]) -> str:
     cls = "ok" if conv["converged"] else "bad"
+    ens = conv["ensembles"]
     rows = [
-        (p, v["r_hat"], v["ess_bulk"], v["ess_tail"], v["tau"]) for p, v in conv["table"].items()
+        (p, v["r_hat"], ens["rhat"][p], v["ess_bulk"], v["ess_tail"], v["tau"])
+        + tuple(ens["medians"][p])
+        for p, v in conv["table"].items()
     ]
+    n_ens = len(ens["median_log_density"])
     acc = conv["acceptance"]
     return (
         f'<p class="verdict {cls}" id="verdict">{_e(conv["verdict"])}</p>\n'
         f"<p>{_e(conv['sampling'])}; mean acceptance "
         f"{'n/a' if acc is None else f'{acc:.3f}'}; sampling took {conv['wall_time_s']:.1f} s "
         f"({conv['ess_per_s']:.0f} bulk ESS/s, smallest over parameters).</p>\n"
+        f'<p class="verdict {"ok" if ens["agree"] else "bad"}">{_e(ens["verdict"])} Median '
+        "log density per ensemble: "
+        + ", ".join(f"{v:.1f}" for v in ens["median_log_density"])
+        + ".</p>\n"
         + _table(
             "convergence",
-            ("parameter", "R-hat", "ESS bulk", "ESS tail", "tau (steps)"),
+            ("parameter", "R-hat", "R-hat between ensembles", "ESS bulk", "ESS tail",
+             "tau (steps)", *(f"median, ensemble {k}" for k in range(n_ens))),
             rows,
             conv["note"],
-        )
+        )  # fmt: skip
     )
 
 

@@ -5,16 +5,22 @@ The procedure
 -------------
 1. Priors (:mod:`cardiotone.priors`): the defaults, overridden by name; the sampling
    parametrisation maps each parameter to the real line through its prior's support.
-2. Start: the posterior mode in that parametrisation by Nelder-Mead from the best few of 4096
-   prior draws inside the support; then, for each of ``chains`` independent ensembles, walkers
-   in a small ball around the mode (a tenth of the conditional posterior width), every walker
-   inside the support.
+2. Start: ``max(3, chains)`` independent global searches for the posterior mode in that
+   parametrisation (:func:`cardiotone._mcmc.find_mode`: scipy's differential evolution, each
+   from a population of 64 of 512 prior draws inside the support plus the model's
+   data-informed candidates ``model.start_candidates``; the best end point refined by
+   Nelder-Mead). Ensemble k starts at the end point of search k (best first), in a small
+   ball (a tenth of the conditional posterior width) with every walker inside the support:
+   the ensembles start apart, so a search that ended in another mode shows up as ensembles
+   that disagree (next step) instead of being averaged away.
 3. Sampling: emcee's EnsembleSampler (``vectorize=True``) with differential-evolution moves
    (DEMove 0.8 + DESnookerMove 0.2), in blocks until converged: after discarding a burn-in of
    >= 2 tau, the kept chain is longer than 50 tau for every parameter (integrated
-   autocorrelation time, walker-averaged), the rank-normalised split R-hat across ensembles is
-   < 1.01, the bulk ESS >= 400 and no walker lags in a minor mode (its median log density
-   more than half of chi2.isf(1e-9, ndim) / 2 below the others'); or ``max_steps`` steps per
+   autocorrelation time, walker-averaged), the rank-normalised split R-hat (one chain per
+   walker, split in time) is < 1.01, the bulk ESS >= 400, the ensembles agree (their R-hat,
+   one chain per ensemble, < 1.01 and no ensemble's median log density more than half of
+   chi2.isf(1e-9, ndim) / 2 below another's) and no walker lags in a minor mode (its median
+   log density more than that below the others'); or ``max_steps`` steps per
    ensemble, with a :class:`ConvergenceWarning` naming the criteria that failed. Draws are
    thinned by tau/2. Between blocks, lagging walkers (at most a quarter of an ensemble) are
    moved onto other walkers' positions and the burn-in then covers that step; the burn-in
@@ -23,13 +29,16 @@ The procedure
 
 Chain layout of :attr:`Fit.posterior`
 --------------------------------------
-``chain`` is the ensemble (independent, separately seeded); ``draw`` runs over the thinned
-steps of every walker of that ensemble, walker by walker (draw = walker * n_kept + step).
-emcee's walkers within an ensemble are not independent, so treating them as chains would make
-R-hat compare dependent sequences, while pooling them step by step would hide the
-within-walker autocorrelation from ArviZ's ESS. With this layout ArviZ's R-hat compares the
-independent ensembles, and its ESS sees each walker's autocorrelation (only the W - 1 seams
-between walkers are spurious lags), so ``arviz.summary(fit.posterior)`` is honest.
+ArviZ's layout for ensemble samplers, as ``arviz.from_emcee`` writes it: ``chain`` is one
+walker (chain = ensemble * nwalkers + walker, with coordinates ``ensemble`` and ``walker``)
+and ``draw`` the kept, thinned steps in time order (coordinate ``step``: the sampler
+iteration). So ``arviz.rhat(fit.posterior)`` is the split R-hat that compares the first and
+second halves of every walker's run with each other and across walkers, and
+``arviz.ess(fit.posterior)`` sees each walker's autocorrelation; both give exactly the
+figures in :attr:`Fit.convergence` and the report. (Walkers of one ensemble are not
+independent; the ensembles are, and ``Convergence.ensemble_rhat`` compares them.) Fits saved
+with the earlier walker-major layout (one chain per ensemble) are refused by
+:func:`load_fit`.
 
 Parallel runs
 -------------
@@ -89,6 +98,14 @@ stay in the posterior group): enough for stable Pareto-k estimates, and it keeps
 1000-interval fit.nc near 30 MB instead of ~115 MB."""
 
 
+CHAIN_LAYOUT = (
+    "chain = walker (ensemble * nwalkers + walker; coordinates 'ensemble' and 'walker'); "
+    "draw = kept step in time order (coordinate 'step')"
+)
+"""The layout of :attr:`Fit.posterior` (ArviZ's for ensemble samplers), stored in the
+provenance and the posterior group's attributes; :func:`load_fit` refuses other layouts."""
+
+
 class ConvergenceWarning(UserWarning):
     """The sampler stopped at ``max_steps`` before every convergence criterion was met."""
 
@@ -104,7 +121,11 @@ class Convergence:
     ``n_steps`` is the chain length per walker, ``burn``/``thin`` what was discarded and the
     thinning, ``n_draws`` the kept draws per ensemble (walkers x thinned steps), ``tau`` the
     integrated autocorrelation time in steps, ``failed`` the criteria not met (empty if
-    converged), ``ess_per_s`` the smallest bulk ESS over the wall time.
+    converged), ``ess_per_s`` the smallest bulk ESS over the wall time. ``rhat`` is split
+    R-hat with one chain per walker (draws in time order), ``ensemble_rhat`` the same with one
+    chain per ensemble, ``ensemble_medians`` each ensemble's posterior median per parameter and
+    ``ensemble_lp`` each ensemble's median log density: the ensembles start from independent
+    mode searches, and these show whether they found the same mode.
     """
 
     converged: bool
@@ -121,6 +142,9 @@ class Convergence:
     ess_tail: dict[str, float]
     wall_time_s: float
     ess_per_s: float
+    ensemble_rhat: dict[str, float]
+    ensemble_medians: dict[str, list[float]]
+    ensemble_lp: list[float]
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -136,7 +160,8 @@ class Convergence:
         return (
             f"{status}\n{self.chains} ensembles x {self.nwalkers} walkers x {self.n_steps} steps"
             f" (burn {self.burn}, thin {self.thin}); max tau {max(self.tau.values()):.1f}, "
-            f"max R-hat {max(self.rhat.values()):.4f}, min bulk ESS "
+            f"max R-hat {max(self.rhat.values()):.4f} (between ensembles "
+            f"{max(self.ensemble_rhat.values()):.4f}), min bulk ESS "
             f"{min(self.ess_bulk.values()):.0f}; {self.wall_time_s:.1f} s "
             f"({self.ess_per_s:.0f} ESS/s)"
         )
@@ -361,17 +386,23 @@ def fit(
     else:
         entropy = _entropy(rng)
         mode_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(2**32,)))
-        z_mode, lp_mode = _mcmc.find_mode(post, mode_rng)
-        balls = [_mcmc.initial_ball(post, z_mode, nwalkers, mode_rng) for _ in range(chains)]
+        z_ends, lp_ends = _mcmc.find_mode(post, mode_rng, restarts=max(3, chains))
+        starts = [k % len(z_ends) for k in range(chains)]  # ensemble k: search k's end point
+        balls = [_mcmc.initial_ball(post, z_ends[k], nwalkers, mode_rng) for k in starts]
         z = np.stack([b[0] for b in balls])[:, None]  # the ball as step "-1", dropped below
         lp = np.stack([b[1] for b in balls])[:, None]
         accepted = np.zeros((chains, nwalkers))
         last_move = 0
-        mode = pri.from_unconstrained(z_mode)[0]
+        ends = pri.from_unconstrained(z_ends)[0]
         start = {
-            "mode": dict(zip(model.param_names, map(float, mode), strict=True)),
-            "mode_log_density": lp_mode,
-        }
+            "mode": dict(zip(model.param_names, map(float, ends[0]), strict=True)),
+            "mode_log_density": float(lp_ends[0]),
+            "ensemble_starts": [
+                {"search": k, "log_density": float(lp_ends[k]),
+                 **dict(zip(model.param_names, map(float, ends[k]), strict=True))}
+                for k in starts
+            ],
+        }  # fmt: skip
     z, lp, accepted, diag, moved = _sample(
         post, z, lp, accepted, last_move, entropy, max_steps, progress, pool, ckpt,
         meta={"model": spec, "record": data.record, "priors": pri.describe()},
@@ -402,6 +433,9 @@ def fit(
         ess_tail=_named(names, diag.ess_tail),
         wall_time_s=wall,
         ess_per_s=float(np.min(diag.ess_bulk) / wall),
+        ensemble_rhat=_named(names, diag.ensemble_rhat),
+        ensemble_medians={p: diag.ensemble_medians[:, j].tolist() for j, p in enumerate(names)},
+        ensemble_lp=diag.ensemble_lp.tolist(),
     )
     provenance = {
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -419,7 +453,7 @@ def fit(
             "parametrisation": dict(zip(names, pri.kinds, strict=True)),
             "seed_entropy": str(entropy),
             "backend": None if backend is None else str(backend),
-            "chain_layout": "chain = ensemble; draw = walker * n_kept + kept step",
+            "chain_layout": CHAIN_LAYOUT,
             "lagging_walkers_moved": moved,
             **start,
         },
@@ -504,30 +538,36 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
     import xarray as xr
 
     burn, thin = diag.burn, diag.thin
-    chains, _, nwalkers, _ = z.shape
+    ensembles, _, nwalkers, _ = z.shape
+    chains = ensembles * nwalkers  # one ArviZ chain per walker
     zk = z[:, burn::thin]
     x, logj = pri.from_unconstrained(zk)
-    xw = _mcmc.walker_major(x)  # (C, D, ndim)
+    xw = _mcmc.walker_chains(x)  # (C * W, n_kept, ndim), draws in time order
     n_draws = xw.shape[1]
-    coords = {"chain": np.arange(chains), "draw": np.arange(n_draws)}
+    steps = np.arange(burn, z.shape[1], thin)
+    coords = {
+        "chain": np.arange(chains),
+        "draw": np.arange(n_draws),
+        "ensemble": ("chain", np.repeat(np.arange(ensembles), nwalkers)),
+        "walker": ("chain", np.tile(np.arange(nwalkers), ensembles)),
+        "step": ("draw", steps),
+    }
     dims = ("chain", "draw")
     variables = {p: (dims, xw[..., j]) for j, p in enumerate(model.param_names)}
     for name, val in model.derived(xw).items():
         variables[name] = (dims, np.asarray(val, dtype=np.float64))
-    post = xr.Dataset(variables, coords=coords, attrs={"chain_layout": provenance["sampler"][
-        "chain_layout"]})  # fmt: skip
+    post = xr.Dataset(variables, coords=coords, attrs={"chain_layout": CHAIN_LAYOUT})
 
     moved = np.zeros(z.shape[:3])
     moved[:, 1:] = np.any(z[:, 1:] != z[:, :-1], axis=-1)
-    cum = np.concatenate([np.zeros((chains, 1, nwalkers)), np.cumsum(moved, axis=1)], axis=1)
-    steps = np.arange(burn, z.shape[1], thin)
+    cum = np.concatenate([np.zeros((ensembles, 1, nwalkers)), np.cumsum(moved, axis=1)], axis=1)
     lo = np.maximum(steps + 1 - thin, 1)
     window = np.maximum(steps + 1 - lo, 1)
     acc = (cum[:, steps + 1] - cum[:, lo]) / window[None, :, None]
     stats = xr.Dataset(
         {
-            "lp": (dims, _mcmc.walker_major(lp[:, burn::thin] - logj)),
-            "acceptance": (dims, _mcmc.walker_major(acc)),
+            "lp": (dims, _mcmc.walker_chains(lp[:, burn::thin] - logj)),
+            "acceptance": (dims, _mcmc.walker_chains(acc)),
         },
         coords=coords,
     )
@@ -552,6 +592,9 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
             "chain": np.arange(chains),
             "draw": idx,
             "interval": np.arange(n0, len(data))[keep],
+            "ensemble": coords["ensemble"],
+            "walker": coords["walker"],
+            "step": ("draw", steps[idx]),
         },
     )
     observed = xr.Dataset(
@@ -607,6 +650,14 @@ def load_fit(path) -> Fit:
     if "cardiotone_provenance" not in tree.attrs:
         raise BadInput(f"{path} is not a cardiotone fit (no provenance attribute)")
     prov = json.loads(tree.attrs["cardiotone_provenance"])
+    layout = prov.get("sampler", {}).get("chain_layout")
+    if layout != CHAIN_LAYOUT:
+        raise BadInput(
+            f"{path} was written by an older cardiotone whose posterior layout was "
+            f"{layout!r}: its R-hat compared walkers, not early with late steps. Refit it "
+            "(e.g. cardiotone fit ... --force); this version reads the layout "
+            f"{CHAIN_LAYOUT!r}"
+        )
     model = _model_from_spec(prov["model"])
     obs = tree["observed_data"]
     info = prov["data"]

@@ -192,11 +192,32 @@ def _convergence_section(fit) -> dict[str, Any]:
         "acceptance": acceptance,
         "wall_time_s": _num(conv.wall_time_s),
         "ess_per_s": _num(conv.ess_per_s),
-        "note": "R-hat: rank-normalised split R-hat across the independent ensembles; ESS: "
+        "ensembles": _ensembles(fit),
+        "note": "R-hat: rank-normalised split R-hat, one chain per walker with the draws in "
+        "time order (so a drift fails it); between-ensemble R-hat: the same with one chain per "
+        "independent ensemble, each started from its own mode search; ESS: "
         "bulk and tail effective sample sizes (arviz-stats, Vehtari et al. 2021); tau: "
         "integrated autocorrelation time in steps (emcee); acceptance: mean fraction of steps "
         "a walker moved, over the kept draws.",
     }
+
+
+def _ensembles(fit) -> dict[str, Any]:
+    """Where each independent ensemble sits: its median per parameter and median log
+    density, and the between-ensemble R-hat; ``agree`` False when they disagree (shown
+    ensemble by ensemble, not averaged)."""
+    conv = fit.convergence
+    disagree = [f for f in conv.failed if f.startswith("ensembles disagree")]
+    return {
+        "agree": not disagree,
+        "verdict": disagree[0] if disagree else (
+            f"The {conv.chains} ensembles, started from independent mode searches, agree "
+            f"(between-ensemble R-hat at most {max(conv.ensemble_rhat.values()):.4f})."
+        ),
+        "rhat": {p: _num(conv.ensemble_rhat[p]) for p in fit.model.param_names},
+        "medians": {p: [_num(v) for v in conv.ensemble_medians[p]] for p in fit.model.param_names},
+        "median_log_density": [_num(v) for v in conv.ensemble_lp],
+    }  # fmt: skip
 
 
 def _posterior_section(fit, truth: Mapping[str, float] | None) -> dict[str, Any]:
@@ -425,6 +446,15 @@ def _rr_band(edges, predictive) -> np.ndarray:
     return np.quantile(dens, [0.03, 0.5, 0.97], axis=0)
 
 
+def _per_ensemble(var) -> np.ndarray:
+    """A posterior variable (chain = walker, draw = step) as (ensemble, step * walker): one
+    trace per independent ensemble, its walkers interleaved step by step (time order)."""
+    ens = var["ensemble"].values
+    k = np.unique(ens)
+    x = np.asarray(var.values)  # (C * W, n)
+    return np.stack([x[ens == e].T.ravel() for e in k])
+
+
 def _figures(fit, probs, ppc, good, truth, rng) -> dict[str, Any]:
     """All report figures as matplotlib Figures, keyed by file stem."""
     from . import plotting
@@ -432,7 +462,7 @@ def _figures(fit, probs, ppc, good, truth, rng) -> dict[str, Any]:
     data = fit.data
     names = list(fit.model.param_names)
     post = fit.posterior["posterior"]
-    draws = {p: np.asarray(post[p].values) for p in names}
+    draws = {p: _per_ensemble(post[p]) for p in names}
     edges = _histogram_edges(data.rr, data.resolution)
     figs = {
         "rr_histogram": plotting.rr_histogram(
