@@ -150,3 +150,40 @@ def test_bad_arguments(rng):
         posterior_predictive(fit, n=-3)
     with pytest.raises(BadInput, match="at least 65"):
         ppc_statistics(make_fit(model, data.window(0, 60), near_truth(rng)), draws=5)
+
+
+def test_statistic_without_finite_predictive_values_is_not_computable(rng):
+    """No finite predictive value (or a non-finite observed value) gives p = NaN, not 1.0 (as
+    min(1.0, nan) did), and the report's verdict names the statistic not computable instead
+    of calling it reproduced."""
+    from cardiotone.checks.ppc import p_values
+    from cardiotone.report import ppc_verdict
+
+    assert all(np.isnan(p_values([np.nan, np.inf], 0.8)))
+    assert all(np.isnan(p_values([0.7, 0.9], np.nan)))
+    assert p_values([0.7, 0.9, np.nan], 0.8) == (0.5, 1.0)
+    model = ConstantRates()
+    data = model.simulate(THETA, 300, rng=rng, resolution=RES)
+    table = ppc_statistics(make_fit(model, data, near_truth(rng)), ("mean", "sdnn"), rng=2)
+    assert table["computable"].all()
+    table.loc["sdnn", ["p_value", "computable"]] = [np.nan, False]
+    verdict, ok = ppc_verdict(table)
+    assert ok  # mean is reproduced; sdnn, not computable, is no failure and no success
+    assert verdict.startswith("Each computable") and "Not computable (" in verdict
+    verdict, ok = ppc_verdict(table.loc[["sdnn"]])
+    assert not ok and "typical" not in verdict and "sdnn" in verdict
+
+
+def test_stored_group_of_another_length_or_size_is_refused(rng):
+    """After posterior_predictive(fit, n=50), ppc_statistics does not judge the whole record by
+    50-interval replicates; nor does it use 40 series when 100 were asked for."""
+    model = ConstantRates()
+    data = model.simulate(THETA, 300, rng=rng, resolution=RES)
+    fit = make_fit(model, data, near_truth(rng))
+    posterior_predictive(fit, draws=40, n=50, rng=1)
+    with pytest.raises(BadInput, match="40 series of 50 intervals, but the record has 300"):
+        ppc_statistics(fit)
+    posterior_predictive(fit, draws=40, rng=1)
+    assert ppc_statistics(fit)["draws"].min() == 40  # a matching group is used
+    with pytest.raises(BadInput, match="draws=100 were asked for"):
+        ppc_statistics(fit, draws=100)

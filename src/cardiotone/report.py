@@ -27,6 +27,7 @@ __all__ = [
     "Report",
     "atomic_write",
     "display_unit",
+    "ppc_verdict",
     "render_html",
     "report_content",
     "write_report",
@@ -296,6 +297,36 @@ def _origin(fit, m: int, rng) -> dict[str, Any] | None:
     }
 
 
+def ppc_verdict(table) -> tuple[str, bool]:
+    """The posterior-predictive verdict of a :func:`~cardiotone.checks.ppc.ppc_statistics`
+    table and whether it is good: a statistic with p < 0.05 is not reproduced, one that is
+    not computable is named as such (never counted as reproduced), and "ok" needs at least
+    one computable statistic and none failing."""
+    stats = list(table.index)
+    blank = [s for s in stats if not table.loc[s, "computable"]]
+    bad = [s for s in stats if s not in blank and table.loc[s, "p_value"] < 0.05]
+    good = [s for s in stats if s not in bad and s not in blank]
+    if bad:
+        verdict = (
+            f"The record's {', '.join(bad)} lie outside what the fitted model produces "
+            f"(posterior-predictive p < 0.05): the model does not reproduce these features"
+            + (f"; it does reproduce {', '.join(good)}." if good else ".")
+        )
+    elif good:
+        verdict = (
+            f"{'Every' if not blank else 'Each computable'} checked statistic of the record "
+            "is typical of the fitted model (p >= 0.05)."
+        )
+    else:
+        verdict = "No checked statistic could be computed, so nothing is shown either way."
+    if blank:
+        verdict += (
+            f" Not computable (no finite value on the record or on any predictive record): "
+            f"{', '.join(blank)}."
+        )
+    return verdict, not bad and bool(good)
+
+
 def _ppc(fit, m: int, rng) -> dict[str, Any]:
     """Posterior-predictive records (one per draw, of the observed length) and the statistics
     of :data:`PPC_STATS` on them (:mod:`cardiotone.checks.ppc`)."""
@@ -305,18 +336,7 @@ def _ppc(fit, m: int, rng) -> dict[str, Any]:
     table = ppc_statistics(fit, PPC_STATS)
     cols = ("observed", "predictive_mean", "q03", "q97", "p_value")
     rows = {s: {c: _num(table.loc[s, c]) for c in cols} for s in PPC_STATS}
-    bad = [s for s, r in rows.items() if r["p_value"] is not None and r["p_value"] < 0.05]
-    good = [s for s in PPC_STATS if s not in bad]
-    if bad:
-        verdict = (
-            f"The record's {', '.join(bad)} lie outside what the fitted model produces "
-            f"(posterior-predictive p < 0.05): the model does not reproduce these features"
-            + (f"; it does reproduce {', '.join(good)}." if good else ".")
-        )
-    else:
-        verdict = (
-            "Every checked statistic of the record is typical of the fitted model (p >= 0.05)."
-        )
+    verdict, ok = ppc_verdict(table)
     return {
         "series": series,
         "predicted": statistic_values(series, PPC_STATS),
@@ -324,7 +344,7 @@ def _ppc(fit, m: int, rng) -> dict[str, Any]:
         "table": {
             "rows": rows,
             "verdict": verdict,
-            "ok": not bad,
+            "ok": ok,
             "note": f"{series.shape[0]} records of {series.shape[1]} intervals simulated from "
             "as many posterior draws (rounded to the record's resolution); q03/q97: "
             "equal-tailed 94% predictive interval; p-value: two-sided posterior-predictive, "

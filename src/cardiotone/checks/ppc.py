@@ -28,6 +28,7 @@ from .goodness import _posterior_draws
 __all__ = [
     "PPC_STATISTICS",
     "STATISTICS",
+    "p_values",
     "posterior_predictive",
     "ppc_statistics",
     "statistic_values",
@@ -157,11 +158,29 @@ def _p_greater(predicted: np.ndarray, observed: float) -> float:
     return float(np.mean(predicted > observed) + 0.5 * np.mean(predicted == observed))
 
 
-def ppc_statistics(fit, stats=PPC_STATISTICS, *, draws: int = 200, rng=None) -> pd.DataFrame:
+def p_values(predicted, observed: float) -> tuple[float, float]:
+    """(p_greater, two-sided p) of ``observed`` among the finite ``predicted`` values; both
+    NaN ("not computable") when there is no finite predictive value or ``observed`` is not
+    finite (a NaN must not become p = 1 through ``min(1.0, nan)``)."""
+    v = np.asarray(predicted, dtype=float)
+    v = v[np.isfinite(v)]
+    if not v.size or not np.isfinite(observed):
+        return float("nan"), float("nan")
+    pg = _p_greater(v, float(observed))
+    return pg, min(1.0, 2.0 * min(pg, 1.0 - pg))
+
+
+def ppc_statistics(
+    fit, stats=PPC_STATISTICS, *, draws: int | None = None, rng=None
+) -> pd.DataFrame:
     """Observed statistics against their posterior-predictive distributions.
 
     Uses the ``posterior_predictive`` group of ``fit.posterior``; when there is none it is
-    made first by :func:`posterior_predictive` (``draws``, ``rng``).
+    made first by :func:`posterior_predictive` (``draws``, default 200, and ``rng``). A stored
+    group is used only when it matches: series as long as the observed record and, when
+    ``draws`` is given, that many of them; otherwise the call is refused, since comparing
+    e.g. 50-interval replicates with a 1000-interval record would judge the record by the
+    wrong distribution.
 
     Parameters
     ----------
@@ -169,6 +188,11 @@ def ppc_statistics(fit, stats=PPC_STATISTICS, *, draws: int = 200, rng=None) -> 
     stats : sequence of str
         Names from :data:`STATISTICS`; default mean, SDNN, RMSSD, R/S Hurst (plain), DFA
         alpha_1 and alpha_2.
+    draws : int, optional
+        Predictive series to use (made when there is no stored group, checked against it
+        when there is).
+    rng : None, int or numpy.random.Generator
+        Drives :func:`posterior_predictive` when the group is made here.
 
     Returns
     -------
@@ -178,13 +202,31 @@ def ppc_statistics(fit, stats=PPC_STATISTICS, *, draws: int = 200, rng=None) -> 
         predictive series; ``p_greater`` = P(T_rep > T_obs) + P(T_rep = T_obs)/2;
         ``p_value`` = two-sided, 2 min(p_greater, 1 - p_greater) (0 means the observed value
         lies outside every predictive value: p < 1/draws); ``draws`` = number of predictive
-        series with a finite value.
+        series with a finite value; ``computable`` = False when the statistic has no finite
+        predictive value or no finite observed value, and then ``p_value`` is NaN (the
+        statistic is not computable on these data, which is no evidence either way).
+
+    Raises
+    ------
+    BadInput
+        A stored ``posterior_predictive`` group whose series length differs from the record
+        or, with ``draws`` given, whose number of series differs from ``draws``.
     """
     stats = tuple(stats)
+    if draws is not None:
+        draws = _positive_int(draws, "draws")
     if _GROUP not in fit.posterior.children:
-        posterior_predictive(fit, draws=draws, rng=rng)
+        posterior_predictive(fit, draws=200 if draws is None else draws, rng=rng)
     pred = np.asarray(fit.posterior[_GROUP]["rr"].values, dtype=float)
     pred = pred.reshape(-1, pred.shape[-1])
+    n_obs = len(fit.data)
+    if pred.shape[1] != n_obs or (draws is not None and pred.shape[0] != draws):
+        raise BadInput(
+            f"the stored posterior_predictive group holds {pred.shape[0]} series of "
+            f"{pred.shape[1]} intervals, but the record has {n_obs} intervals"
+            + ("" if draws is None else f" and draws={draws} were asked for")
+            + "; make a matching one with posterior_predictive(fit, draws=...) first"
+        )
     predicted = statistic_values(pred, stats)
     observed = statistic_values(fit.data.rr, stats)
     rows = []
@@ -192,7 +234,8 @@ def ppc_statistics(fit, stats=PPC_STATISTICS, *, draws: int = 200, rng=None) -> 
         v = np.asarray(predicted[s], dtype=float)
         v = v[np.isfinite(v)]
         obs = float(observed[s])
-        pg = _p_greater(v, obs) if v.size else float("nan")
+        pg, p = p_values(v, obs)
+        computable = bool(np.isfinite(p))
         lo, hi = np.quantile(v, [(1 - _PROB) / 2, (1 + _PROB) / 2]) if v.size else (np.nan,) * 2
         rows.append(
             {
@@ -203,8 +246,9 @@ def ppc_statistics(fit, stats=PPC_STATISTICS, *, draws: int = 200, rng=None) -> 
                 "q03": float(lo),
                 "q97": float(hi),
                 "p_greater": pg,
-                "p_value": min(1.0, 2.0 * min(pg, 1.0 - pg)),
+                "p_value": p,
                 "draws": int(v.size),
+                "computable": computable,
             }
         )
     return pd.DataFrame(rows).set_index("statistic")
