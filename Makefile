@@ -23,7 +23,7 @@ ifeq ($(origin CARDIOTONE_DATA), undefined)
   endif
 endif
 
-.PHONY: demo test test-all bench analyses lint clean venv
+.PHONY: demo test test-slow test-all bench analyses lint clean venv
 
 venv: $(STAMP)
 
@@ -39,11 +39,16 @@ demo: $(STAMP)
 	$(VENV)/bin/cardiotone info nsr001 --beats 1000
 	$(VENV)/bin/cardiotone fit nsr001 --beats 1000 --out results/nsr001 --force
 
+# make test: the fast suite (minutes). make test-slow: only the slow end-to-end correctness
+# tests (fit recovery, feedback recovery, kill-and-resume equality, nsr001 regressions, whole
+# records, SBC power; tens of minutes). make test-all: both, i.e. the full suite, which CI runs.
 test: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
 
-test-all: $(STAMP)
-	$(PY) -m pytest -q
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow --durations=15
+
+test-all: test test-slow
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py
