@@ -184,20 +184,30 @@ def claims(table: pd.DataFrame, both_cut: dict, est: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+#: Estimators a verdict counts: plain R/S is biased upward by about 0.1 at N = 1000
+#: (07_fractal_estimators), so a "~0.5" read on it says nothing; its rows stay in the tables.
+COUNTED = ("rs_corrected", "dfa")
+
+
 def verdicts(ct: pd.DataFrame) -> list[dict]:
-    """One verdict per claim: "holds" if it holds for every estimator and lam_int setting,
-    "does not hold" if for none, else "cannot be decided" (it depends on the estimator or the
-    setting); the numbers say which (DFA and corrected R/S, both settings)."""
+    """One verdict per claim, from the rows it shows (corrected R/S and DFA, both lam_int
+    settings; plain R/S is left out of both the count and the numbers): "holds" if it holds
+    for every one of them, "does not hold" if for none, else "cannot be decided" (it depends
+    on the estimator or the setting)."""
     out = []
+    counted = {LABEL[e] for e in COUNTED}
     for claim, g in ct.groupby("claim", sort=False):
+        g = g[g["estimator"].isin(counted)]
         h = g["holds"].astype(bool)
         verdict = "holds" if h.all() else "does not hold" if not h.any() else "cannot be decided"
         parts = [
             f"{r.estimator}, lam_int {r.lam_int:g}: {'yes' if r.holds else 'no'} ({r.numbers})"
             for r in g.itertuples()
-            if r.estimator != LABEL["rs_plain"]
         ]
-        held = f"holds in {int(h.sum())} of {h.size} (estimator x setting)"
+        held = (
+            f"holds in {int(h.sum())} of {h.size} (estimator x setting; plain R/S, biased by "
+            "about +0.1 at N = 1000, not counted)"
+        )
         out.append({"claim": claim, "verdict": verdict, "numbers": held + "; " + "; ".join(parts)})
     return out
 
