@@ -34,7 +34,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np
 import pandas as pd
 import scipy.stats
-from _common import figure, parse, save_figure, write_json, write_table
+from _common import (
+    SBC_RULE,
+    figure,
+    parse,
+    save_figure,
+    sbc_convergence_text,
+    sbc_verdict,
+    write_json,
+    write_table,
+)
 
 STEM = "06_calibration"
 SEED = 20261214
@@ -48,6 +57,15 @@ QUICK["max_steps"] = 50
 # ~3.5 s); thresholds keep their default prior.
 RATE_PRIOR = (0.3, 30.0)
 HISTORY = [0.8] * 8  # feedback: fixed first intervals (the longest delay, 8 beats)
+
+
+#: What each model's SBC tests, said beside its verdict: the feedback SBC uses the density
+#: likelihood on exact intervals, not the censored one that every real-data fit uses.
+LIKELIHOODS = {
+    "constant": "censored likelihood on 1/128 s bins, as real-data fits use",
+    "feedback": "density likelihood on exact intervals; the censored feedback likelihood that "
+    "every real-data fit uses is NOT calibrated here",
+}
 
 
 def models() -> dict:
@@ -68,9 +86,6 @@ def models() -> dict:
 def priors(rates) -> dict:
     """The rate priors of this calibration (the same for drawing truths and for fitting)."""
     return {p: scipy.stats.loguniform(*RATE_PRIOR) for p in rates}
-
-
-ALPHA = 0.01  # family-wise level of the uniformity test
 
 
 def _plot(res, out: Path, name: str, prefix: str) -> None:
@@ -122,19 +137,21 @@ def calibrate(name, model, rates, extra, prefix, args) -> dict:
             f"{name} model: the same tests on the {conv.ranks.shape[0]} converged fits only.",
         )
     _plot(res, args.out, name, prefix)
-    uniform = res.min_p() > ALPHA
+    conv_p = conv.min_p() if conv.ranks.shape[0] >= 2 * res.bins else None
+    verdict = sbc_verdict(res.min_p(), res.unconverged, conv_p)
     print(table.to_string(index=False))
     print(
         f"{name}: min Bonferroni p = {res.min_p():.3g}; {res.unconverged} unconverged; {wall:.0f} s"
     )
     return {
-        "verdict": "cannot be decided" if args.quick else ("holds" if uniform else "does not hold"),
+        "verdict": "cannot be decided" if args.quick else verdict,
+        "quick": args.quick,
+        "rule": SBC_RULE,
+        "likelihood": LIKELIHOODS[name],
         "min_p_bonferroni": res.min_p(),
         "p_values": dict(zip(table["parameter"], table["p_value"], strict=True)),
         "unconverged_fits": res.unconverged,
-        "min_p_bonferroni_converged_only": (
-            conv.min_p() if conv.ranks.shape[0] >= 2 * res.bins else None
-        ),
+        "min_p_bonferroni_converged_only": conv_p,
         "settings": res.settings | {"seed": SEED, "rate_prior_loguniform": list(RATE_PRIOR)},
         "wall_time_s": wall,
     }
@@ -152,6 +169,7 @@ def main(argv=None) -> int:
             "claim": "fit() is calibrated: SBC ranks are uniform (chi-square, Bonferroni)",
             "verdict": verdicts.pop(),
             "models": results,
+            "text": "; ".join(sbc_convergence_text(k, v) for k, v in results.items()),
         },
     )
     return 0

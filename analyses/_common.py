@@ -244,3 +244,47 @@ def posterior_medians(fit, prefix: str = "", *, loo: bool = True) -> dict:
     out[prefix + "elpd_loo"] = float(loo.elpd)
     out[prefix + "elpd_loo_se"] = float(loo.se)
     return out
+
+
+#: Family-wise level of the SBC uniformity test (chi-square per parameter, Bonferroni).
+SBC_ALPHA = 0.01
+
+
+SBC_RULE = (
+    f'"does not hold" when the ranks of all fits, or of the converged fits alone (when there '
+    f"are enough for the test), are not uniform (Bonferroni min p <= {SBC_ALPHA}); "
+    '"holds" when they are uniform and every fit converged; otherwise "cannot be decided": '
+    "uniform ranks from fits stopped at max_steps calibrate the truncated runs, not fit() as "
+    "it is used"
+)
+
+
+def sbc_verdict(min_p: float, unconverged: int, min_p_converged=None) -> str:
+    """The verdict of a simulation-based calibration by :data:`SBC_RULE`, from the
+    Bonferroni min p of all fits, the number of unconverged fits and the min p of the
+    converged fits alone (None when too few to test)."""
+    if min_p <= SBC_ALPHA or (min_p_converged is not None and min_p_converged <= SBC_ALPHA):
+        return "does not hold"
+    return "holds" if unconverged == 0 else "cannot be decided"
+
+
+def sbc_convergence_text(model: str, m: dict) -> str:
+    """One model's SBC numbers with its convergence beside them (06_calibration's summary)."""
+    conv = m["min_p_bonferroni_converged_only"]
+    s = m["settings"]
+    return (
+        f"{model}: {m['verdict']} (min Bonferroni p {m['min_p_bonferroni']:.3g} over "
+        f"{s['n_sims']} fits, of which {m['unconverged_fits']} stopped unconverged at "
+        f"max_steps = {s['max_steps']}; on the converged fits alone "
+        + ("not tested (too few)" if conv is None else f"{conv:.3g}")
+        + f"; {m.get('likelihood') or _sbc_likelihood(s)})"
+    )
+
+
+def _sbc_likelihood(settings: dict) -> str:
+    """What an SBC run's likelihood was, from its settings (summaries written before the
+    likelihood was recorded beside the verdict)."""
+    lik = settings.get("model", {}).get("likelihood", "?")
+    if lik == "censored":
+        return "censored likelihood, as real-data fits use"
+    return f"{lik} likelihood; NOT the censored likelihood that real-data fits use"

@@ -27,7 +27,13 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _common import OUTPUT, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    OUTPUT,
+    SBC_RULE,
+    sbc_convergence_text,
+    sbc_verdict,
+    write_json,
+)
 
 
 def scripts() -> list[Path]:
@@ -124,10 +130,12 @@ def claim_histogram(root: Path):
         return title, UNDECIDED, "02_histogram_method has not been run."
     rec = s.get("recovery", {})
     text = (
-        "the paper does not name the records, so its numbers cannot be reproduced; "
-        f"on simulated data with the paper's first parameter set ({rec.get('n', '?')} beats, "
-        f"{rec.get('replicates', '?')} replicates) the method returns median lambda = "
-        f"{_tuple(rec.get('median_lam'))} with T read off the histogram "
+        "rule: numbers reported for a particular record are decided on that record; the "
+        "paper names the record of neither parameter set, so the claim cannot be decided "
+        "whatever the simulations show (they test the method, not the claim). The method "
+        "itself: on simulated data with the paper's first parameter set "
+        f"({rec.get('n', '?')} beats, {rec.get('replicates', '?')} replicates) it returns "
+        f"median lambda = {_tuple(rec.get('median_lam'))} with T read off the histogram "
         f"(median T = {_tuple(rec.get('median_T'))}) and {_tuple(rec.get('median_lam_trueT'))} "
         "with the true T. "
         f"On the {s.get('n_records', '?')} nsr2db+chf2db records ({s.get('data', '')}) the three "
@@ -171,6 +179,37 @@ def claim_pooled(root: Path):
     return title, FAILS if far and not allsig else UNDECIDED, text
 
 
+#: claim_six's rule. The table is reproduced by an estimator at a length N when all six of the
+#: paper's values are typical single runs of their cases: two-sided replicate percentile p,
+#: Bonferroni-corrected over the six cases, above SIX_ALPHA. Its pattern is a property of the
+#: generators when the six case means spread over at least SIX_SPREAD of the paper's spread
+#: (.4492-.5799); otherwise the table's differences are single-run scatter.
+SIX_ALPHA = 0.05
+SIX_SPREAD = 0.5
+
+
+def six_rule(cases: list[dict]) -> dict:
+    """claim_six's rule on the six cases of one (N, estimator): their Bonferroni p, whether
+    the paper's values are reproduced, the spread of the case means and of the paper's, and
+    whether the pattern is the generators' own."""
+    two_sided = [2 * min(r["paper_percentile"], 100 - r["paper_percentile"]) / 100 for r in cases]
+    p = min(1.0, len(cases) * min(two_sided))
+    means = [r["mean"] for r in cases]
+    paper = [r["paper"] for r in cases]
+    spread, paper_spread = max(means) - min(means), max(paper) - min(paper)
+    return {
+        "p_bonferroni": p,
+        "reproduced": p > SIX_ALPHA,
+        "spread": spread,
+        "paper_spread": paper_spread,
+        "pattern": spread >= SIX_SPREAD * paper_spread,
+    }
+
+
+def _p_text(p: float) -> str:
+    return f"{p:.2g}" if p > 0 else "0 (a value beyond every replicate)"
+
+
 def claim_six(root: Path):
     s = _summary(root, "03_hurst_generators")
     title = (
@@ -179,28 +218,41 @@ def claim_six(root: Path):
     )
     if s is None:
         return title, UNDECIDED, "03_hurst_generators has not been run."
-    parts = []
+    parts, rules = [], []
     for n in s["lengths"]:
         for est in ("rs_plain", "rs_corrected", "dfa"):
             rows = [r for r in s["cases"] if r["N"] == n and r["estimator"] == est]
+            rule = six_rule(rows)
+            rules.append(rule)
             inside = sum(r["paper_in_95"] for r in rows)
-            lo = min(r["mean"] for r in rows)
-            hi = max(r["mean"] for r in rows)
             parts.append(
-                f"N = {n}, {est}: means {lo:.3f}-{hi:.3f}, paper's value inside the 2.5-97.5% "
-                f"replicate range in {inside}/6 cases"
+                f"N = {n}, {est}: paper's value inside the 2.5-97.5% replicate range in "
+                f"{inside}/6 cases, Bonferroni p {_p_text(rule['p_bonferroni'])} "
+                f"({'reproduced' if rule['reproduced'] else 'not reproduced'}); case means "
+                f"spread {rule['spread']:.3f}"
             )
+    reproduced = [r for r in rules if r["reproduced"]]
+    if any(r["pattern"] for r in reproduced):
+        verdict = HOLDS
+    elif not reproduced or not any(r["pattern"] for r in rules):
+        verdict = FAILS
+    else:
+        verdict = UNDECIDED
     sd = {(r["N"], r["estimator"]): r["sd"] for r in s["cases"] if r["generator"] == "pooled"}
     text = (
-        "as distinct properties of the six cases: the case means differ little and every case "
-        "gives exponents near 0.5 (plain R/S biased upward at small N): "
+        f"rule: the table holds if, for some estimator and N, all six paper values are "
+        f"typical single runs (two-sided replicate percentile, Bonferroni over the six cases, "
+        f"p > {SIX_ALPHA}) and the six case means spread over at least {SIX_SPREAD:g} of the "
+        f"paper's spread ({rules[0]['paper_spread']:.3f}); it does not hold if no estimator "
+        "and N reproduces the values, or if no case means spread that far (then the table's "
+        "differences are single-run scatter, not properties of the cases); otherwise it "
+        "cannot be decided. "
         + "; ".join(parts)
         + ". The single-run SD (pooled, fixed T) is "
         + ", ".join(f"{v:.3f} ({e}, N = {n})" for (n, e), v in sorted(sd.items()))
-        + ", so a table of one run per case scatters by about as much as the paper's; its "
-        "pattern (two cases above .5, four below) is not a property of the generators."
+        + "."
     )
-    return title, FAILS, text
+    return title, verdict, text
 
 
 def claim_feedback(root: Path):
@@ -322,6 +374,27 @@ def claim_feedback_fits(root: Path):
     return title, verdict, text
 
 
+def claim_calibration(root: Path):
+    s = _summary(root, "06_calibration")
+    title = "fit() is calibrated: SBC ranks uniform (constant and feedback models)"
+    if s is None:
+        return title, UNDECIDED, "06_calibration has not been run."
+    models = {}
+    for name, m in s["models"].items():
+        models[name] = m | {
+            "verdict": UNDECIDED if m.get("quick") else sbc_verdict(
+                m["min_p_bonferroni"], m["unconverged_fits"], m["min_p_bonferroni_converged_only"]
+            )
+        }  # fmt: skip
+    verdicts = {m["verdict"] for m in models.values()}
+    overall = verdicts.pop() if len(verdicts) == 1 else FAILS if FAILS in verdicts else UNDECIDED
+    text = (
+        f"rule: {SBC_RULE}. "
+        + "; ".join(sbc_convergence_text(k, v) for k, v in models.items()) + "."
+    )  # fmt: skip
+    return title, overall, text
+
+
 CLAIMS = (
     claim_counts,
     claim_histogram,
@@ -330,6 +403,7 @@ CLAIMS = (
     claim_feedback,
     claim_feedback_fits,
     claim_cohort,
+    claim_calibration,
 )
 
 

@@ -1,0 +1,109 @@
+"""The verdicts of RESULTS.md come from stated rules applied to the numbers shown: each rule
+gives every verdict it can give on suitable numbers, and on the recorded outputs the verdict
+is the one its numbers imply."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ANALYSES = Path(__file__).resolve().parents[1] / "analyses"
+OUTPUT = ANALYSES / "output"
+
+
+def _load(name: str):
+    path = ANALYSES / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"verdicts_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(ANALYSES))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(ANALYSES))
+    return module
+
+
+@pytest.fixture(scope="module")
+def run_all():
+    return _load("run_all")
+
+
+PAPER = (0.5799, 0.4682, 0.4492, 0.4985, 0.5609, 0.4684)
+
+
+def _six_summary(root: Path, means, percentiles):
+    cases = [
+        {"N": 1000, "estimator": est, "generator": "pooled", "thresholds": "fixed",
+         "mean": m, "paper": p, "paper_percentile": q, "paper_in_95": 2.5 <= q <= 97.5,
+         "sd": 0.03}
+        for est in ("rs_plain", "rs_corrected", "dfa")
+        for m, p, q in zip(means, PAPER, percentiles, strict=True)
+    ]  # fmt: skip
+    folder = root / "03_hurst_generators"
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "summary.json").write_text(json.dumps({"lengths": [1000], "cases": cases}))
+
+
+def test_claim_six_can_hold_and_fail(run_all, tmp_path):
+    """Six paper values typical of their cases, whose means spread like the paper's: holds;
+    the same values as scatter around cases that do not differ: does not hold."""
+    _six_summary(tmp_path, PAPER, [50, 40, 60, 45, 55, 50])
+    assert run_all.claim_six(tmp_path)[1] == run_all.HOLDS
+    _six_summary(tmp_path, [0.5] * 6, [97, 20, 5, 48, 90, 20])
+    _, verdict, text = run_all.claim_six(tmp_path)
+    assert verdict == run_all.FAILS and "rule:" in text and "reproduced" in text
+    _six_summary(tmp_path, PAPER, [99.9, 40, 60, 45, 55, 50])  # one value beyond its case
+    assert run_all.claim_six(tmp_path)[1] == run_all.FAILS
+
+
+def test_claim_six_on_the_recorded_outputs(run_all):
+    """Corrected R/S at N = 1000 reproduces the six values (5 of 6 inside, Bonferroni p 0.12),
+    but the case means spread 0.008 against the paper's 0.131: does not hold, by the rule."""
+    _, verdict, text = run_all.claim_six(OUTPUT)
+    assert verdict == run_all.FAILS
+    assert "N = 1000, rs_corrected: paper's value inside the 2.5-97.5% replicate range in 5/6 " \
+        "cases, Bonferroni p 0.12 (reproduced)" in text  # fmt: skip
+
+
+def test_claim_histogram_states_its_rule(run_all):
+    _, verdict, text = run_all.claim_histogram(OUTPUT)
+    assert verdict == run_all.UNDECIDED and text.startswith("rule: numbers reported for a")
+
+
+def test_feedback_verdicts_count_only_what_they_show():
+    """A claim that holds on plain R/S only does not hold (plain R/S is neither counted nor
+    shown); on the recorded table, 'both nerves cut ~0.5' holds: 4 of 4 shown rows say yes."""
+    sweeps = _load("04_feedback_sweeps")
+    rows = [
+        {"lam_int": li, "claim": "c", "estimator": sweeps.LABEL[e], "holds": e == "rs_plain",
+         "numbers": f"{e} numbers"}
+        for li in (5.481, 1.0) for e in sweeps.ESTIMATORS
+    ]  # fmt: skip
+    (out,) = sweeps.verdicts(pd.DataFrame(rows))
+    assert out["verdict"] == "does not hold" and "holds in 0 of 4" in out["numbers"]
+    assert "rs_plain numbers" not in out["numbers"]
+    recorded = sweeps.verdicts(pd.read_csv(OUTPUT / "04_feedback_sweeps" / "claims.csv"))
+    both = next(c for c in recorded if c["claim"].startswith("both nerves cut"))
+    assert both["verdict"] == "holds" and both["numbers"].count(": yes") == 4
+
+
+def test_sbc_verdict_rule():
+    common = _load("_common")
+    assert common.sbc_verdict(0.3, 0) == "holds"
+    assert common.sbc_verdict(0.3, 33, 0.027) == "cannot be decided"  # 06's constant model
+    assert common.sbc_verdict(0.3, 0, 0.004) == "does not hold"
+    assert common.sbc_verdict(0.005, 0) == "does not hold"
+
+
+def test_claim_calibration_reports_convergence(run_all):
+    """The recorded SBC (33 and 100 of 100 fits unconverged) is no longer 'holds'; the text
+    gives the unconverged counts and says the feedback SBC skipped the censored likelihood."""
+    _, verdict, text = run_all.claim_calibration(OUTPUT)
+    assert verdict == run_all.UNDECIDED
+    assert "33 stopped unconverged" in text and "100 stopped unconverged" in text
+    assert "NOT the censored likelihood" in text
