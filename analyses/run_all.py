@@ -264,7 +264,13 @@ def claim_feedback(root: Path):
     )
     if s is None:
         return title, UNDECIDED, "04_feedback_sweeps has written no summary.json."
-    claims = s.get("claims")
+    table = root / "04_feedback_sweeps" / "claims.csv"
+    if table.is_file():  # verdicts by 04's current rule, from the rows its table holds
+        import pandas as pd
+
+        claims = load(HERE / "04_feedback_sweeps.py").verdicts(pd.read_csv(table))
+    else:
+        claims = s.get("claims")
     if not claims:
         return title, UNDECIDED, "04_feedback_sweeps' summary.json states no verdicts; see below."
     verdicts = {c.get("verdict") for c in claims}

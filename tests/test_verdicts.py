@@ -107,3 +107,10 @@ def test_claim_calibration_reports_convergence(run_all):
     assert verdict == run_all.UNDECIDED
     assert "33 stopped unconverged" in text and "100 stopped unconverged" in text
     assert "NOT the censored likelihood" in text
+
+
+def test_claim_feedback_applies_the_rule_to_the_recorded_table(run_all):
+    _, verdict, text = run_all.claim_feedback(OUTPUT)
+    assert "both nerves cut gives ~0.5 (paper 0.4996): holds (holds in 4 of 4" in text
+    assert "R/S plain" not in text
+    assert verdict == run_all.FAILS  # 'H rises toward 1 at SYM = 1' holds in 0 of 4
