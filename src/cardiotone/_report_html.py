@@ -172,8 +172,15 @@ def _convergence(conv: Mapping[str, Any]) -> str:
         + ".</p>\n"
         + _table(
             "convergence",
-            ("parameter", "R-hat", "R-hat between ensembles", "ESS bulk", "ESS tail",
-             "tau (steps)", *(f"median, ensemble {k}" for k in range(n_ens))),
+            (
+                "parameter",
+                "R-hat",
+                "R-hat between ensembles",
+                "ESS bulk",
+                "ESS tail",
+                "tau (steps)",
+                *(f"median, ensemble {k}" for k in range(n_ens)),
+            ),
             rows,
             conv["note"],
         )  # fmt: skip
