@@ -79,3 +79,16 @@ def test_history_models_need_a_fixed_history():
         rng=1,
     )
     assert res.ranks.shape == (1, 6) and res.settings["history"] == [0.8] * 8
+
+
+def test_with_posterior_reranks_and_checks_shape(rng):
+    """Ranks recomputed among other draws: truths far below every draw rank 0; the shape is
+    checked."""
+    truths = rng.normal(size=(30, 2))
+    post = truths[:, None, :] + rng.normal(size=(30, 19, 2))
+    res = SBCResult(("a", "b"), np.zeros((30, 2), int), truths, 19, 4, np.ones(30, bool), {})
+    again = res.with_posterior(post)
+    np.testing.assert_array_equal(again.ranks, np.sum(post < truths[:, None, :], axis=1))
+    assert (res.with_posterior(post + 100.0).ranks == 0).all()
+    with pytest.raises(BadInput, match="shape"):
+        res.with_posterior(post[:, :5])

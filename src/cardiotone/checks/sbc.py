@@ -42,6 +42,10 @@ class SBCResult:
         Whether each fit met every convergence criterion before ``max_steps``.
     settings : dict
         The settings of the run (n, model, sampler options, seed).
+    posterior : ndarray, shape (n_sims, draws, ndim), optional
+        The posterior draws each rank was taken among (None when not kept), so that the
+        ranks can be recomputed, e.g. with :meth:`with_posterior` for a deliberately
+        miscalibrated posterior that the test must reject.
     """
 
     names: tuple[str, ...]
@@ -51,6 +55,22 @@ class SBCResult:
     bins: int
     converged: np.ndarray
     settings: dict
+    posterior: np.ndarray | None = None
+
+    def with_posterior(self, posterior) -> SBCResult:
+        """The same simulations ranked among other posterior draws (n_sims, draws, ndim)."""
+        posterior = np.asarray(posterior, dtype=float)
+        if posterior.shape != (*self.truths.shape[:1], self.draws, self.truths.shape[1]):
+            raise BadInput(
+                f"posterior must have shape (n_sims, draws, ndim) = "
+                f"{(self.truths.shape[0], self.draws, self.truths.shape[1])}, got "
+                f"{posterior.shape}"
+            )
+        ranks = np.sum(posterior < self.truths[:, None, :], axis=1)
+        return SBCResult(
+            self.names, ranks, self.truths, self.draws, self.bins, self.converged,
+            self.settings, posterior,
+        )  # fmt: skip
 
     @property
     def unconverged(self) -> int:
@@ -60,9 +80,10 @@ class SBCResult:
     def subset(self, mask) -> SBCResult:
         """The simulations where ``mask`` is True (e.g. ``result.converged``)."""
         mask = np.asarray(mask, dtype=bool)
+        post = None if self.posterior is None else self.posterior[mask]
         return SBCResult(
             self.names, self.ranks[mask], self.truths[mask], self.draws, self.bins,
-            self.converged[mask], self.settings,
+            self.converged[mask], self.settings, post,
         )  # fmt: skip
 
     def histogram(self) -> np.ndarray:
@@ -172,7 +193,7 @@ def sbc(
     pri = _priors.resolve(model, priors)
     truths = _priors.draw_in_support(model, pri, None, n_sims, gen)
     seeds = gen.integers(0, 2**63, size=(n_sims, 2))
-    ranks = np.empty((n_sims, model.ndim), dtype=int)
+    kept = np.empty((n_sims, draws, model.ndim))
     converged = np.zeros(n_sims, dtype=bool)
     from tqdm.auto import tqdm
 
@@ -198,8 +219,7 @@ def sbc(
             )
         converged[i] = result.convergence.converged
         post = result.draws()
-        pick = np.linspace(0, post.shape[0] - 1, draws).round().astype(int)
-        ranks[i] = np.sum(post[pick] < truths[i], axis=0)
+        kept[i] = post[np.linspace(0, post.shape[0] - 1, draws).round().astype(int)]
     settings = {
         "model": model.config(),
         "n_sims": n_sims,
@@ -214,10 +234,11 @@ def sbc(
     }
     return SBCResult(
         names=tuple(model.param_names),
-        ranks=ranks,
+        ranks=np.sum(kept < truths[:, None, :], axis=1),
         truths=truths,
         draws=draws,
         bins=bins,
         converged=converged,
         settings=settings,
+        posterior=kept,
     )
