@@ -50,8 +50,10 @@ test-slow: $(STAMP)
 
 test-all: test test-slow
 
+# bench and analyses record the code they ran (commit, src/ tree) in their outputs;
+# tests/test_provenance.py fails when an output older than src/ has no STALE banner.
 bench: $(STAMP)
-	$(PY) benchmarks/run.py
+	$(PY) benchmarks/run.py --write
 
 analyses: $(STAMP)
 	$(PY) analyses/run_all.py

@@ -17,7 +17,6 @@ import argparse
 import importlib.util
 import json
 import os
-import subprocess
 import sys
 import time
 import traceback
@@ -26,7 +25,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tools"))
 
+import provenance  # noqa: E402
 from _common import (  # noqa: E402
     OUTPUT,
     SBC_RULE,
@@ -65,9 +66,15 @@ def load(path: Path):
     return module
 
 
+PROVENANCE = "provenance.json"  # in each output folder: the code that wrote it
+
+
 def run(path: Path, out: Path, quick: bool) -> dict:
-    """Run one script's ``main``; never raises (the failure is recorded)."""
+    """Run one script's ``main``; never raises (the failure is recorded). After a successful
+    run, ``out/provenance.json`` records the code state it ran with
+    (:func:`provenance.code_state`: commit, src/ tree, uncommitted src/ changes)."""
     argv = ["--out", str(out)] + (["--quick"] if quick else [])
+    state = provenance.code_state()
     t0 = time.perf_counter()
     try:
         load(path).main(argv)
@@ -75,7 +82,7 @@ def run(path: Path, out: Path, quick: bool) -> dict:
     except Exception as exc:  # one failing analysis must not stop the others
         status, error = "failed", f"{type(exc).__name__}: {exc}"
         traceback.print_exc()
-    return {
+    entry = {
         "script": path.name,
         "status": status,
         "error": error,
@@ -83,6 +90,23 @@ def run(path: Path, out: Path, quick: bool) -> dict:
         "quick": quick,
         "finished": datetime.now(UTC).isoformat(timespec="seconds"),
     }
+    if status == "ok":
+        write_json(out / PROVENANCE, state | {"quick": quick, "finished": entry["finished"]})
+    return entry
+
+
+def recorded_code(root: Path) -> dict[str, dict | None]:
+    """Each analysis' recorded code state (``<stem>/provenance.json``), None where missing."""
+    out = {}
+    for path in scripts():
+        f = root / path.stem / PROVENANCE
+        out[path.stem] = json.loads(f.read_text()) if f.is_file() else None
+    return out
+
+
+def stale_outputs(root: Path, current: dict) -> dict[str, dict | None]:
+    """The analyses whose outputs were not made by the src/ checked out now."""
+    return {k: v for k, v in recorded_code(root).items() if not provenance.is_fresh(v, current)}
 
 
 # ------------------------------------------------------------------------------ claims
@@ -424,18 +448,18 @@ def _first_paragraph(path: Path) -> str:
 def write_results(root: Path, results: Path, log: list[dict]) -> str:
     """Compose RESULTS.md from the outputs under ``root``; returns its text."""
     rel = Path(os.path.relpath(root, results.parent))
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True
-        ).stdout.strip()
-    except OSError:
-        sha = "?"
-    lines = [
-        "# Results: the paper's claims tested",
-        "",
+    current = provenance.code_state()
+    stale = stale_outputs(root, current)
+    lines = ["# Results: the paper's claims tested", ""]
+    if stale:
+        lines += [provenance.banner(stale, current), ""]
+    lines += [
         f"Written by `analyses/run_all.py` on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC from the "
-        f"outputs in `{rel}/` (code at git {sha or '?'}). Regenerate with `make analyses` "
-        "(reruns everything) or `python analyses/run_all.py --report-only`.",
+        f"outputs in `{rel}/` ({provenance.describe(current)}). Regenerate with `make "
+        "analyses` (reruns everything) or `python analyses/run_all.py --report-only` (only "
+        "this file). Code that wrote each analysis' outputs: "
+        + ", ".join(f"{k} {provenance.describe(v)}" for k, v in recorded_code(root).items())
+        + ".",
         "",
     ]
     if log:

@@ -2,7 +2,8 @@
 
 Each ``benchmarks/bench_*.py`` defines ``figures(quick: bool) -> list[Figure]``. This script
 imports them in name order, prints one table (figure, ours, baseline, ratio, target, verdict)
-with the machine's facts, and with ``--write`` stores it in ``benchmarks/results.md``.
+with the machine's facts, and with ``--write`` stores it in ``benchmarks/results.md`` with the
+code it ran (commit and src/ tree, ``tools/provenance.py``; a stale banner once src/ changes).
 
 Usage: ``python benchmarks/run.py [--quick] [--write] [--only NAME ...]``
 """
@@ -18,7 +19,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tools"))
 
+import provenance  # noqa: E402
 from _harness import Figure, format_table  # noqa: E402
 
 
@@ -51,10 +54,17 @@ def main(argv=None) -> int:
         spec.loader.exec_module(mod)
         print(f"running {path.name} ...", file=sys.stderr, flush=True)
         figs.extend(mod.figures(quick=args.quick))
+    state = provenance.code_state()
     text = f"Machine: {machine_facts()}\n\n{format_table(figs)}\n"
     print(text)
     if args.write:
-        (HERE / "results.md").write_text("# Benchmark results\n\n" + text)
+        out = HERE / "results.md"
+        out.write_text(
+            f"# Benchmark results\n\nCode: {provenance.describe(state)}"
+            f"{' (quick sizes)' if args.quick else ''}.\n{provenance.stamp_line(state)}\n\n"
+            + text
+        )
+        provenance.mark(out, state)  # made from uncommitted src/ changes: stale from the start
     return 0
 
 

@@ -1,0 +1,84 @@
+"""Recorded outputs say which code made them: RESULTS.md and benchmarks/results.md carry a
+STALE banner exactly when their outputs were made by a src/ other than the one checked out."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tools"))
+import provenance  # noqa: E402
+
+sys.path.remove(str(REPO / "tools"))
+
+CURRENT = provenance.code_state()
+in_git = pytest.mark.skipif(CURRENT["src_tree"] is None, reason="not a git checkout")
+
+
+def _run_all():
+    path = REPO / "analyses" / "run_all.py"
+    spec = importlib.util.spec_from_file_location("provenance_run_all", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_fresh_only_for_the_same_clean_src_tree():
+    now = {"commit": "a" * 40, "src_tree": "t1", "src_dirty": False}
+    assert provenance.is_fresh(dict(now, commit="b" * 40), now)  # other commit, same src/
+    assert not provenance.is_fresh(dict(now, src_tree="t0"), now)  # src/ changed since
+    assert not provenance.is_fresh(dict(now, src_dirty=True), now)  # uncommitted src/ then
+    assert not provenance.is_fresh(None, now)  # nothing recorded
+
+
+def test_mark_adds_and_drops_the_banner(tmp_path):
+    f = tmp_path / "results.md"
+    old = {"commit": "c" * 40, "src_tree": "t0", "src_dirty": False}
+    now = {"commit": "d" * 40, "src_tree": "t1", "src_dirty": False}
+    f.write_text(f"# Bench\n\n{provenance.stamp_line(old)}\n\n| a |\n")
+    assert provenance.mark(f, now)
+    text = f.read_text()
+    assert text.splitlines()[2].startswith(provenance.STALE_MARK) and "git cccccccccc" in text
+    assert provenance.mark(f, now) and f.read_text() == text  # idempotent
+    f.write_text(text.replace("t0", "t1"))
+    assert not provenance.mark(f, now) and provenance.STALE_MARK not in f.read_text()
+
+
+@in_git
+def test_results_md_banner_matches_the_recorded_code():
+    """Every analysis whose provenance.json does not match the checked-out src/ is named in
+    RESULTS.md's STALE banner; with none, there is no banner. Fix: rerun the analyses, or
+    `python analyses/run_all.py --report-only` to refresh the banner."""
+    stale = _run_all().stale_outputs(REPO / "analyses" / "output", CURRENT)
+    text = (REPO / "analyses" / "RESULTS.md").read_text()
+    lines = [ln for ln in text.splitlines() if ln.startswith(provenance.STALE_MARK)]
+    hint = "run `python analyses/run_all.py --report-only` (or `make analyses`)"
+    if not stale:
+        assert not lines, f"RESULTS.md says stale but every output is current; {hint}"
+        return
+    assert lines, f"outputs of {sorted(stale)} are older than src/ but unmarked; {hint}"
+    missing = [k for k in stale if k not in lines[0]]
+    assert not missing, f"stale but not named in the banner: {missing}; {hint}"
+
+
+@in_git
+def test_benchmark_results_banner_matches_the_recorded_code():
+    text = (REPO / "benchmarks" / "results.md").read_text()
+    stale = not provenance.is_fresh(provenance.read_stamp(text), CURRENT)
+    has = any(ln.startswith(provenance.STALE_MARK) for ln in text.splitlines())
+    hint = "run `make bench`, or `python tools/provenance.py benchmarks/results.md`"
+    assert has == stale, ("stale" if stale else "fresh") + f" results.md, banner {has}; {hint}"
+
+
+def test_analysis_runs_record_their_code(tmp_path):
+    run_all = _run_all()
+    folder = tmp_path / "03_hurst_generators"
+    entry = run_all.run(REPO / "analyses" / "03_hurst_generators.py", folder, quick=True)
+    assert entry["status"] == "ok"
+    rec = json.loads((folder / run_all.PROVENANCE).read_text())
+    assert {k: rec[k] for k in CURRENT} == CURRENT and rec["quick"] is True
