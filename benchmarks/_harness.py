@@ -29,7 +29,9 @@ class Figure:
 
 
 def best_time(fn, *, repeat: int = 5, number: int = 1) -> float:
-    """Best wall time of ``number`` calls of ``fn`` over ``repeat`` repetitions (seconds/call)."""
+    """Best wall time of ``number`` calls of ``fn`` over ``repeat`` repetitions (seconds/call),
+    after one untimed warm-up call (caches, imports, first-touch allocations)."""
+    fn()
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -37,6 +39,12 @@ def best_time(fn, *, repeat: int = 5, number: int = 1) -> float:
             fn()
         best = min(best, (time.perf_counter() - t0) / number)
     return best
+
+
+def compare_times(ours, baseline, *, repeat: int) -> tuple[float, float]:
+    """(ours, baseline) seconds per call, both by the same protocol: one warm-up call, then
+    the best of ``repeat`` timed calls. Every figure with a baseline is timed this way."""
+    return best_time(ours, repeat=repeat), best_time(baseline, repeat=repeat)
 
 
 def _fmt_s(s: float | None) -> str:

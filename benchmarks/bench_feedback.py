@@ -5,8 +5,10 @@
   Eq. 16 (``method="direct"``) in the same run; censored and density. Target <= 50 ms.
 - The same with delays in seconds (exact piecewise time rescaling; 10 000 intervals, no target),
   and with inverse-Gaussian thresholds (piecewise convolution; 1000 intervals, no target).
-- Simulation of 500 draws x 1000 beats (beats and seconds delays) against a plain per-beat
-  Python loop for one draw x 500 beats. Target <= 2 s.
+- Simulation of 500 draws x 1000 beats, delays in beats, against a plain per-beat Python loop
+  doing the same work (500 draws x 1000 beats), both timed alike (warm-up, best of 2); delays
+  in seconds (a different algorithm, with no plain-loop twin here) against its target only.
+  Target <= 2 s.
 - A fit of the first 1000 intervals of nsr001 to convergence (cardiotone.fit). Target <= 60 s.
 Quick mode uses 10x smaller sizes and skips the fit.
 """
@@ -19,7 +21,7 @@ import random
 import time
 
 import numpy as np
-from _harness import Figure, best_time
+from _harness import Figure, best_time, compare_times
 
 TH = np.array([5.0, 1.5, 10.0, 0.45, 0.6, 0.8])
 
@@ -40,25 +42,29 @@ def _thetas(rows, rng):
     return th
 
 
-def _plain_loop(n):
-    """One draw, one beat at a time, scalar Python (the baseline for the simulators)."""
-    rr = [0.8] * 8
-    sym, lam_int, parasym, t1, t2, t3 = TH
+def _plain_loop(thetas, n, seed=1):
+    """Each draw, one beat at a time, scalar Python (the baseline of the beats simulator)."""
+    gen = random.Random(seed)
     ref = 93.0 / 0.16 / 1000.0
+    for sym, lam_int, parasym, t1, t2, t3 in thetas.tolist():
+        _one_draw(gen, n, ref, sym, lam_int, parasym, (t1, t2, t3))
+
+
+def _one_draw(gen, n, ref, sym, lam_int, parasym, T):
+    rr = [0.8] * 8
     for _ in range(n):
         s = 1.0 / (1.0 + (rr[-8] / ref) ** -7.0)
         v = 1.0 / (1.0 + (rr[-2] / ref) ** 7.0)
         lam = (sym * s, lam_int, parasym * v)
-        waits = [random.expovariate(x) if x > 0 else math.inf for x in lam]
+        waits = [gen.expovariate(x) if x > 0 else math.inf for x in lam]
         i = waits.index(min(waits))
-        rr.append(waits[i] + (t1, t2, t3)[i])
+        rr.append(waits[i] + T[i])
     return rr
 
 
 def _untargeted(name: str, call, target: str, note: str) -> Figure:
-    """A figure without a baseline or target: the best of two timed calls after a first one
-    (which builds the model's cached data structures)."""
-    call()
+    """A figure without a baseline or target: the best of two timed calls after the warm-up
+    call (which builds the model's cached data structures)."""
     return Figure(name, best_time(call, repeat=2), None, None, target, None, note)
 
 
@@ -73,8 +79,11 @@ def figures(quick: bool) -> list[Figure]:
     for lik in ("censored", "density"):
         m = FeedbackRates(likelihood=lik)
         m.log_likelihood(th, data)  # builds the cached tables
-        fast = best_time(lambda m=m: m.log_likelihood(th, data), repeat=7)
-        direct = best_time(lambda m=m: m.log_likelihood(th, data, method="direct"), repeat=2)
+        fast, direct = compare_times(
+            lambda m=m: m.log_likelihood(th, data),
+            lambda m=m: m.log_likelihood(th, data, method="direct"),
+            repeat=3,
+        )
         groups = m._prepare(data).groups.n_groups
         figs.append(
             Figure(
@@ -109,26 +118,37 @@ def figures(quick: bool) -> list[Figure]:
         )
     )
     draws, beats = (50, 1000) if quick else (500, 1000)
-    base_n = 500
-    t0 = time.perf_counter()
-    _plain_loop(base_n)
-    t_base = time.perf_counter() - t0
-    for unit, fixed in (("beats", None), ("seconds", {"tau_sym": 6.0, "tau_vag": 1.5})):
-        m = FeedbackRates(unit, fixed=fixed)
-        thd = _thetas(draws, rng)
-        t_sim = best_time(lambda m=m, thd=thd: m.simulate_array(thd, beats, rng=1), repeat=2)
-        per_beat_ours = t_sim / (draws * beats)
-        figs.append(
-            Figure(
-                f"feedback simulate {unit}: {draws} draws x {beats} beats",
-                t_sim,
-                f"plain Python loop (1 draw x {base_n} timed, scaled to {draws} x {beats})",
-                t_base * draws * beats / base_n,
-                "<= 2 s",
-                t_sim <= 2.0,
-                f"per draw-beat {per_beat_ours * 1e6:.2f} us vs {t_base / base_n * 1e6:.2f} us",
-            )
+    thd = _thetas(draws, rng)
+    mb = FeedbackRates("beats")
+    t_sim, t_base = compare_times(
+        lambda: mb.simulate_array(thd, beats, rng=1), lambda: _plain_loop(thd, beats), repeat=2
+    )
+    figs.append(
+        Figure(
+            f"feedback simulate beats: {draws} draws x {beats} beats",
+            t_sim,
+            f"plain Python loop, same {draws} draws x {beats} beats",
+            t_base,
+            "<= 2 s",
+            t_sim <= 2.0,
+            f"per draw-beat {t_sim / (draws * beats) * 1e6:.2f} us vs "
+            f"{t_base / (draws * beats) * 1e6:.2f} us; both warm-up + best of 2",
         )
+    )
+    ms6 = FeedbackRates("seconds", fixed={"tau_sym": 6.0, "tau_vag": 1.5})
+    t_sec = best_time(lambda: ms6.simulate_array(thd, beats, rng=1), repeat=2)
+    figs.append(
+        Figure(
+            f"feedback simulate seconds (6 s, 1.5 s): {draws} draws x {beats} beats",
+            t_sec,
+            None,
+            None,
+            "<= 2 s",
+            t_sec <= 2.0,
+            "no baseline: the beats loop is a different algorithm (delays in seconds look back "
+            "over a variable number of beats)",
+        )
+    )
     if not quick:
         import warnings
 

@@ -8,10 +8,8 @@ mode uses 10 000 beats and 50 predictive series.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
-from _harness import Figure, best_time
+from _harness import Figure, best_time, compare_times
 
 N_LONG = 100_000
 N_PPC, LEN_PPC = 500, 1000
@@ -24,40 +22,58 @@ def _ours(x):
 
 
 def _nolds(x, windows, scales1, scales2):
-    import nolds
-
-    return (
-        nolds.hurst_rs(x, nvals=windows, fit="poly", corrected=False),
-        nolds.dfa(x, nvals=scales1, overlap=False, fit_exp="poly"),
-        nolds.dfa(x, nvals=scales2, overlap=False, fit_exp="poly"),
-    )
+    return (_nolds_rs(x, windows), *_nolds_dfa(x, scales1, scales2))
 
 
-def _fractal_figure(quick: bool) -> Figure:
+def _fractal_figures(quick: bool) -> list[Figure]:
+    """R/S and DFA against nolds, each side timed alike (warm-up, then best of 2: nolds takes
+    ~15 s for all three at 100 000 beats); R/S and DFA also apart, since the combined ratio
+    is nearly all DFA's."""
     from cardiotone.fgn import fgn
 
     n = 10_000 if quick else N_LONG
     x = 0.8 + 0.05 * fgn(n, 0.8, rng=20261214)
     ours = _ours(x)
-    ours_s = best_time(lambda: _ours(x), repeat=5)
     sizes = (ours[0].windows, ours[1].scales, ours[2].scales)
-    t0 = time.perf_counter()
     ref = _nolds(x, *sizes)
-    nolds_s = time.perf_counter() - t0  # one call: nolds takes ~15 s at 100 000 beats
-    rs_ours = best_time(lambda: _ours_rs(x), repeat=5)
-    rs_nolds = best_time(lambda: _nolds_rs(x, sizes[0]), repeat=5)
     diff = max(abs(float(o) - r) for o, r in zip(ours, ref, strict=True))
-    return Figure(
-        name=f"R/S + DFA alpha1 + alpha2, {n:,} beats",
-        ours_s=ours_s,
-        baseline="nolds (same windows, fit=poly)",
-        baseline_s=nolds_s,
-        target=">= 10x faster than nolds",
-        passed=nolds_s / ours_s >= 10,
-        note=f"max |ours - nolds| = {diff:.1e}; H = {float(ours[0]):.4f}, alpha1 = "
-        f"{float(ours[1]):.4f}, alpha2 = {float(ours[2]):.4f}; R/S alone {rs_ours * 1e3:.1f} ms "
-        f"vs nolds {rs_nolds * 1e3:.1f} ms (nolds' R/S is already numpy per window)",
+    ours_s, nolds_s = compare_times(lambda: _ours(x), lambda: _nolds(x, *sizes), repeat=2)
+    rs_ours, rs_nolds = compare_times(lambda: _ours_rs(x), lambda: _nolds_rs(x, sizes[0]), repeat=2)
+    dfa_ours, dfa_nolds = compare_times(
+        lambda: _ours_dfa(x), lambda: _nolds_dfa(x, *sizes[1:]), repeat=2
     )
+    same = "(same windows, fit=poly)"
+    return [
+        Figure(
+            name=f"R/S + DFA alpha1 + alpha2, {n:,} beats",
+            ours_s=ours_s,
+            baseline=f"nolds {same}",
+            baseline_s=nolds_s,
+            target=">= 10x faster than nolds",
+            passed=nolds_s / ours_s >= 10,
+            note=f"max |ours - nolds| = {diff:.1e}; H = {float(ours[0]):.4f}, alpha1 = "
+            f"{float(ours[1]):.4f}, alpha2 = {float(ours[2]):.4f}; the ratio is nearly all "
+            f"DFA's (next two rows); both sides warm-up + best of 2",
+        ),
+        Figure(
+            name=f"R/S Hurst alone, {n:,} beats",
+            ours_s=rs_ours,
+            baseline=f"nolds {same}",
+            baseline_s=rs_nolds,
+            target="none (nolds' R/S is already numpy per window)",
+            passed=None,
+            note="both sides warm-up + best of 2",
+        ),
+        Figure(
+            name=f"DFA alpha1 + alpha2 alone, {n:,} beats",
+            ours_s=dfa_ours,
+            baseline=f"nolds {same}",
+            baseline_s=dfa_nolds,
+            target="none",
+            passed=None,
+            note="both sides warm-up + best of 2",
+        ),
+    ]
 
 
 def _ours_rs(x):
@@ -70,6 +86,21 @@ def _nolds_rs(x, windows):
     import nolds
 
     return nolds.hurst_rs(x, nvals=windows, fit="poly", corrected=False)
+
+
+def _ours_dfa(x):
+    from cardiotone.checks.fractal import dfa_alpha1, dfa_alpha2
+
+    return dfa_alpha1(x), dfa_alpha2(x)
+
+
+def _nolds_dfa(x, scales1, scales2):
+    import nolds
+
+    return (
+        nolds.dfa(x, nvals=scales1, overlap=False, fit_exp="poly"),
+        nolds.dfa(x, nvals=scales2, overlap=False, fit_exp="poly"),
+    )
 
 
 def _ppc_figure(quick: bool) -> Figure:
@@ -107,4 +138,4 @@ def _ppc_figure(quick: bool) -> Figure:
 
 def figures(quick: bool) -> list[Figure]:
     """The fractal-measure speed against nolds, and the PPC-statistics time."""
-    return [_fractal_figure(quick), _ppc_figure(quick)]
+    return [*_fractal_figures(quick), _ppc_figure(quick)]

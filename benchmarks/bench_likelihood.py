@@ -11,7 +11,7 @@ distinct values) happens once per data object and is excluded: the first call pa
 from __future__ import annotations
 
 import numpy as np
-from _harness import Figure, best_time
+from _harness import Figure, best_time, compare_times
 
 THETA0 = np.array([1.2, 1.6, 0.6, 0.50, 0.64, 0.80])
 
@@ -35,7 +35,7 @@ def _rows(kind: str, m: int, t_min: float) -> np.ndarray:
     return th
 
 
-def _pair(kind, likelihood, data, m: int, target: float | None, repeat: int, repeat_direct=2):
+def _pair(kind, likelihood, data, m: int, target: float | None, repeat: int):
     from cardiotone.models import ConstantRates
 
     model = ConstantRates(kind, likelihood)
@@ -43,9 +43,10 @@ def _pair(kind, likelihood, data, m: int, target: float | None, repeat: int, rep
     fast_val = model.log_likelihood(th, data)  # preprocessing (cached per data object)
     direct_val = model.log_likelihood(th, data, method="direct")
     rel = float(np.max(np.abs(fast_val - direct_val) / np.abs(direct_val)))
-    fast = best_time(lambda: model.log_likelihood(th, data), repeat=repeat, number=3)
-    direct = best_time(
-        lambda: model.log_likelihood(th, data, method="direct"), repeat=repeat_direct
+    fast, direct = compare_times(
+        lambda: model.log_likelihood(th, data),
+        lambda: model.log_likelihood(th, data, method="direct"),
+        repeat=repeat,
     )
     ratio = direct / fast
     return Figure(
@@ -90,7 +91,7 @@ def figures(quick: bool) -> list[Figure]:
     ]
     m_rand = 1 if quick else 2  # direct quadrature per interval is slow (~10 s per row)
     figs += [
-        _pair("inverse_gaussian", "censored", data, m_rand, None, rep, 1),
-        _pair("pareto", "censored", data, m_rand, None, rep, 1),
+        _pair("inverse_gaussian", "censored", data, m_rand, None, 1),  # both sides best of 1
+        _pair("pareto", "censored", data, m_rand, None, 1),
     ]
     return figs

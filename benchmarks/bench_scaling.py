@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _harness import Figure, best_time
+from _harness import Figure, compare_times
 
 RESOLUTION = 1.0 / 128
 THETA_CONSTANT = np.array([1.2, 1.6, 0.6, 0.52, 0.64, 0.80])
@@ -98,8 +98,8 @@ def _loglik_rows(label, model, theta, data_fn, baseline, quick, *, growth) -> li
         prep_s = time.perf_counter() - t0
         if not np.isfinite(value):
             raise RuntimeError(f"{label}: log-likelihood at the true theta is {value} (N={n})")
-        fast = best_time(lambda d=data: model.log_likelihood(theta, d), repeat=7)
-        direct = best_time(
+        fast, direct = compare_times(
+            lambda d=data: model.log_likelihood(theta, d),
             lambda d=data: model.log_likelihood(theta, d, method="direct"),
             repeat=3 if n >= 100_000 else 5,
         )

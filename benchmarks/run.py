@@ -61,8 +61,7 @@ def main(argv=None) -> int:
         out = HERE / "results.md"
         out.write_text(
             f"# Benchmark results\n\nCode: {provenance.describe(state)}"
-            f"{' (quick sizes)' if args.quick else ''}.\n{provenance.stamp_line(state)}\n\n"
-            + text
+            f"{' (quick sizes)' if args.quick else ''}.\n{provenance.stamp_line(state)}\n\n" + text
         )
         provenance.mark(out, state)  # made from uncommitted src/ changes: stale from the start
     return 0
