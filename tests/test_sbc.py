@@ -39,12 +39,17 @@ def test_bins_must_divide_ranks():
         sbc(ConstantRates(), draws=20, bins=4)
 
 
-def test_small_sbc_is_uniform():
-    """10 prior draws, N = 200, short runs: ranks of every parameter pass the chi-square test
-    (Bonferroni over the 6 parameters) at a fixed seed."""
+@pytest.mark.slow
+def test_small_sbc_passes_and_catches_an_overconfident_sampler():
+    """20 prior draws, N = 200, short runs: the ranks of every parameter pass the chi-square
+    test (Bonferroni over the 6 parameters; min p 0.16 at this seed), while the same fits
+    with their posterior draws pulled halfway to the posterior mean (an overconfident
+    sampler) fail it (min p 2e-4; 0.002 at 70%). With 10 simulations the test could not fail:
+    every truth outside every draw still gave min p 0.028. (About 10 minutes on a loaded
+    2-core machine.)"""
     res = sbc(
         ConstantRates(),
-        n_sims=10,
+        n_sims=20,
         n=200,
         draws=9,
         bins=5,
@@ -53,9 +58,13 @@ def test_small_sbc_is_uniform():
         max_steps=250,
         rng=2026,
     )
-    assert res.ranks.shape == (10, 6)
+    assert res.ranks.shape == (20, 6)
     assert np.all((res.ranks >= 0) & (res.ranks <= 9))
     assert res.min_p() > 0.01, res.table()
+    mean = res.posterior.mean(axis=1, keepdims=True)
+    for scale in (0.5, 0.7):
+        overconfident = res.with_posterior(mean + scale * (res.posterior - mean))
+        assert overconfident.min_p() < 0.01, (scale, overconfident.table())
 
 
 def test_history_models_need_a_fixed_history():
