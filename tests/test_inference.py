@@ -21,7 +21,7 @@ from scipy.special import logsumexp
 import cardiotone
 from cardiotone import priors as priors_mod
 from cardiotone.errors import BadInput, OutputExists, TooFewIntervals
-from cardiotone.inference import ConvergenceWarning, LooWarning, compare, fit, load_fit
+from cardiotone.inference import ConvergenceWarning, Fit, LooWarning, compare, fit, load_fit
 from cardiotone.models import ConstantRates
 from cardiotone.records import RRSeries
 
@@ -260,6 +260,22 @@ def test_save_load_round_trip(small, tmp_path):
         small.save(path)
     small.save(path, overwrite=True)
     assert [p.name for p in tmp_path.iterdir()] == ["fit.nc"]  # no temporary left behind
+
+
+def test_load_refuses_the_old_walker_major_layout(small, tmp_path):
+    """A fit saved before the posterior took ArviZ's ensemble layout (one chain per ensemble,
+    draws walker by walker) is refused with a message saying why and what to do."""
+    import json
+
+    tree = small.posterior.copy()
+    prov = json.loads(tree.attrs["cardiotone_provenance"])
+    prov["sampler"]["chain_layout"] = "chain = ensemble; draw = walker * n_kept + kept step"
+    tree.attrs = {**tree.attrs, "cardiotone_provenance": json.dumps(prov)}
+    old = Fit(posterior=tree, model=small.model, data=small.data, priors=small.priors,
+              convergence=small.convergence)  # fmt: skip
+    path = old.save(tmp_path / "old.nc")
+    with pytest.raises(BadInput, match="older cardiotone .* Refit it"):
+        load_fit(path)
 
 
 def test_save_unwritable_and_load_garbage(small, tmp_path):
