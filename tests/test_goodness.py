@@ -12,6 +12,7 @@ from scipy import special, stats
 from cardiotone.checks.goodness import autocorrelation, goodness, ks_test, rescaled
 from cardiotone.errors import BadInput, TooFewIntervals
 from cardiotone.models import ConstantRates, FeedbackRates
+from cardiotone.records import RRSeries
 
 LAM_T = np.array([3.0, 2.0, 1.5, 0.4, 0.55, 0.7])
 
@@ -92,3 +93,26 @@ def test_goodness_per_draw(model, theta, rng):
     assert np.all(bad.distance > bad.band)
     with pytest.raises(BadInput, match="draws"):
         goodness(_fake_fit(model, data, near), draws=0)
+
+
+def test_predictive_goodness_accepts_the_model_and_rejects_dependence(rng):
+    """Data from the model, draws near the truth: both posterior-predictive p-values typical.
+    A long-memory record with the same mean and SD: the ACF p-value is 0 (the old rule looked
+    at lag 1 alone). Draws far from the truth: the KS p-value is 0."""
+    from cardiotone.checks.goodness import ALPHA, predictive_goodness
+    from cardiotone.fgn import fgn
+
+    model = ConstantRates()
+    data = model.simulate(LAM_T, 1000, rng=1, resolution=1 / 128)
+    near = LAM_T * (1 + 0.01 * rng.standard_normal((2, 50, LAM_T.size)))
+    ok = predictive_goodness(_fake_fit(model, data, near), draws=60, rng=2)
+    assert ok.consistent and min(ok.p_ks, ok.p_acf) > 0.1, (ok.p_ks, ok.p_acf)
+    assert ok.ks_replicated.shape == (60,) and ok.lags.tolist() == list(range(1, 21))
+    x = data.rr.mean() + data.rr.std() * fgn(1000, 0.9, rng=3)
+    lrd = RRSeries.from_rr(np.maximum(np.round(x * 128) / 128, data.rr.min()), resolution=1 / 128)
+    dep = predictive_goodness(_fake_fit(model, lrd, near), draws=60, rng=2)
+    assert dep.p_acf < ALPHA and not dep.consistent
+    far = LAM_T.copy()
+    far[0] *= 4.0
+    bad = predictive_goodness(_fake_fit(model, data, np.broadcast_to(far, near.shape)), rng=2)
+    assert bad.p_ks < ALPHA and not bad.consistent

@@ -357,17 +357,30 @@ def _ppc(fit, m: int, rng) -> dict[str, Any]:
 
 
 def _goodness(fit, m: int, rng) -> dict[str, Any]:
-    """Time-rescaling KS distances over ``m`` posterior draws, and the KS plot and ACF of the
-    rescaled intervals at one random posterior draw (:mod:`cardiotone.checks.goodness`)."""
-    from .checks.goodness import autocorrelation, goodness, ks_test, rescaled
+    """Time-rescaling KS distances over ``m`` posterior draws, the KS plot and ACF of the
+    rescaled intervals at one random posterior draw, and the verdict: posterior-predictive
+    p-values of the KS distance and of the ACF over lags 1-20
+    (:func:`cardiotone.checks.goodness.predictive_goodness`)."""
+    from .checks.goodness import (
+        ALPHA,
+        FALSE_ALARM,
+        autocorrelation,
+        goodness,
+        ks_test,
+        predictive_goodness,
+        rescaled,
+    )
     from .models import ConstantRates
 
     over = goodness(fit, draws=m, rng=rng)
     u = rescaled(fit.model, _theta_draws(fit, 1, rng)[0], fit.data, rng=rng)
     ks = ks_test(u)
     acf = autocorrelation(u, lags=range(1, min(21, u.size)))
+    pred = predictive_goodness(fit, draws=m, lags=acf.lags, rng=rng)
     summ = over.summary()
     rows = {
+        "posterior-predictive p, KS distance": pred.p_ks,
+        f"posterior-predictive p, ACF of Phi^-1(u) at lags 1-{acf.lags[-1]}": pred.p_acf,
         "KS distance, median over draws": summ["ks_median"],
         "KS distance, 3% quantile": summ["ks_lo94"],
         "KS distance, 97% quantile": summ["ks_hi94"],
@@ -378,18 +391,18 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         "KS p-value at one draw": ks.pvalue,
         "fraction of lags 1-20 outside the ACF band, one draw": acf.fraction_outside,
     }
-    ks_ok = summ["fraction_inside"] >= 0.5
+    ks_ok, acf_ok = pred.p_ks >= ALPHA, pred.p_acf >= ALPHA
     iid = isinstance(fit.model, ConstantRates)  # Case I: iid intervals [16]
-    acf_ok = abs(summ["acf1_median"]) <= summ["acf_band"]
     verdict = (
-        f"Distribution: the rescaled intervals {'are' if ks_ok else 'are NOT'} consistent with "
-        f"Uniform(0, 1) (median KS distance {summ['ks_median']:.3f} against the 95% band "
-        f"{summ['band']:.3f}; {summ['fraction_inside']:.0%} of draws inside). Serial "
-        f"dependence: the lag-1 autocorrelation of Phi^-1(u) is {summ['acf1_median']:.3f} "
-        f"against +-{summ['acf_band']:.3f}, so the model "
+        f"Distribution: the rescaled intervals {'are' if ks_ok else 'are NOT'} as close to "
+        f"Uniform(0, 1) as in records simulated from the fit (posterior-predictive p of the KS "
+        f"distance {pred.p_ks:.2f}). Serial dependence: the autocorrelation of Phi^-1(u) over "
+        f"lags 1-{acf.lags[-1]} is {'within' if acf_ok else 'beyond'} what such records show "
+        f"(p {pred.p_acf:.2f}), so the model "
         + ("leaves no beat-to-beat dependence unexplained." if acf_ok else "leaves beat-to-beat "
            "correlation unexplained"
            + (" (its intervals are iid, so it cannot produce any)." if iid else "."))
+        + f" Rule: consistent unless a p-value is below {ALPHA}; {FALSE_ALARM}"
     )  # fmt: skip
     return {
         "u": u,
@@ -400,11 +413,13 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         "table": {
             "rows": {k: _num(v) for k, v in rows.items()},
             "verdict": verdict,
-            "ok": bool(ks_ok and acf_ok),
+            "ok": bool(pred.consistent),
             "n": summ["n"],
             "note": f"time rescaling (Brown et al. 2002): u_k = F(RR_k | history), randomised "
-            f"PIT for quantized RR; KS against Uniform(0, 1) for {over.distance.size} "
-            "posterior draws; autocorrelation of Phi^-1(u_k) at lags 1-20.",
+            "PIT for quantized RR (only approximately uniform on rounded beat times); KS "
+            f"against Uniform(0, 1) for {over.distance.size} posterior draws; autocorrelation "
+            "of Phi^-1(u_k) at lags 1-20; p-values: each draw's record and a record simulated "
+            "from that draw, compared (Gelman, Meng and Stern 1996).",
         },
     }
 

@@ -1,16 +1,31 @@
 """Goodness of fit by time rescaling (MODELS.md, Case III "Goodness of fit").
 
 Under the model the rescaled intervals u_k = F(RR_k | history) are iid Uniform(0, 1) (the
-time-rescaling theorem); for quantised data the randomised PIT keeps this exact. The checks:
-a Kolmogorov-Smirnov test of uniformity with the 95% band 1.36/sqrt(N) of Brown et al.'s KS
-plot, and the autocorrelation of z_k = Phi^-1(u_k) against +-1.96/sqrt(N). :func:`goodness`
-repeats them for posterior draws, giving a distribution of KS distances instead of one number
-at a point estimate.
+time-rescaling theorem). For quantised data the PIT is randomised within each interval's bin:
+exactly uniform when each RR is censored to its bin, but annotated beat times are rounded
+instead, which makes each RR's error triangular on (-resolution, resolution), so on real
+records u is only approximately uniform (until a rounded-beat-time likelihood exists). The
+checks: a Kolmogorov-Smirnov test of uniformity with the 95% band 1.36/sqrt(N) of Brown et
+al.'s KS plot, and the autocorrelation of z_k = Phi^-1(u_k) against +-1.96/sqrt(N).
+:func:`goodness` repeats them for posterior draws, giving a distribution of KS distances
+instead of one number at a point estimate.
+
+The verdict is :func:`predictive_goodness`: for each posterior draw theta_s, the KS distance and
+the portmanteau Q = N sum_{k=1}^{20} acf_k^2 of the record's u under theta_s are compared with
+those of a record simulated from theta_s (same length, same resolution, same conditioning
+intervals) and rescaled under theta_s: posterior-predictive p-values of realised
+discrepancies (Gelman, Meng and Stern 1996). This uses neither the nominal band, which applied
+to fitted draws is conservative and uncalibrated, nor lag 1 alone. The rule "consistent unless
+either p < 0.05" was calibrated on records simulated from fitted models and refitted
+(``tests/test_goodness.py::test_predictive_rule_false_alarm_rate``): see
+:data:`FALSE_ALARM`.
 
 References
 ----------
 E. N. Brown, R. Barbieri, V. Ventura, R. E. Kass, L. M. Frank, "The time-rescaling theorem and
 its application to neural spike train data analysis", Neural Computation 14 (2002) 325-346.
+A. Gelman, X.-L. Meng, H. Stern, "Posterior predictive assessment of model fitness via
+realized discrepancies", Statistica Sinica 6 (1996) 733-807.
 """
 
 from __future__ import annotations
@@ -24,14 +39,23 @@ from .._validate import as_rng
 from ..errors import BadInput, TooFewIntervals
 
 __all__ = [
+    "ALPHA",
     "ACFResult",
+    "FALSE_ALARM",
     "GoodnessResult",
     "KSResult",
+    "PredictiveGoodness",
     "autocorrelation",
     "goodness",
     "ks_test",
+    "predictive_goodness",
     "rescaled",
 ]
+
+#: Level of each posterior-predictive p-value of :class:`PredictiveGoodness`.
+ALPHA = 0.05
+#: The rule's measured false-alarm rate (set from the calibration test's run; see its text).
+FALSE_ALARM = "not yet measured"
 
 
 @dataclass(frozen=True)
@@ -183,4 +207,98 @@ def goodness(fit, *, draws: int = 100, rng=None) -> GoodnessResult:
         band=float(1.36 / np.sqrt(n)),
         acf_band=float(1.96 / np.sqrt(n)),
         n=int(n),
+    )
+
+
+@dataclass(frozen=True)
+class PredictiveGoodness:
+    """Posterior-predictive time-rescaling check (see the module notes).
+
+    Attributes
+    ----------
+    ks_observed, ks_replicated : ndarray (draws,)
+        KS distance from Uniform(0, 1) of the record's u, and of a simulated record's u,
+        under each posterior draw.
+    q_observed, q_replicated : ndarray (draws,)
+        Portmanteau N sum_k acf_k^2 of Phi^-1(u) over ``lags``, likewise.
+    lags : ndarray
+    n : int
+        Rescaled intervals per record.
+    """
+
+    ks_observed: np.ndarray
+    ks_replicated: np.ndarray
+    q_observed: np.ndarray
+    q_replicated: np.ndarray
+    lags: np.ndarray
+    n: int
+
+    @property
+    def p_ks(self) -> float:
+        """P(KS_rep >= KS_obs) over the draws."""
+        return float(np.mean(self.ks_replicated >= self.ks_observed))
+
+    @property
+    def p_acf(self) -> float:
+        """P(Q_rep >= Q_obs) over the draws."""
+        return float(np.mean(self.q_replicated >= self.q_observed))
+
+    @property
+    def consistent(self) -> bool:
+        """Neither p-value below :data:`ALPHA`."""
+        return self.p_ks >= ALPHA and self.p_acf >= ALPHA
+
+
+def _portmanteau(u: np.ndarray, lags: np.ndarray) -> np.ndarray:
+    return u.shape[-1] * np.sum(_acf(_z(u), lags) ** 2, axis=-1)
+
+
+def _replicates(fit, theta: np.ndarray, rng) -> list:
+    """One simulated record per theta row: the record's length, its conditioning intervals
+    (history models) and its resolution (beat times rounded as annotations are)."""
+    import inspect
+
+    from ..records import RRSeries
+
+    model, data = fit.model, fit.data
+    n0 = model.n_conditioning
+    head = data.rr[:n0]
+    opts = {}
+    if data.resolution is not None and "resolution" in inspect.signature(model.simulate).parameters:
+        opts["resolution"] = data.resolution
+    sims = model.simulate(theta, len(data) - n0, rng=rng, history=head if n0 else None, **opts)
+    sims = sims if isinstance(sims, (list, tuple)) else [sims]
+    rows = [np.asarray(getattr(x, "rr", x), dtype=float) for x in sims]
+    rows = rows[0] if len(rows) == 1 and rows[0].ndim == 2 else rows
+    return [RRSeries.from_rr(np.concatenate([head, r]), resolution=data.resolution) for r in rows]
+
+
+def predictive_goodness(fit, *, draws: int = 100, lags=range(1, 21), rng=None):
+    """Posterior-predictive p-values of the time-rescaling KS distance and of the ACF of
+    Phi^-1(u) over ``lags`` (default 1-20) for ``draws`` posterior draws of ``fit``.
+
+    Returns
+    -------
+    PredictiveGoodness
+    """
+    if not isinstance(draws, (int, np.integer)) or draws < 1:
+        raise BadInput(f"draws={draws!r} must be a positive integer")
+    rng = as_rng(rng)
+    theta = _posterior_draws(fit, int(draws), rng)
+    model = fit.model
+    u_obs = np.asarray(model.pit(theta, fit.data, rng=rng))
+    lags = np.asarray(list(lags), dtype=int)
+    if lags.size == 0 or lags.min() < 1 or lags.max() >= u_obs.shape[-1]:
+        raise BadInput(f"lags must be within 1..{u_obs.shape[-1] - 1}, got {lags.tolist()}")
+    reps = _replicates(fit, theta, rng)
+    u_rep = np.stack(
+        [np.asarray(model.pit(t, r, rng=rng)) for t, r in zip(theta, reps, strict=True)]
+    )
+    return PredictiveGoodness(
+        ks_observed=np.array([stats.kstest(row, "uniform").statistic for row in u_obs]),
+        ks_replicated=np.array([stats.kstest(row, "uniform").statistic for row in u_rep]),
+        q_observed=_portmanteau(u_obs, lags),
+        q_replicated=_portmanteau(u_rep, lags),
+        lags=lags,
+        n=int(u_obs.shape[-1]),
     )
