@@ -117,7 +117,8 @@ class Fit:
     Attributes
     ----------
     posterior : xarray.DataTree
-        ArviZ DataTree with groups ``posterior`` (parameters and the model's derived
+        ArviZ DataTree in the layout :data:`CHAIN_LAYOUT` (chain = walker, draws in time
+        order) with groups ``posterior`` (parameters and the model's derived
         quantities, e.g. P_sym, P_int, P_vag [21], mean_rr, mean_hr), ``log_likelihood``
         (variable ``rr``, pointwise per interval, on a thinned subset of the draws so that it
         stays under ``max_loglik_bytes``), ``observed_data``, ``sample_stats`` (``lp``, the

@@ -261,7 +261,7 @@ def lagging_walkers(lp: np.ndarray, ndim: int) -> np.ndarray:
     An ensemble started in a small ball at a local maximum of the mode search can leave one or
     two walkers there after the rest found the main mode (seen on nsr001 with the feedback
     model and a wide prior, while its grouped likelihood still returned NaN at extreme rates:
-    one walker of 32 at 100 below the others, which R-hat across ensembles does not see)."""
+    one walker of 32 at 100 below the others, which no R-hat saw)."""
     med = np.median(lp, axis=1)  # (C, W)
     return med < np.median(med) - 0.5 * lag_threshold(ndim)
 

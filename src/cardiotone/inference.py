@@ -125,7 +125,8 @@ def fit(
     nwalkers : int, optional
         Walkers per ensemble, default max(32, 4 * ndim); at least 2 * ndim.
     chains : int
-        Independent ensembles (>= 2), each separately seeded; R-hat compares them.
+        Independent ensembles (>= 2), each separately seeded and started from its own mode
+        search; the between-ensemble R-hat compares them.
     max_steps : int
         Largest chain length per walker; reaching it unconverged warns.
     rng : None, int or numpy Generator
