@@ -116,3 +116,27 @@ def test_predictive_goodness_accepts_the_model_and_rejects_dependence(rng):
     far[0] *= 4.0
     bad = predictive_goodness(_fake_fit(model, data, np.broadcast_to(far, near.shape)), rng=2)
     assert bad.p_ks < ALPHA and not bad.consistent
+
+
+@pytest.mark.slow
+def test_predictive_rule_false_alarm_rate():
+    """The rule's false alarms on records simulated from a fitted model and refitted: 20
+    records of 1000 intervals from ConstantRates at nsr001's daytime-window posterior medians
+    (analyses/05), beat times rounded to 1/128 s as annotations are, each fitted (16 walkers,
+    2 ensembles) and checked with 100 draws. The count is checks.goodness.FALSE_ALARM's
+    figure (about 5 minutes on an idle 2-core machine)."""
+    import warnings
+
+    from cardiotone.checks.goodness import predictive_goodness
+    from cardiotone.inference import ConvergenceWarning, fit
+
+    model = ConstantRates()
+    theta = np.array([5.388, 13.924, 13.720, 0.5417, 0.5712, 0.6011])
+    alarms = []
+    for k in range(20):
+        data = model.simulate(theta, 1000, rng=1000 + k, resolution=1 / 128)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            f = fit(model, data, rng=k, nwalkers=16, chains=2, progress=False)
+        alarms.append(not predictive_goodness(f, draws=100, rng=k).consistent)
+    assert sum(alarms) <= 2, alarms
