@@ -139,4 +139,4 @@ def test_predictive_rule_false_alarm_rate():
             warnings.simplefilter("ignore", ConvergenceWarning)
             f = fit(model, data, rng=k, nwalkers=16, chains=2, progress=False)
         alarms.append(not predictive_goodness(f, draws=100, rng=k).consistent)
-    assert sum(alarms) <= 2, alarms
+    assert sum(alarms) <= 1, alarms  # measured: 0 of 20 (smallest p 0.23 KS, 0.10 ACF)

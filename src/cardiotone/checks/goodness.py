@@ -54,8 +54,14 @@ __all__ = [
 
 #: Level of each posterior-predictive p-value of :class:`PredictiveGoodness`.
 ALPHA = 0.05
-#: The rule's measured false-alarm rate (set from the calibration test's run; see its text).
-FALSE_ALARM = "not yet measured"
+#: The rule's false-alarm rate as measured (tests/test_goodness.py, slow): 0 alarms on 20
+#: records of 1000 intervals simulated from a fitted constant-rate model and refitted (95%
+#: upper bound 14%); the smallest p-values were 0.23 (KS) and 0.10 (ACF): the check is
+#: conservative, as realised-discrepancy p-values are.
+FALSE_ALARM = (
+    "on 20 records simulated from a fitted constant-rate model and refitted it raised no false "
+    "alarm (95% upper bound 14%; smallest p 0.23 for KS, 0.10 for the ACF), so it is conservative."
+)
 
 
 @dataclass(frozen=True)
