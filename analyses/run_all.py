@@ -17,7 +17,6 @@ import argparse
 import importlib.util
 import json
 import os
-import subprocess
 import sys
 import time
 import traceback
@@ -26,8 +25,16 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tools"))
 
-from _common import OUTPUT, write_json  # noqa: E402
+import provenance  # noqa: E402
+from _common import (  # noqa: E402
+    OUTPUT,
+    SBC_RULE,
+    sbc_convergence_text,
+    sbc_verdict,
+    write_json,
+)
 
 
 def scripts() -> list[Path]:
@@ -59,9 +66,15 @@ def load(path: Path):
     return module
 
 
+PROVENANCE = "provenance.json"  # in each output folder: the code that wrote it
+
+
 def run(path: Path, out: Path, quick: bool) -> dict:
-    """Run one script's ``main``; never raises (the failure is recorded)."""
+    """Run one script's ``main``; never raises (the failure is recorded). After a successful
+    run, ``out/provenance.json`` records the code state it ran with
+    (:func:`provenance.code_state`: commit, src/ tree, uncommitted src/ changes)."""
     argv = ["--out", str(out)] + (["--quick"] if quick else [])
+    state = provenance.code_state()
     t0 = time.perf_counter()
     try:
         load(path).main(argv)
@@ -69,7 +82,7 @@ def run(path: Path, out: Path, quick: bool) -> dict:
     except Exception as exc:  # one failing analysis must not stop the others
         status, error = "failed", f"{type(exc).__name__}: {exc}"
         traceback.print_exc()
-    return {
+    entry = {
         "script": path.name,
         "status": status,
         "error": error,
@@ -77,6 +90,23 @@ def run(path: Path, out: Path, quick: bool) -> dict:
         "quick": quick,
         "finished": datetime.now(UTC).isoformat(timespec="seconds"),
     }
+    if status == "ok":
+        write_json(out / PROVENANCE, state | {"quick": quick, "finished": entry["finished"]})
+    return entry
+
+
+def recorded_code(root: Path) -> dict[str, dict | None]:
+    """Each analysis' recorded code state (``<stem>/provenance.json``), None where missing."""
+    out = {}
+    for path in scripts():
+        f = root / path.stem / PROVENANCE
+        out[path.stem] = json.loads(f.read_text()) if f.is_file() else None
+    return out
+
+
+def stale_outputs(root: Path, current: dict) -> dict[str, dict | None]:
+    """The analyses whose outputs were not made by the src/ checked out now."""
+    return {k: v for k, v in recorded_code(root).items() if not provenance.is_fresh(v, current)}
 
 
 # ------------------------------------------------------------------------------ claims
@@ -124,10 +154,12 @@ def claim_histogram(root: Path):
         return title, UNDECIDED, "02_histogram_method has not been run."
     rec = s.get("recovery", {})
     text = (
-        "the paper does not name the records, so its numbers cannot be reproduced; "
-        f"on simulated data with the paper's first parameter set ({rec.get('n', '?')} beats, "
-        f"{rec.get('replicates', '?')} replicates) the method returns median lambda = "
-        f"{_tuple(rec.get('median_lam'))} with T read off the histogram "
+        "rule: numbers reported for a particular record are decided on that record; the "
+        "paper names the record of neither parameter set, so the claim cannot be decided "
+        "whatever the simulations show (they test the method, not the claim). The method "
+        "itself: on simulated data with the paper's first parameter set "
+        f"({rec.get('n', '?')} beats, {rec.get('replicates', '?')} replicates) it returns "
+        f"median lambda = {_tuple(rec.get('median_lam'))} with T read off the histogram "
         f"(median T = {_tuple(rec.get('median_T'))}) and {_tuple(rec.get('median_lam_trueT'))} "
         "with the true T. "
         f"On the {s.get('n_records', '?')} nsr2db+chf2db records ({s.get('data', '')}) the three "
@@ -171,6 +203,37 @@ def claim_pooled(root: Path):
     return title, FAILS if far and not allsig else UNDECIDED, text
 
 
+#: claim_six's rule. The table is reproduced by an estimator at a length N when all six of the
+#: paper's values are typical single runs of their cases: two-sided replicate percentile p,
+#: Bonferroni-corrected over the six cases, above SIX_ALPHA. Its pattern is a property of the
+#: generators when the six case means spread over at least SIX_SPREAD of the paper's spread
+#: (.4492-.5799); otherwise the table's differences are single-run scatter.
+SIX_ALPHA = 0.05
+SIX_SPREAD = 0.5
+
+
+def six_rule(cases: list[dict]) -> dict:
+    """claim_six's rule on the six cases of one (N, estimator): their Bonferroni p, whether
+    the paper's values are reproduced, the spread of the case means and of the paper's, and
+    whether the pattern is the generators' own."""
+    two_sided = [2 * min(r["paper_percentile"], 100 - r["paper_percentile"]) / 100 for r in cases]
+    p = min(1.0, len(cases) * min(two_sided))
+    means = [r["mean"] for r in cases]
+    paper = [r["paper"] for r in cases]
+    spread, paper_spread = max(means) - min(means), max(paper) - min(paper)
+    return {
+        "p_bonferroni": p,
+        "reproduced": p > SIX_ALPHA,
+        "spread": spread,
+        "paper_spread": paper_spread,
+        "pattern": spread >= SIX_SPREAD * paper_spread,
+    }
+
+
+def _p_text(p: float) -> str:
+    return f"{p:.2g}" if p > 0 else "0 (a value beyond every replicate)"
+
+
 def claim_six(root: Path):
     s = _summary(root, "03_hurst_generators")
     title = (
@@ -179,28 +242,41 @@ def claim_six(root: Path):
     )
     if s is None:
         return title, UNDECIDED, "03_hurst_generators has not been run."
-    parts = []
+    parts, rules = [], []
     for n in s["lengths"]:
         for est in ("rs_plain", "rs_corrected", "dfa"):
             rows = [r for r in s["cases"] if r["N"] == n and r["estimator"] == est]
+            rule = six_rule(rows)
+            rules.append(rule)
             inside = sum(r["paper_in_95"] for r in rows)
-            lo = min(r["mean"] for r in rows)
-            hi = max(r["mean"] for r in rows)
             parts.append(
-                f"N = {n}, {est}: means {lo:.3f}-{hi:.3f}, paper's value inside the 2.5-97.5% "
-                f"replicate range in {inside}/6 cases"
+                f"N = {n}, {est}: paper's value inside the 2.5-97.5% replicate range in "
+                f"{inside}/6 cases, Bonferroni p {_p_text(rule['p_bonferroni'])} "
+                f"({'reproduced' if rule['reproduced'] else 'not reproduced'}); case means "
+                f"spread {rule['spread']:.3f}"
             )
+    reproduced = [r for r in rules if r["reproduced"]]
+    if any(r["pattern"] for r in reproduced):
+        verdict = HOLDS
+    elif not reproduced or not any(r["pattern"] for r in rules):
+        verdict = FAILS
+    else:
+        verdict = UNDECIDED
     sd = {(r["N"], r["estimator"]): r["sd"] for r in s["cases"] if r["generator"] == "pooled"}
     text = (
-        "as distinct properties of the six cases: the case means differ little and every case "
-        "gives exponents near 0.5 (plain R/S biased upward at small N): "
+        f"rule: the table holds if, for some estimator and N, all six paper values are "
+        f"typical single runs (two-sided replicate percentile, Bonferroni over the six cases, "
+        f"p > {SIX_ALPHA}) and the six case means spread over at least {SIX_SPREAD:g} of the "
+        f"paper's spread ({rules[0]['paper_spread']:.3f}); it does not hold if no estimator "
+        "and N reproduces the values, or if no case means spread that far (then the table's "
+        "differences are single-run scatter, not properties of the cases); otherwise it "
+        "cannot be decided. "
         + "; ".join(parts)
         + ". The single-run SD (pooled, fixed T) is "
         + ", ".join(f"{v:.3f} ({e}, N = {n})" for (n, e), v in sorted(sd.items()))
-        + ", so a table of one run per case scatters by about as much as the paper's; its "
-        "pattern (two cases above .5, four below) is not a property of the generators."
+        + "."
     )
-    return title, FAILS, text
+    return title, verdict, text
 
 
 def claim_feedback(root: Path):
@@ -212,7 +288,13 @@ def claim_feedback(root: Path):
     )
     if s is None:
         return title, UNDECIDED, "04_feedback_sweeps has written no summary.json."
-    claims = s.get("claims")
+    table = root / "04_feedback_sweeps" / "claims.csv"
+    if table.is_file():  # verdicts by 04's current rule, from the rows its table holds
+        import pandas as pd
+
+        claims = load(HERE / "04_feedback_sweeps.py").verdicts(pd.read_csv(table))
+    else:
+        claims = s.get("claims")
     if not claims:
         return title, UNDECIDED, "04_feedback_sweeps' summary.json states no verdicts; see below."
     verdicts = {c.get("verdict") for c in claims}
@@ -322,6 +404,27 @@ def claim_feedback_fits(root: Path):
     return title, verdict, text
 
 
+def claim_calibration(root: Path):
+    s = _summary(root, "06_calibration")
+    title = "fit() is calibrated: SBC ranks uniform (constant and feedback models)"
+    if s is None:
+        return title, UNDECIDED, "06_calibration has not been run."
+    models = {}
+    for name, m in s["models"].items():
+        models[name] = m | {
+            "verdict": UNDECIDED if m.get("quick") else sbc_verdict(
+                m["min_p_bonferroni"], m["unconverged_fits"], m["min_p_bonferroni_converged_only"]
+            )
+        }  # fmt: skip
+    verdicts = {m["verdict"] for m in models.values()}
+    overall = verdicts.pop() if len(verdicts) == 1 else FAILS if FAILS in verdicts else UNDECIDED
+    text = (
+        f"rule: {SBC_RULE}. "
+        + "; ".join(sbc_convergence_text(k, v) for k, v in models.items()) + "."
+    )  # fmt: skip
+    return title, overall, text
+
+
 CLAIMS = (
     claim_counts,
     claim_histogram,
@@ -330,6 +433,7 @@ CLAIMS = (
     claim_feedback,
     claim_feedback_fits,
     claim_cohort,
+    claim_calibration,
 )
 
 
@@ -344,18 +448,18 @@ def _first_paragraph(path: Path) -> str:
 def write_results(root: Path, results: Path, log: list[dict]) -> str:
     """Compose RESULTS.md from the outputs under ``root``; returns its text."""
     rel = Path(os.path.relpath(root, results.parent))
-    try:
-        sha = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True
-        ).stdout.strip()
-    except OSError:
-        sha = "?"
-    lines = [
-        "# Results: the paper's claims tested",
-        "",
+    current = provenance.code_state()
+    stale = stale_outputs(root, current)
+    lines = ["# Results: the paper's claims tested", ""]
+    if stale:
+        lines += [provenance.banner(stale, current), ""]
+    lines += [
         f"Written by `analyses/run_all.py` on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC from the "
-        f"outputs in `{rel}/` (code at git {sha or '?'}). Regenerate with `make analyses` "
-        "(reruns everything) or `python analyses/run_all.py --report-only`.",
+        f"outputs in `{rel}/` ({provenance.describe(current)}). Regenerate with `make "
+        "analyses` (reruns everything) or `python analyses/run_all.py --report-only` (only "
+        "this file). Code that wrote each analysis' outputs: "
+        + ", ".join(f"{k} {provenance.describe(v)}" for k, v in recorded_code(root).items())
+        + ".",
         "",
     ]
     if log:

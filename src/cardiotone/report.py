@@ -27,6 +27,7 @@ from .units import display_unit
 __all__ = [
     "Report",
     "atomic_write",
+    "ppc_verdict",
     "render_html",
     "report_content",
     "write_report",
@@ -180,11 +181,32 @@ def _convergence_section(fit) -> dict[str, Any]:
         "acceptance": acceptance,
         "wall_time_s": _num(conv.wall_time_s),
         "ess_per_s": _num(conv.ess_per_s),
-        "note": "R-hat: rank-normalised split R-hat across the independent ensembles; ESS: "
+        "ensembles": _ensembles(fit),
+        "note": "R-hat: rank-normalised split R-hat, one chain per walker with the draws in "
+        "time order (so a drift fails it); between-ensemble R-hat: the same with one chain per "
+        "independent ensemble, each started from its own mode search; ESS: "
         "bulk and tail effective sample sizes (arviz-stats, Vehtari et al. 2021); tau: "
         "integrated autocorrelation time in steps (emcee); acceptance: mean fraction of steps "
         "a walker moved, over the kept draws.",
     }
+
+
+def _ensembles(fit) -> dict[str, Any]:
+    """Where each independent ensemble sits: its median per parameter and median log
+    density, and the between-ensemble R-hat; ``agree`` False when they disagree (shown
+    ensemble by ensemble, not averaged)."""
+    conv = fit.convergence
+    disagree = [f for f in conv.failed if f.startswith("ensembles disagree")]
+    return {
+        "agree": not disagree,
+        "verdict": disagree[0] if disagree else (
+            f"The {conv.chains} ensembles, started from independent mode searches, agree "
+            f"(between-ensemble R-hat at most {max(conv.ensemble_rhat.values()):.4f})."
+        ),
+        "rhat": {p: _num(conv.ensemble_rhat[p]) for p in fit.model.param_names},
+        "medians": {p: [_num(v) for v in conv.ensemble_medians[p]] for p in fit.model.param_names},
+        "median_log_density": [_num(v) for v in conv.ensemble_lp],
+    }  # fmt: skip
 
 
 def _posterior_section(fit, truth: Mapping[str, float] | None) -> dict[str, Any]:
@@ -263,6 +285,36 @@ def _origin(fit, m: int, rng) -> dict[str, Any] | None:
     }
 
 
+def ppc_verdict(table) -> tuple[str, bool]:
+    """The posterior-predictive verdict of a :func:`~cardiotone.checks.ppc.ppc_statistics`
+    table and whether it is good: a statistic with p < 0.05 is not reproduced, one that is
+    not computable is named as such (never counted as reproduced), and "ok" needs at least
+    one computable statistic and none failing."""
+    stats = list(table.index)
+    blank = [s for s in stats if not table.loc[s, "computable"]]
+    bad = [s for s in stats if s not in blank and table.loc[s, "p_value"] < 0.05]
+    good = [s for s in stats if s not in bad and s not in blank]
+    if bad:
+        verdict = (
+            f"The record's {', '.join(bad)} lie outside what the fitted model produces "
+            f"(posterior-predictive p < 0.05): the model does not reproduce these features"
+            + (f"; it does reproduce {', '.join(good)}." if good else ".")
+        )
+    elif good:
+        verdict = (
+            f"{'Every' if not blank else 'Each computable'} checked statistic of the record "
+            "is typical of the fitted model (p >= 0.05)."
+        )
+    else:
+        verdict = "No checked statistic could be computed, so nothing is shown either way."
+    if blank:
+        verdict += (
+            f" Not computable (no finite value on the record or on any predictive record): "
+            f"{', '.join(blank)}."
+        )
+    return verdict, not bad and bool(good)
+
+
 def _ppc(fit, m: int, rng) -> dict[str, Any]:
     """Posterior-predictive records (one per draw, of the observed length) and the statistics
     of :data:`PPC_STATS` on them (:mod:`cardiotone.checks.ppc`)."""
@@ -272,18 +324,7 @@ def _ppc(fit, m: int, rng) -> dict[str, Any]:
     table = ppc_statistics(fit, PPC_STATS)
     cols = ("observed", "predictive_mean", "q03", "q97", "p_value")
     rows = {s: {c: _num(table.loc[s, c]) for c in cols} for s in PPC_STATS}
-    bad = [s for s, r in rows.items() if r["p_value"] is not None and r["p_value"] < 0.05]
-    good = [s for s in PPC_STATS if s not in bad]
-    if bad:
-        verdict = (
-            f"The record's {', '.join(bad)} lie outside what the fitted model produces "
-            f"(posterior-predictive p < 0.05): the model does not reproduce these features"
-            + (f"; it does reproduce {', '.join(good)}." if good else ".")
-        )
-    else:
-        verdict = (
-            "Every checked statistic of the record is typical of the fitted model (p >= 0.05)."
-        )
+    verdict, ok = ppc_verdict(table)
     return {
         "series": series,
         "predicted": statistic_values(series, PPC_STATS),
@@ -291,7 +332,7 @@ def _ppc(fit, m: int, rng) -> dict[str, Any]:
         "table": {
             "rows": rows,
             "verdict": verdict,
-            "ok": not bad,
+            "ok": ok,
             "note": f"{series.shape[0]} records of {series.shape[1]} intervals simulated from "
             "as many posterior draws (rounded to the record's resolution); q03/q97: "
             "equal-tailed 94% predictive interval; p-value: two-sided posterior-predictive, "
@@ -304,17 +345,30 @@ def _ppc(fit, m: int, rng) -> dict[str, Any]:
 
 
 def _goodness(fit, m: int, rng) -> dict[str, Any]:
-    """Time-rescaling KS distances over ``m`` posterior draws, and the KS plot and ACF of the
-    rescaled intervals at one random posterior draw (:mod:`cardiotone.checks.goodness`)."""
-    from .checks.goodness import autocorrelation, goodness, ks_test, rescaled
+    """Time-rescaling KS distances over ``m`` posterior draws, the KS plot and ACF of the
+    rescaled intervals at one random posterior draw, and the verdict: posterior-predictive
+    p-values of the KS distance and of the ACF over lags 1-20
+    (:func:`cardiotone.checks.goodness.predictive_goodness`)."""
+    from .checks.goodness import (
+        ALPHA,
+        FALSE_ALARM,
+        autocorrelation,
+        goodness,
+        ks_test,
+        predictive_goodness,
+        rescaled,
+    )
     from .models import ConstantRates
 
     over = goodness(fit, draws=m, rng=rng)
     u = rescaled(fit.model, _theta_draws(fit, 1, rng)[0], fit.data, rng=rng)
     ks = ks_test(u)
     acf = autocorrelation(u, lags=range(1, min(21, u.size)))
+    pred = predictive_goodness(fit, draws=m, lags=acf.lags, rng=rng)
     summ = over.summary()
     rows = {
+        "posterior-predictive p, KS distance": pred.p_ks,
+        f"posterior-predictive p, ACF of Phi^-1(u) at lags 1-{acf.lags[-1]}": pred.p_acf,
         "KS distance, median over draws": summ["ks_median"],
         "KS distance, 3% quantile": summ["ks_lo94"],
         "KS distance, 97% quantile": summ["ks_hi94"],
@@ -325,18 +379,18 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         "KS p-value at one draw": ks.pvalue,
         "fraction of lags 1-20 outside the ACF band, one draw": acf.fraction_outside,
     }
-    ks_ok = summ["fraction_inside"] >= 0.5
+    ks_ok, acf_ok = pred.p_ks >= ALPHA, pred.p_acf >= ALPHA
     iid = isinstance(fit.model, ConstantRates)  # Case I: iid intervals [16]
-    acf_ok = abs(summ["acf1_median"]) <= summ["acf_band"]
     verdict = (
-        f"Distribution: the rescaled intervals {'are' if ks_ok else 'are NOT'} consistent with "
-        f"Uniform(0, 1) (median KS distance {summ['ks_median']:.3f} against the 95% band "
-        f"{summ['band']:.3f}; {summ['fraction_inside']:.0%} of draws inside). Serial "
-        f"dependence: the lag-1 autocorrelation of Phi^-1(u) is {summ['acf1_median']:.3f} "
-        f"against +-{summ['acf_band']:.3f}, so the model "
+        f"Distribution: the rescaled intervals {'are' if ks_ok else 'are NOT'} as close to "
+        f"Uniform(0, 1) as in records simulated from the fit (posterior-predictive p of the KS "
+        f"distance {pred.p_ks:.2f}). Serial dependence: the autocorrelation of Phi^-1(u) over "
+        f"lags 1-{acf.lags[-1]} is {'within' if acf_ok else 'beyond'} what such records show "
+        f"(p {pred.p_acf:.2f}), so the model "
         + ("leaves no beat-to-beat dependence unexplained." if acf_ok else "leaves beat-to-beat "
            "correlation unexplained"
            + (" (its intervals are iid, so it cannot produce any)." if iid else "."))
+        + f" Rule: consistent unless a p-value is below {ALPHA}; {FALSE_ALARM}"
     )  # fmt: skip
     return {
         "u": u,
@@ -347,11 +401,13 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
         "table": {
             "rows": {k: _num(v) for k, v in rows.items()},
             "verdict": verdict,
-            "ok": bool(ks_ok and acf_ok),
+            "ok": bool(pred.consistent),
             "n": summ["n"],
             "note": f"time rescaling (Brown et al. 2002): u_k = F(RR_k | history), randomised "
-            f"PIT for quantized RR; KS against Uniform(0, 1) for {over.distance.size} "
-            "posterior draws; autocorrelation of Phi^-1(u_k) at lags 1-20.",
+            "PIT for quantized RR (only approximately uniform on rounded beat times); KS "
+            f"against Uniform(0, 1) for {over.distance.size} posterior draws; autocorrelation "
+            "of Phi^-1(u_k) at lags 1-20; p-values: each draw's record and a record simulated "
+            "from that draw, compared (Gelman, Meng and Stern 1996).",
         },
     }
 
@@ -463,6 +519,15 @@ def _rr_band(edges, predictive) -> np.ndarray:
     return np.quantile(dens, [0.03, 0.5, 0.97], axis=0)
 
 
+def _per_ensemble(var) -> np.ndarray:
+    """A posterior variable (chain = walker, draw = step) as (ensemble, step * walker): one
+    trace per independent ensemble, its walkers interleaved step by step (time order)."""
+    ens = var["ensemble"].values
+    k = np.unique(ens)
+    x = np.asarray(var.values)  # (C * W, n)
+    return np.stack([x[ens == e].T.ravel() for e in k])
+
+
 def _figures(fit, probs, ppc, good, truth, rng) -> dict[str, Any]:
     """All report figures as matplotlib Figures, keyed by file stem."""
     from . import plotting
@@ -470,7 +535,7 @@ def _figures(fit, probs, ppc, good, truth, rng) -> dict[str, Any]:
     data = fit.data
     names = list(fit.model.param_names)
     post = fit.posterior["posterior"]
-    draws = {p: np.asarray(post[p].values) for p in names}
+    draws = {p: _per_ensemble(post[p]) for p in names}
     edges = _histogram_edges(data.rr, data.resolution)
     figs = {
         "rr_histogram": plotting.rr_histogram(
