@@ -22,6 +22,7 @@ import numpy as np
 
 from ._io import atomic_write
 from ._validate import as_rng
+from .checks.identification import identification_section
 from .units import display_unit
 
 __all__ = [
@@ -66,8 +67,7 @@ class Report:
 
 def _num(x) -> float | None:
     """A JSON-safe float (None for NaN/inf)."""
-    x = float(x)
-    return x if math.isfinite(x) else None
+    return float(x) if math.isfinite(float(x)) else None
 
 
 def _theta_draws(fit, m: int, rng) -> np.ndarray:
@@ -412,56 +412,6 @@ def _goodness(fit, m: int, rng) -> dict[str, Any]:
     }
 
 
-def _identification(fit, checks_ok: bool, rng) -> dict[str, Any]:
-    """Which parameters and derived quantities the data identify (posterior contraction and
-    prior edges, :mod:`cardiotone.checks.identification`), and whether the tones may be read
-    as physiology at all: only when the model passes its goodness-of-fit checks."""
-    from .checks.identification import IDENTIFIED, WEAK, identification
-
-    table = identification(fit, rng=rng)
-    rows = {
-        k: {
-            "scale": r["scale"],
-            "contraction": _num(r["contraction"]),
-            "prior_edge": r["prior_edge"],
-            "label": r["label"],
-        }
-        for k, r in table.iterrows()
-    }
-    tones = [k for k in rows if k.startswith("lam_") or k in ("sym", "parasym")]
-    unident = [k for k, r in rows.items() if r["label"] == "not identified"]
-    ident = [k for k, r in rows.items() if r["label"] == "identified"]
-    if not checks_ok:
-        verdict = (
-            "The model fails its goodness-of-fit checks (time rescaling above), so its tones "
-            "are properties of a model the data reject, not measurements of autonomic "
-            "activity: do not read them as physiology."
-        )
-    elif any(t in unident for t in tones):
-        verdict = (
-            "The model passes its checks, but the data do not identify "
-            + ", ".join(t for t in tones if t in unident)
-            + ": their posteriors are set by the prior. Identified: "
-            + (", ".join(ident) if ident else "nothing")
-            + "."
-        )
-    else:
-        verdict = (
-            "The model passes its checks and every tone is at least weakly identified; "
-            "identified: " + (", ".join(ident) if ident else "nothing") + "."
-        )
-    return {
-        "rows": rows,
-        "verdict": verdict,
-        "ok": bool(checks_ok and not any(t in unident for t in tones)),
-        "note": "posterior contraction c = 1 - Var_post / Var_prior (Betancourt 2018) on the "
-        "prior's scale (log for log-uniform priors and for positive derived quantities "
-        f"spanning over a decade); identified: c >= {IDENTIFIED} and not at a prior edge; "
-        f"weak: c >= {WEAK}; not identified: otherwise or at a prior edge "
-        "(Fit.prior_edges). Prior variances from 4000 prior draws in the model's support.",
-    }
-
-
 def _reproducibility(fit, command: str | None) -> dict[str, Any]:
     prov = fit.provenance
     return {
@@ -609,7 +559,7 @@ def report_content(
     content["ppc"] = ppc["table"]
     good = _goodness(fit, ppc_draws, rng)
     content["goodness"] = good["table"]
-    content["identification"] = _identification(fit, good["table"]["ok"], rng)
+    content["identification"] = identification_section(fit, good["table"]["ok"], rng=rng)
     origin = _origin(fit, ppc_draws, rng)
     probs = None
     if origin is not None:

@@ -23,13 +23,15 @@ with every table:
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
 from .._validate import as_rng
 from ..priors import draw_in_support
 
-__all__ = ["IDENTIFIED", "WEAK", "identification"]
+__all__ = ["IDENTIFIED", "WEAK", "identification", "identification_section"]
 
 _LOG_SCALE = ("loguniform", "reciprocal", "lognorm")
 IDENTIFIED = 0.99
@@ -96,3 +98,51 @@ def identification(fit, *, prior_draws: int = 4000, rng=None) -> pd.DataFrame:
             "label": label,
         }
     return pd.DataFrame.from_dict(rows, orient="index")
+
+
+def identification_section(fit, checks_ok: bool, *, rng=None) -> dict[str, Any]:
+    """Which parameters and derived quantities the data identify (posterior contraction and
+    prior edges, :mod:`cardiotone.checks.identification`), and whether the tones may be read
+    as physiology at all: only when the model passes its goodness-of-fit checks."""
+    table = identification(fit, rng=rng)
+    rows = {
+        k: {
+            "scale": r["scale"],
+            "contraction": float(r["contraction"]) if np.isfinite(r["contraction"]) else None,
+            "prior_edge": r["prior_edge"],
+            "label": r["label"],
+        }
+        for k, r in table.iterrows()
+    }
+    tones = [k for k in rows if k.startswith("lam_") or k in ("sym", "parasym")]
+    unident = [k for k, r in rows.items() if r["label"] == "not identified"]
+    ident = [k for k, r in rows.items() if r["label"] == "identified"]
+    if not checks_ok:
+        verdict = (
+            "The model fails its goodness-of-fit checks (time rescaling above), so its tones "
+            "are properties of a model the data reject, not measurements of autonomic "
+            "activity: do not read them as physiology."
+        )
+    elif any(t in unident for t in tones):
+        verdict = (
+            "The model passes its checks, but the data do not identify "
+            + ", ".join(t for t in tones if t in unident)
+            + ": their posteriors are set by the prior. Identified: "
+            + (", ".join(ident) if ident else "nothing")
+            + "."
+        )
+    else:
+        verdict = (
+            "The model passes its checks and every tone is at least weakly identified; "
+            "identified: " + (", ".join(ident) if ident else "nothing") + "."
+        )
+    return {
+        "rows": rows,
+        "verdict": verdict,
+        "ok": bool(checks_ok and not any(t in unident for t in tones)),
+        "note": "posterior contraction c = 1 - Var_post / Var_prior (Betancourt 2018) on the "
+        "prior's scale (log for log-uniform priors and for positive derived quantities "
+        f"spanning over a decade); identified: c >= {IDENTIFIED} and not at a prior edge; "
+        f"weak: c >= {WEAK}; not identified: otherwise or at a prior edge "
+        "(Fit.prior_edges). Prior variances from 4000 prior draws in the model's support.",
+    }
