@@ -425,6 +425,42 @@ def claim_calibration(root: Path):
     return title, overall, text
 
 
+def claim_adequacy(root: Path):
+    """Rule: a model describes the beats of the cohort windows when its median KS distance and
+    its |lag-1 ACF of Phi^-1(u)| are both inside their 95% bands on >= 90% of all 83 windows
+    (the issue's goal); decided only when every window was fitted."""
+    s = _summary(root, "10_model_adequacy")
+    title = (
+        "a race model with history describes real beats (time rescaling: KS and lag-1 ACF "
+        "inside their bands on >= 90% of the 83 cohort windows), with tones the data identify"
+    )
+    if s is None:
+        return title, UNDECIDED, "10_model_adequacy has not been run."
+    rows = {r["model"]: r for r in s["models"]}
+    parts = []
+    for m, r in rows.items():
+        text = f"{m}: both inside on {r['both_inside']:.0%} of {r['windows']}"
+        if "tone_at_prior_edge" in r:
+            text += f" (a tone at a prior edge on {r['tone_at_prior_edge']:.0%})"
+        parts.append(text)
+    hist = [r for m, r in rows.items() if m.startswith("history")]
+    best = max(hist, key=lambda r: r["both_inside"], default=None)
+    complete = s["records"] == 83 and not s.get("quick")
+    if best is None or not complete:
+        verdict = UNDECIDED
+    else:
+        ok = best["both_inside"] >= 0.9 and best["tone_at_prior_edge"] == 0
+        verdict = HOLDS if ok else FAILS
+    text = (
+        f"{s['records']} of {s['records_planned']} windows fitted"
+        + ("" if complete else " (the rule needs all 83)")
+        + ". "
+        + "; ".join(parts)
+        + f". LOO winners: {s['loo_winners']}."
+    )
+    return title, verdict, text
+
+
 CLAIMS = (
     claim_counts,
     claim_histogram,
@@ -434,6 +470,7 @@ CLAIMS = (
     claim_feedback_fits,
     claim_cohort,
     claim_calibration,
+    claim_adequacy,
 )
 
 
