@@ -67,15 +67,21 @@ def _analysis_page(script: Path, section: str | None, page_dir: Path) -> str:
         "analyses are in [RESULTS.md](results.md).",
         "",
     ]
-    if rest.strip():
-        lines += ["## Method", "", "```text", rest.strip(), "```", ""]
+    if rest.strip():  # the docstring is reST: rendered as such
+        rst = rest.strip().splitlines()
+        escape_absolute_values(None, "module", script.stem, None, {}, rst)
+        lines += ["## Method", "", "```{eval-rst}", *rst, "```", ""]
     lines += ["## Results", ""]
     if section is None:
         lines.append(
             "RESULTS.md has no section for this script yet (run it, then `make analyses`)."
         )
     else:
-        lines.append(_relink(section.strip(), script.parent, page_dir))
+        body = section.strip()
+        first, _, after = body.partition("\n\n")
+        if " ".join(first.split()) == lead:  # the lead, already said above
+            body = after
+        lines.append(_relink(body, script.parent, page_dir))
     return "\n".join(lines) + "\n"
 
 
