@@ -64,8 +64,8 @@ docs: $(DOCS_STAMP)
 	echo "docs: docs/_build/html/index.html ($$(( $$(date +%s) - start )) s)"
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests analyses benchmarks
-	$(VENV)/bin/ruff format --check src tests analyses benchmarks
+	$(VENV)/bin/ruff check src tests analyses benchmarks docs
+	$(VENV)/bin/ruff format --check src tests analyses benchmarks docs
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache docs/_build docs/_generated
