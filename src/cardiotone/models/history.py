@@ -1,7 +1,7 @@
 """The race with history: Eq. 16 for every interval, moved by the intervals before it.
 
 MODELS.md, "Beyond the paper". For interval k, with x_j = RR_{k-j} - c (j = 1..p, c =
-``center``):
+``center``)::
 
     thresholds   T_i,k = T_i + s_k,   s_k = sum_j a_j x_j                (one common shift)
     rates        lam_sym,k = lam_sym exp(sum_j b_sym,j x_j),  lam_int,k = lam_int,
