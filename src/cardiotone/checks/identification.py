@@ -4,7 +4,7 @@ A fit can pass every goodness-of-fit check while some of its "tones" are not det
 data at all (MODELS.md, "Identifiability": with inverse-Gaussian thresholds and fast rates the
 RR law stops depending on the rates). The posterior then reproduces the prior there, or piles
 against a prior edge. Following Betancourt (2018, "Calibrating model-based inferences and
-decisions", arXiv:1803.08393), the posterior contraction of a quantity q is
+decisions", arXiv:1803.08393), the posterior contraction of a quantity q is::
 
     c(q) = 1 - Var_post(q) / Var_prior(q),
 

@@ -2,7 +2,7 @@
 
 Barbieri, Matten, Alabi and Brown (2005): the RR interval is the first-passage time of a
 drifting random walk (an integrate-and-fire pacemaker with noise) whose mean follows an
-autoregression on the past intervals (MODELS.md, "Beyond the paper"):
+autoregression on the past intervals (MODELS.md, "Beyond the paper")::
 
     mu_k = theta0 + sum_j theta_j RR_{k-j},
     p(RR_k | past) = sqrt(kappa / (2 pi r^3)) exp(-kappa (r - mu_k)^2 / (2 mu_k^2 r)).
