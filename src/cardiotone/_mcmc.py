@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,29 +67,6 @@ class LogPosterior:
             out[ok] = lp[ok] + self.model.log_likelihood(x[ok], self.data)
         out[np.isnan(out)] = -np.inf
         return out
-
-    def __reduce__(self):
-        # RRSeries holds mapping proxies, which do not pickle: send its fields instead
-        d = self.data
-        fields = {f: getattr(d, f) for f in ("times", "rr", "symbols", "fs", "resolution", "db")}
-        cleaning = None if d.cleaning is None else d.cleaning.to_dict()
-        fields |= {"record": d.record, "meta": _plain(d.meta), "cleaning": cleaning}
-        return (_rebuild_posterior, (self.model, fields, self.priors))
-
-
-def _plain(obj):
-    """Mapping proxies (nested) as dicts."""
-    if isinstance(obj, Mapping):
-        return {k: _plain(v) for k, v in obj.items()}
-    return obj
-
-
-def _rebuild_posterior(model, fields, priors):
-    from .records import CleaningReport, RRSeries
-
-    if fields["cleaning"] is not None:
-        fields = fields | {"cleaning": CleaningReport(**fields["cleaning"])}
-    return LogPosterior(model, RRSeries(**fields), priors)
 
 
 def find_mode(
