@@ -38,6 +38,15 @@ from ..errors import BadInput
 from ..records import CleaningReport, RRSeries
 from . import ectopic as _ectopic
 from .formats import Signal, choose_channels, read_signal
+from .vote import (
+    SEARCH_BACK_VOTE,
+    _drop_extra,
+    _refractory,
+    _search_back,
+    _vote,
+    _vote_rest,
+    _weights,
+)
 
 __all__ = ["DETECTORS", "BeatDetection", "detect_beats"]
 
@@ -49,8 +58,6 @@ APEX_S = 0.075
 CLUSTER_S = 0.06
 MATCH_S = 0.15
 REFRACTORY_S = 0.25
-VOTE_POWER = 12.0
-SEARCH_BACK_VOTE = 0.2
 SEARCH_BACK_PASSES = 8
 
 
@@ -281,156 +288,6 @@ def _apex(y, cand, half):
 # --------------------------------------------------------------------------------------------
 # consensus
 # --------------------------------------------------------------------------------------------
-
-
-def _matched(a, b, tol):
-    """For each element of sorted ``a``: is there an element of sorted ``b`` within tol?"""
-    if a.size == 0 or b.size == 0:
-        return np.zeros(a.size, dtype=bool)
-    j = np.searchsorted(b, a)
-    lo = b[np.clip(j - 1, 0, b.size - 1)]
-    hi = b[np.clip(j, 0, b.size - 1)]
-    return np.minimum(np.abs(a - lo), np.abs(hi - a)) <= tol
-
-
-def _weights(cands, groups, n_win, win, tol):
-    """Per-window quality of every voter, shape (V, n_win): its mean agreement (the F1 of
-    matched beats, bSQI) with the other detectors on the same lead; a voter alone in its group
-    (the pressure pulses, or one detector per lead) is compared with every other voter."""
-    V = len(cands)
-    groups = np.asarray(groups)
-    count = np.stack([np.bincount(c // win, minlength=n_win)[:n_win] for c in cands])
-    f1 = np.zeros((V, V, n_win))
-    for a in range(V):
-        for b in range(a + 1, V):
-            ma = np.bincount(cands[a][_matched(cands[a], cands[b], tol)] // win, minlength=n_win)
-            mb = np.bincount(cands[b][_matched(cands[b], cands[a], tol)] // win, minlength=n_win)
-            tot = count[a] + count[b]
-            f = np.divide(ma[:n_win] + mb[:n_win], tot, out=np.zeros(n_win), where=tot > 0)
-            f1[a, b] = f1[b, a] = f
-    out = np.zeros((V, n_win))
-    for a in range(V):
-        peers = np.flatnonzero((groups == groups[a]) & (np.arange(V) != a))
-        if peers.size == 0:
-            peers = np.flatnonzero(np.arange(V) != a)
-        if peers.size:
-            out[a] = f1[a, peers].mean(axis=0)
-    return out
-
-
-def _vote(cands, weights, win, gap, power=VOTE_POWER):
-    """Clusters of candidates (gaps > ``gap`` samples split them) and their weighted vote."""
-    t = np.concatenate(cands)
-    v = np.concatenate([np.full(c.size, i) for i, c in enumerate(cands)])
-    order = np.argsort(t, kind="stable")
-    t, v = t[order], v[order]
-    if t.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
-    cid = np.r_[0, np.cumsum(np.diff(t) > gap)]
-    n_cl = int(cid[-1]) + 1
-    w = weights**power
-    n_win = weights.shape[1]
-    centre = np.zeros(n_cl)
-    np.add.at(centre, cid, t)
-    size = np.bincount(cid, minlength=n_cl)
-    centre = centre / size
-    k = np.minimum((centre // win).astype(np.int64), n_win - 1)
-    # each voter counts once per cluster
-    pair = np.unique(cid * len(cands) + v)
-    pc, pv = pair // len(cands), pair % len(cands)
-    got = np.zeros(n_cl)
-    np.add.at(got, pc, w[pv, k[pc]])
-    total = w.sum(axis=0)[k]
-    frac = np.divide(got, total, out=np.zeros(n_cl), where=total > 0)
-    # the beat sits at the median candidate of its cluster
-    med = np.empty(n_cl, dtype=np.int64)
-    bounds = np.r_[0, np.flatnonzero(np.diff(cid)) + 1, t.size]
-    for i in range(n_cl):
-        seg = t[bounds[i] : bounds[i + 1]]
-        med[i] = seg[(seg.size - 1) // 2]
-    return med, frac, k
-
-
-def _refractory(beats, frac, gap):
-    """Of two beats closer than ``gap`` samples keep the one nearer the middle of its
-    neighbours (an artifact or a T wave breaks the rhythm; the QRS keeps it), one pair at a
-    time from the start."""
-    beats, frac = beats.copy(), frac.copy()
-    keep = np.ones(beats.size, dtype=bool)
-    close = np.flatnonzero(np.diff(beats) < gap)
-    for i in close:
-        if not (keep[i] and keep[i + 1]):
-            continue
-        prev = beats[:i][keep[:i]]
-        nxt = beats[i + 2 :][keep[i + 2 :]]
-        if prev.size and nxt.size:
-            mid = 0.5 * (prev[-1] + nxt[0])
-            drop = i if abs(beats[i] - mid) > abs(beats[i + 1] - mid) else i + 1
-        else:
-            drop = i if frac[i] < frac[i + 1] else i + 1
-        keep[drop] = False
-    return beats[keep], frac[keep]
-
-
-def _local_median(beats):
-    """Running median (21 intervals) of the intervals between ``beats``, one per interval."""
-    import pandas as pd
-
-    rr = np.diff(beats).astype(float)
-    return pd.Series(rr).rolling(21, center=True, min_periods=1).median().to_numpy()
-
-
-def _drop_extra(beats, frac, *, sure=0.9):
-    """Remove weakly voted beats that split a normal interval into two short ones (both under
-    0.7 of the local median, their sum within 25% of it): artifacts that most voters took."""
-    if beats.size < 5:
-        return beats, frac
-    med = _local_median(beats)
-    rr = np.diff(beats)
-    i = np.arange(1, beats.size - 1)  # inner beats: interval i-1 before, i after
-    m = 0.5 * (med[i - 1] + med[i])
-    odd = (rr[i - 1] < 0.7 * m) & (rr[i] < 0.7 * m) & (np.abs(rr[i - 1] + rr[i] - m) < 0.25 * m)
-    odd &= frac[i] < sure
-    keep = np.ones(beats.size, dtype=bool)
-    keep[i[odd]] = False
-    return beats[keep], frac[keep]
-
-
-def _vote_rest(cands, weights, win, gap, spare):
-    """The clusters of :func:`_vote` picked by ``spare`` (their samples and votes)."""
-    med, frac, _ = _vote(cands, weights, win, gap)
-    return med[spare], frac[spare]
-
-
-def _search_back(beats, frac, spare, spare_frac):
-    """Add back a rejected cluster (vote >= SEARCH_BACK_VOTE) lying inside an interval over
-    1.5 times the local median, at least 0.3 of the median from both ends (a beat most
-    detectors missed: wide or small ventricular beats), the best-voted first."""
-    if beats.size < 5 or spare.size == 0:
-        return beats, frac
-    fresh = ~np.isin(spare, beats)
-    spare, spare_frac = spare[fresh], spare_frac[fresh]
-    med = _local_median(beats)
-    j = np.searchsorted(beats, spare) - 1
-    ok = (j >= 0) & (j < beats.size - 1)
-    j, spare, spare_frac = j[ok], spare[ok], spare_frac[ok]
-    rr = beats[j + 1] - beats[j]
-    m = med[j]
-    fit = (rr > 1.5 * m) & (spare - beats[j] > 0.3 * m) & (beats[j + 1] - spare > 0.3 * m)
-    if not fit.any():
-        return beats, frac
-    order = np.argsort(-spare_frac[fit], kind="stable")
-    add, add_f, used = [], [], set()
-    for s_, f_, jj in zip(spare[fit][order], spare_frac[fit][order], j[fit][order], strict=True):
-        if jj in used:
-            continue
-        used.add(jj)
-        add.append(s_)
-        add_f.append(f_)
-    b = np.r_[beats, add]
-    f = np.r_[frac, add_f]
-    o = np.argsort(b, kind="stable")
-    return b[o], f[o]
 
 
 def _pressure_voter(pulses, ecg_beats, fs):
