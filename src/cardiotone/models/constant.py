@@ -10,6 +10,10 @@ Likelihoods (see MODELS.md, "Measurement resolution"):
 - ``density``: each RR an exact point, log L = sum_k log p(RR_k)                       [16]
 - ``censored``: each RR known only to its sampling bin,
   log L = sum_k log(F(RR_k + d/2) - F(RR_k - d/2)), d = ``data.resolution``.
+- ``rounded``: the exact likelihood of beat times rounded to their samples, where neighbouring
+  intervals share the unknown offset of their common beat (MODELS.md, "Rounded beat times"):
+  the forward recursion of :mod:`._rounded` over each beat's offset inside its sample, with
+  the transitions computed once per distinct RR value.
 
 Fast paths (chosen by ``method="auto"``) are vectorised over theta rows: Eq. 16 through the
 sufficient statistics of [26] (one sort, then a binary search per theta); every other case on
@@ -27,14 +31,14 @@ import numpy as np
 
 from .._validate import as_rng
 from ..errors import BadInput
-from . import _eq16, thresholds
+from . import _eq16, _rounded, thresholds
 from .base import Model
 
 __all__ = ["ConstantRates", "LikelihoodChoice"]
 
 CHANNELS = ("sym", "int", "vag")
 THRESHOLDS = ("fixed", "inverse_gaussian", "pareto")
-LIKELIHOODS = ("censored", "density")
+LIKELIHOODS = ("censored", "density", "rounded")
 _SHAPE_NAME = {"inverse_gaussian": "kappa", "pareto": "alpha"}
 _CHUNK = 1 << 21  # elements of the largest temporary in a direct/distinct-value evaluation
 
@@ -59,6 +63,7 @@ class _Prepared:
     counts: np.ndarray  # their multiplicities (float64, for matmul)
     inverse: np.ndarray  # rr == values[inverse]
     resolution: float | None
+    restart: np.ndarray  # True where an interval starts after a gap (and the first)
 
 
 _PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -82,6 +87,7 @@ def _prepare(data) -> _Prepared:
             counts=counts.astype(np.float64),
             inverse=inverse,
             resolution=data.resolution,
+            restart=~data.contiguous,
         )
         _PREPARED[data] = prep
     return prep
@@ -96,10 +102,14 @@ class ConstantRates(Model):
         Threshold times T_i: fixed [10-12]; inverse Gaussian with means ``T_*`` and shapes
         ``kappa_*``; Pareto with scales ``T_*`` and shapes ``alpha_*`` (MODELS.md, "Random
         threshold times").
-    likelihood : {"censored", "density"}
-        ``censored`` uses each RR's sampling bin of width ``data.resolution`` and falls back
-        to ``density`` (Eq. 16) when the resolution is unknown; :meth:`likelihood_for` says
-        which one is used for a data set and why.
+    likelihood : {"censored", "density", "rounded"}
+        ``censored`` uses each RR's sampling bin of width ``data.resolution``; ``rounded`` the
+        exact likelihood of the beat times rounded to their samples (:mod:`._rounded`). Both
+        fall back to ``density`` (Eq. 16) when the resolution is unknown;
+        :meth:`likelihood_for` says which one is used for a data set and why.
+    cells : int
+        Offset cells per sample of the ``rounded`` recursion (its discretisation; error
+        O(1/cells^2), see :mod:`._rounded`). Ignored by the other likelihoods.
 
     Notes
     -----
@@ -107,22 +117,30 @@ class ConstantRates(Model):
     T_vag`` (s), then ``kappa_*`` (s) or ``alpha_*`` (dimensionless) for random thresholds.
     Support: every rate >= 0 with Lam = sum > 0 (a rate of exactly 0 is denervation),
     0 < T_sym < T_int < T_vag, shapes > 0, all finite; with data, also T_sym <= min RR (fixed
-    thresholds, ``density``), T_sym < min RR (Pareto, ``density``) or T_sym < min RR + d/2
-    (``censored``): below these the likelihood is 0. Off the support the log-likelihood is
-    -inf, never an exception; a malformed theta (shape, NaN) raises BadInput naming the
-    parameter.
+    thresholds, ``density``), T_sym < min RR (Pareto, ``density``), T_sym < min RR + d/2
+    (``censored``) or T_sym < min RR + d (1 - 1 / (2 cells)) (``rounded``: the longest
+    exact interval the discretised recursion reaches): below these the likelihood is 0. Off
+    the support the log-likelihood is -inf, never an exception; a malformed theta (shape,
+    NaN) raises BadInput naming the parameter.
 
     ``log_likelihood`` caches the sorted data and its distinct values per RRSeries object
     (RRSeries is immutable), so repeated calls (MCMC) do not redo them.
     """
 
-    def __init__(self, thresholds: str = "fixed", likelihood: str = "censored"):
+    def __init__(
+        self,
+        thresholds: str = "fixed",
+        likelihood: str = "censored",
+        *,
+        cells: int = _rounded.CELLS,
+    ):
         if thresholds not in THRESHOLDS:
             raise BadInput(f"thresholds={thresholds!r}; choose one of {THRESHOLDS}")
         if likelihood not in LIKELIHOODS:
             raise BadInput(f"likelihood={likelihood!r}; choose one of {LIKELIHOODS}")
         self.thresholds = thresholds
         self.likelihood = likelihood
+        self.cells = _rounded._check_cells(cells)
         self.name = f"constant_{thresholds}_{likelihood}"
         names = [f"lam_{c}" for c in CHANNELS] + [f"T_{c}" for c in CHANNELS]
         if thresholds != "fixed":
@@ -130,7 +148,10 @@ class ConstantRates(Model):
         self.param_names = tuple(names)
 
     def config(self) -> dict[str, Any]:
-        return {"name": self.name, "thresholds": self.thresholds, "likelihood": self.likelihood}
+        out = {"name": self.name, "thresholds": self.thresholds, "likelihood": self.likelihood}
+        if self.likelihood == "rounded":
+            out["cells"] = self.cells
+        return out
 
     # ----------------------------------------------------------------- parameters
     def _split(self, arr: np.ndarray):
@@ -153,10 +174,13 @@ class ConstantRates(Model):
 
     def _first_threshold_ok(self, T1: np.ndarray, prep: _Prepared, likelihood: str) -> np.ndarray:
         """Where the smallest RR (or its bin) can be reached: T_sym <= min RR for Eq. 16;
-        strict for Pareto (its density vanishes at T_sym); T_sym < min RR + d/2 if censored.
-        Inverse-Gaussian thresholds reach every r > 0."""
+        strict for Pareto (its density vanishes at T_sym); T_sym < min RR + d/2 if censored;
+        T_sym < min RR + d (1 - 1/(2 cells)) if rounded (the longest exact interval of the
+        discretised recursion). Inverse-Gaussian thresholds reach every r > 0."""
         if self.thresholds == "inverse_gaussian":
             return np.ones(T1.shape, dtype=bool)
+        if likelihood == "rounded":
+            return prep.rmin + prep.resolution * (1.0 - 0.5 / self.cells) > T1
         if likelihood == "censored":
             return prep.rmin + 0.5 * prep.resolution > T1
         if self.thresholds == "pareto":
@@ -232,14 +256,21 @@ class ConstantRates(Model):
         return self.likelihood if resolution is not None else "density"
 
     def likelihood_for(self, data) -> LikelihoodChoice:
-        """Which likelihood is used for ``data`` and why (``censored`` needs a resolution)."""
+        """Which likelihood is used for ``data`` and why (``censored`` and ``rounded`` need a
+        resolution)."""
         if self._likelihood_name(data.resolution) == "density":
             if self.likelihood == "density":
                 return LikelihoodChoice("density", "Eq. 16 density, as configured")
             return LikelihoodChoice(
                 "density",
-                "data.resolution is unknown, so the censored likelihood falls back to the "
-                "Eq. 16 density (give RRSeries.from_rr(..., resolution=) to censor)",
+                f"data.resolution is unknown, so the {self.likelihood} likelihood falls back to "
+                "the Eq. 16 density (give RRSeries.from_rr(..., resolution=) to use it)",
+            )
+        if self.likelihood == "rounded":
+            return LikelihoodChoice(
+                "rounded",
+                f"beat times rounded to samples of {data.resolution:g} s, forward recursion "
+                f"over {self.cells} offset cells per sample",
             )
         return LikelihoodChoice(
             "censored", f"each RR censored to its bin of width {data.resolution:g} s"
@@ -259,8 +290,9 @@ class ConstantRates(Model):
             If True, return the per-interval terms, shape (..., N) (for LOO).
         method : {"auto", "fast", "direct"}
             ``auto``/``fast``: Eq. 16 by the sufficient statistics of [26] (O(log N) per theta
-            after one sort), otherwise on the distinct values with counts; ``direct``: one
-            kernel evaluation per interval (for tests and benchmarks).
+            after one sort), otherwise on the distinct values with counts (``rounded``: its
+            transitions once per distinct value); ``direct``: one kernel evaluation (or one
+            set of transitions) per interval (for tests and benchmarks).
 
         Returns
         -------
@@ -281,7 +313,10 @@ class ConstantRates(Model):
         ok &= self._first_threshold_ok(flat[:, 3], prep, lik)
         every = bool(ok.all())
         rows = flat if every else flat[ok]
-        if method == "direct":
+        if lik == "rounded":
+            vals = self._rounded_terms(rows, prep, distinct=method != "direct")
+            vals = vals if pointwise else vals.sum(axis=-1)
+        elif method == "direct":
             vals = self._terms(prep.rr, rows, prep, lik, distinct=False)
             vals = vals if pointwise else vals.sum(axis=-1)
         elif pointwise:
@@ -315,6 +350,32 @@ class ConstantRates(Model):
                 lo = np.maximum(x - half, 0.0)
                 out[:, i : i + step] = kern.log_bin_prob(lo, x + half, *batch, **kw)
         return out
+
+    def _rounded_terms(self, rows, prep: _Prepared, *, distinct: bool) -> np.ndarray:
+        """Pointwise rounded log-likelihood (m, N) for admissible rows: the transitions of
+        every distinct RR value (or of every interval), then the forward recursion."""
+        kern = self._kernels()
+        kw = {} if self.thresholds == "fixed" else {"shared_edges": True}
+        values, index = (
+            (prep.values, prep.inverse) if distinct else (prep.rr, np.arange(prep.rr.size))
+        )
+        step = max(1, self._chunk_size(max(rows.shape[0], 1)) // (2 * self.cells - 1))
+        T = np.empty((rows.shape[0], values.size, 2 * self.cells - 1))
+        scale = np.empty((rows.shape[0], values.size))
+        for i in range(0, values.size, step):
+            sl = slice(i, i + step)
+
+            def log_bin_prob(lo, hi, rows=rows):
+                shape = (rows.shape[0], *lo.shape)
+                out = kern.log_bin_prob(
+                    lo.ravel(), hi.ravel(), *self._batch(rows[:, None, :]), **kw
+                )
+                return out.reshape(shape)
+
+            T[:, sl], scale[:, sl] = _rounded.transitions(
+                log_bin_prob, values[sl], prep.resolution, cells=self.cells
+            )
+        return _rounded.forward(T, scale, index, prep.restart)
 
     def origin_probabilities(self, theta, data) -> np.ndarray:
         """Posterior probability that the beat ending each interval came from channel
@@ -415,7 +476,8 @@ class ConstantRates(Model):
     def pit(self, theta, data, *, rng=None) -> np.ndarray:
         """Probability-integral transform u_k = F(RR_k), Uniform(0, 1) under the model; for
         quantised data (known resolution d) the randomised PIT u = F(r - d/2) + V (F(r + d/2)
-        - F(r - d/2)), V ~ U(0, 1). Shape theta.shape[:-1] + (N,)."""
+        - F(r - d/2)), V ~ U(0, 1) (also under ``rounded``: the bin of each interval, without
+        the coupling of neighbouring intervals). Shape theta.shape[:-1] + (N,)."""
         self.check_data(data)
         r = data.rr
         d = data.resolution

@@ -1,0 +1,192 @@
+"""The exact likelihood of rounded beat times: a forward recursion over each beat's offset
+inside its sample (MODELS.md, "Rounded beat times").
+
+An annotator records beat k at sample s_k; the true time is t_k = (s_k + o_k) d with the offset
+o_k in (-1/2, 1/2) and d the resolution. The recorded interval is R_k = (s_k - s_{k-1}) d and
+the exact one X_k = R_k + (o_k - o_{k-1}) d, so neighbouring intervals share an offset. The
+likelihood of a contiguous run of beats 0..n is
+
+    P(s_1..s_n | s_0) = int do_0 ... do_n  prod_k d p_k(R_k + (o_k - o_{k-1}) d),   o_0 ~ U,
+
+with p_k the model's conditional density of the exact interval k. It is evaluated forward:
+with a_{k-1} the law of o_{k-1} given s_0..s_{k-1},
+
+    c_k = P(s_k | s_0..s_{k-1})
+        = int a_{k-1}(o) [F_k(R_k + (1/2 - o) d) - F_k(R_k - (1/2 + o) d)] do,
+
+and log L = sum_k log c_k (the pointwise terms, one per interval). A cleaning gap restarts the
+chain: the interval after a gap starts at a beat whose offset is again uniform.
+
+Discretisation
+--------------
+The sample is cut into M cells of width h = 1/M (``cells``); a_k is kept as the mass of each
+cell, and within the recursion the mass of source cell j sits at its centre c_j. The mass
+moved from cell j to cell j' is then an exact CDF difference,
+
+    T_m = F_k(R_k + (m + 1/2) h d) - F_k(R_k + (m - 1/2) h d),   m = j' - j,
+
+so one interval needs the 2M - 1 bin probabilities of a grid of width h d around R_k (a
+Toeplitz M x M transition) and M^2 operations per theta row. M = 1 is the ``censored``
+likelihood (each interval's own bin, no coupling); M -> inf is the exact likelihood.
+
+Error bound. Moving an offset by at most h/2 inside its cell moves the exact interval by at
+most h d / 2, so every transition row changes in total (over its target cells) by at most
+(h d / 2) V_k, where V_k is the total variation of p_k over [R_k - d, R_k + d]. Hence each
+step's conditional probability has relative error at most
+
+    eps_k = (h d / 2) V_k / min_o P(s_k | o_{k-1} = o),
+
+a first-order bound (:func:`error_bound` evaluates its ingredients for a model on a grid). The
+midpoint placement is symmetric, so the error is in fact of second order, O(h^2): measured on
+300 simulated Case I intervals at 128 Hz with thresholds inside the data, the log-likelihood
+error is 0.38 nat at M = 1 (censored), 0.025 at M = 4, 1.5e-3 at M = 16 and 2e-4 at M = 32
+(tests/test_rounded.py checks the convergence against a brute-force nested quadrature).
+
+The model supplies its law through ``log_bin_prob(lo, hi)``: log(F_k(hi) - F_k(lo)) for every
+theta row and transition class k (the differences, not F itself, so that models evaluate
+them without cancellation in the tails, as the censored kernels already do).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..errors import BadInput
+
+__all__ = ["CELLS", "bin_edges", "forward", "log_likelihood", "transitions"]
+
+CELLS = 16
+"""Default number of offset cells per sample (log-likelihood error ~1e-3 nat per 300 intervals
+near the thresholds, much less away from them)."""
+
+_CHUNK = 1 << 21  # elements of the largest temporary in a transition evaluation
+
+
+def _check_cells(cells) -> int:
+    if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
+        raise BadInput(f"cells={cells!r} must be a positive integer")
+    return int(cells)
+
+
+def bin_edges(values, resolution: float, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """The 2M - 1 fine bins of each recorded interval: (lo, hi), each (K, 2M - 1), with
+    lo = R + (m - 1/2) h d and hi = R + (m + 1/2) h d for m = -(M - 1) .. M - 1."""
+    cells = _check_cells(cells)
+    m = np.arange(-(cells - 1), cells, dtype=np.float64)
+    H = resolution / cells
+    v = np.asarray(values, dtype=np.float64)[:, None]
+    return v + (m - 0.5) * H, v + (m + 0.5) * H
+
+
+def transitions(
+    log_bin_prob: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    values,
+    resolution: float,
+    *,
+    cells: int = CELLS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Scaled Toeplitz transitions of every transition class.
+
+    Parameters
+    ----------
+    log_bin_prob : callable
+        ``log_bin_prob(lo, hi)`` with ``lo``, ``hi`` of shape (K, S) returns (B, K, S):
+        log(F_k(hi) - F_k(lo)) for each of B theta rows and each class k (the row k of
+        ``values``), where F_k is the CDF of the exact interval of class k.
+    values : array (K,)
+        Recorded interval of each class (s).
+    resolution : float
+        Sample width d (s).
+    cells : int
+        M, the offset cells per sample.
+
+    Returns
+    -------
+    T : ndarray (B, K, 2M - 1)
+        exp(log T_m - s_k): the transition entries scaled by their largest one per row and
+        class (0 where the interval is impossible).
+    scale : ndarray (B, K)
+        s_k, the log of that largest entry (-inf where every entry is 0).
+    """
+    lo, hi = bin_edges(values, resolution, cells)
+    logt = np.asarray(log_bin_prob(lo, hi), dtype=np.float64)
+    scale = np.max(logt, axis=-1)
+    safe = np.where(np.isfinite(scale), scale, 0.0)
+    return np.exp(logt - safe[..., None]), scale
+
+
+def forward(T: np.ndarray, scale: np.ndarray, index, restart) -> np.ndarray:
+    """The forward recursion (numpy): log c_k for every theta row and interval.
+
+    Parameters
+    ----------
+    T, scale : from :func:`transitions`, (B, K, 2M - 1) and (B, K)
+    index : int array (N,)
+        Transition class of each interval.
+    restart : bool array (N,)
+        True where the interval starts at a beat whose offset is uniform in its sample (the
+        first interval and every interval after a cleaning gap).
+
+    Returns
+    -------
+    ndarray (B, N): log P(s_k | earlier beats of its contiguous run); -inf where impossible.
+    """
+    index = np.asarray(index)
+    restart = np.asarray(restart, dtype=bool)
+    B, _, width = T.shape
+    M = (width + 1) // 2
+    j = np.arange(M)
+    toeplitz = j[None, :] - j[:, None] + (M - 1)  # [source j, target j'] -> m + M - 1
+    out = np.empty((B, index.size))
+    a = np.full((B, M), 1.0 / M)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k, (cls, fresh) in enumerate(zip(index.tolist(), restart.tolist(), strict=True)):
+            if fresh:
+                a[:] = 1.0 / M
+            P = T[:, cls][:, toeplitz]  # (B, M, M)
+            new = np.einsum("bj,bjk->bk", a, P)
+            c = new.sum(axis=1)
+            out[:, k] = np.log(c) + scale[:, cls]
+            a = new / c[:, None]
+            a[~(c > 0)] = 1.0 / M  # an impossible interval: -inf already, keep a valid state
+    return out
+
+
+def log_likelihood(
+    log_bin_prob, values, index, restart, resolution: float, *, cells: int = CELLS
+) -> np.ndarray:
+    """Pointwise log-likelihood (B, N) of rounded beat times: :func:`transitions` of the
+    classes ``values`` then :func:`forward` over the intervals (``index`` maps each interval
+    to its class; ``restart`` marks the intervals starting after a gap, and the first)."""
+    if not resolution > 0:
+        raise BadInput(f"the rounded likelihood needs a resolution > 0, got {resolution!r}")
+    T, scale = transitions(log_bin_prob, values, resolution, cells=cells)
+    return forward(T, scale, index, restart)
+
+
+def error_bound(pdf, values, resolution: float, *, cells: int = CELLS, points: int = 2001):
+    """Ingredients of the first-order error bound eps_k of the module docstring, per class.
+
+    ``pdf(x)`` with x (K, S) returns p_k(x) (B, K, S). Returns eps (B, K): (h d / 2) V_k /
+    min_o P(s_k | o), with V_k the total variation of p_k on a grid of ``points`` over
+    [R_k - d, R_k + d] (a lower estimate of V_k when p_k jumps between grid points) and the
+    minimum over o on the same grid of the exact bin probability, by the trapezoid rule.
+    """
+    cells = _check_cells(cells)
+    v = np.asarray(values, dtype=np.float64)[:, None]
+    u = np.linspace(-1.0, 1.0, points)
+    p = np.asarray(pdf(v + u * resolution), dtype=np.float64)  # (B, K, S)
+    tv = np.sum(np.abs(np.diff(p, axis=-1)), axis=-1)
+    # P(s_k | o) = d * int_{-1/2}^{1/2} p(R + (o' - o) d) do' for o on the grid of u
+    du = u[1] - u[0]
+    half = (points - 1) // 4  # grid steps in half a sample
+    cum = np.concatenate(
+        [np.zeros(p.shape[:-1] + (1,)), np.cumsum(0.5 * (p[..., 1:] + p[..., :-1]) * du, -1)],
+        axis=-1,
+    )
+    centres = np.arange(half, points - half)
+    prob = resolution * (cum[..., centres + half] - cum[..., centres - half])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 0.5 * resolution / cells * tv / prob.min(axis=-1)
