@@ -55,11 +55,19 @@ import numpy as np
 
 from ..errors import BadInput
 
-__all__ = ["CELLS", "bin_edges", "forward", "log_likelihood", "transitions"]
+__all__ = [
+    "CELLS",
+    "bin_edges",
+    "error_bound",
+    "forward",
+    "forward_numpy",
+    "log_likelihood",
+    "transitions",
+]
 
-CELLS = 16
-"""Default number of offset cells per sample (log-likelihood error ~1e-3 nat per 300 intervals
-near the thresholds, much less away from them)."""
+CELLS = 8
+"""Default number of offset cells per sample: log-likelihood error 3e-3 nat on 300 intervals
+with thresholds inside the data (1e-5 per interval), far below a posterior's scale (1 nat)."""
 
 _CHUNK = 1 << 21  # elements of the largest temporary in a transition evaluation
 
@@ -118,6 +126,84 @@ def transitions(
 
 
 def forward(T: np.ndarray, scale: np.ndarray, index, restart) -> np.ndarray:
+    """The forward recursion: log c_k for every theta row and interval, by the compiled
+    kernel (numba; :func:`forward_numpy` is its numpy twin, tested equal to 1e-12).
+
+    Parameters and result as :func:`forward_numpy`.
+    """
+    index = np.ascontiguousarray(index, dtype=np.int64)
+    restart = np.ascontiguousarray(restart, dtype=np.bool_)
+    T = np.ascontiguousarray(T, dtype=np.float64)
+    scale = np.ascontiguousarray(scale, dtype=np.float64)
+    if index.shape != restart.shape:
+        raise BadInput(f"index {index.shape} and restart {restart.shape} differ in shape")
+    out = np.empty((T.shape[0], index.size))
+    _compiled()(T, scale, _geometric(T), index, restart, out)
+    return out
+
+
+def _geometric(T: np.ndarray) -> np.ndarray:
+    """(B, K) True where the transition entries are geometric in m to 1e-13 relative: the
+    exact-interval density is exponential across the whole window (no threshold within a
+    sample of the recorded RR), so the transition has rank one and the kernel takes its
+    O(M) form (the state after it no longer depends on the past)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logt = np.log(T)
+        m = np.arange(T.shape[-1])
+        line = logt[..., :1] + m * (logt[..., 1:2] - logt[..., :1])
+        return np.all(np.abs(logt - line) <= 1e-13, axis=-1)
+
+
+def _forward_loops(T, scale, geometric, index, restart, out):
+    """The recursion of :func:`forward_numpy` as plain loops, for numba to compile; a
+    geometric (rank-one) transition t[jt + i] = t[jt] t[i] / t[0] costs O(M)."""
+    B, _, width = T.shape
+    M = (width + 1) // 2
+    rev = np.empty(M)  # the state in reverse order: new[jt] = sum_i rev[i] T[jt + i]
+    new = np.empty(M)
+    for b in range(B):
+        for k in range(index.size):
+            if k == 0 or restart[k]:
+                rev[:] = 1.0 / M
+            t = T[b, index[k]]
+            c = 0.0
+            if geometric[b, index[k]]:
+                acc = 0.0
+                for i in range(M):
+                    acc += rev[i] * t[i]
+                acc /= t[0]
+                for jt in range(M):
+                    new[jt] = t[jt] * acc
+                    c += new[jt]
+            else:
+                for jt in range(M):
+                    acc = 0.0
+                    for i in range(M):
+                        acc += rev[i] * t[jt + i]
+                    new[jt] = acc
+                    c += acc
+            if c > 0.0:
+                out[b, k] = np.log(c) + scale[b, index[k]]
+                for j in range(M):
+                    rev[M - 1 - j] = new[j] / c
+            else:
+                out[b, k] = -np.inf
+                rev[:] = 1.0 / M
+
+
+_KERNEL = []
+
+
+def _compiled():
+    """The numba-compiled :func:`_forward_loops` (compiled on first use, cached on disk)."""
+    if not _KERNEL:
+        import numba
+
+        _KERNEL.append(numba.njit(cache=True, nogil=True, fastmath=True)(_forward_loops))
+    return _KERNEL[0]
+
+
+def forward_numpy(T: np.ndarray, scale: np.ndarray, index, restart) -> np.ndarray:
     """The forward recursion (numpy): log c_k for every theta row and interval.
 
     Parameters

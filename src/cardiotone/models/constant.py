@@ -366,11 +366,9 @@ class ConstantRates(Model):
             sl = slice(i, i + step)
 
             def log_bin_prob(lo, hi, rows=rows):
-                shape = (rows.shape[0], *lo.shape)
-                out = kern.log_bin_prob(
-                    lo.ravel(), hi.ravel(), *self._batch(rows[:, None, :]), **kw
-                )
-                return out.reshape(shape)
+                lo, hi, inv = _distinct_bins(lo, hi, prep.resolution / self.cells)
+                out = kern.log_bin_prob(lo, hi, *self._batch(rows[:, None, :]), **kw)
+                return out[:, inv]
 
             T[:, sl], scale[:, sl] = _rounded.transitions(
                 log_bin_prob, values[sl], prep.resolution, cells=self.cells
@@ -487,6 +485,17 @@ class ConstantRates(Model):
         hi = self.cdf(r + 0.5 * d, theta)
         v = as_rng(rng).uniform(size=np.broadcast_shapes(lo.shape, hi.shape))
         return lo + v * (hi - lo)
+
+
+def _distinct_bins(lo: np.ndarray, hi: np.ndarray, width: float):
+    """The distinct bins among ``lo``/``hi`` (K, S) and the map back (K, S): the fine bins of
+    RR values on the sampling grid lie on one grid of ``width``, so neighbouring values share
+    most of theirs (an iid law evaluates each once). Off-grid values keep all their bins."""
+    key = np.rint(2.0 * lo / width)
+    if not np.allclose(key * (0.5 * width), lo, rtol=0.0, atol=1e-9 * width):
+        return lo.ravel(), hi.ravel(), np.arange(lo.size).reshape(lo.shape)
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    return lo.ravel()[first], hi.ravel()[first], inv.reshape(lo.shape)
 
 
 def _eq16_sufficient(rows: np.ndarray, prep: _Prepared) -> np.ndarray:

@@ -1,0 +1,217 @@
+"""Rounded beat times: does the exact likelihood of rounded beat times (``rounded``) give
+calibrated posteriors where the per-interval bins (``censored``) do not?
+
+- ``coverage``: REPLICATES series of N intervals simulated from ConstantRates at TRUTH with
+  exact beat times (beat 0 uniform inside its sample), rounded to 1/128 s as sample-index
+  annotations are; each fitted with ConstantRates(likelihood="rounded") and ("censored") by
+  :func:`cardiotone.fit` (the analyses' cohort sampler settings). Coverage of the 94% HDI of
+  every parameter (with its Clopper-Pearson 95% interval), HDI widths and the posterior median
+  of T_sym against the shortest recorded RR.
+- ``nsr001``: the same two fits on nsr001's first 1000 intervals and on the whole cleaned
+  record: posterior medians and 94% HDIs of the thresholds, and where T_sym sits against
+  min RR (the censored likelihood's symptom on the whole record: T_sym at min RR + d/2).
+
+Per-replicate fits are appended to ``fits.csv`` as they finish, so an interrupted run resumes
+(not with --quick). Writes ``fits.csv``, ``coverage.csv/.md``, ``nsr001.csv/.md``,
+``coverage.png`` and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+import pandas as pd
+from _common import describe_fit, figure, parse, run_fit, save_figure, write_json, write_table
+
+STEM = "14_rounded_coverage"
+SEED = 20261216
+REPLICATES = 50
+N = 1000
+RESOLUTION = 1 / 128
+#: truth: rates of nsr001's window fits, thresholds inside the data (T_sym ends up ~1 ms
+#: below the shortest simulated interval, T_int and T_vag in the bulk of the RR histogram)
+TRUTH = {"lam_sym": 1.2, "lam_int": 1.6, "lam_vag": 0.6,
+         "T_sym": 0.503, "T_int": 0.641, "T_vag": 0.797}  # fmt: skip
+LIKELIHOODS = ("rounded", "censored")
+RECORD = "nsr001"
+BEATS = 1000
+
+
+def simulate_rounded(n: int, rng: np.random.Generator):
+    """N exact Case I intervals at TRUTH, beat 0 at a uniform offset inside sample 0, every
+    beat time rounded to its sample: an RRSeries at 1/128 s."""
+    from cardiotone.models import ConstantRates
+    from cardiotone.records import RRSeries
+
+    theta = np.array([TRUTH[p] for p in ConstantRates().param_names])
+    exact = ConstantRates(likelihood="density").simulate(theta, n, rng=rng).rr
+    t = rng.uniform(-0.5, 0.5) * RESOLUTION + np.concatenate([[0.0], np.cumsum(exact)])
+    samples = np.round(t / RESOLUTION)
+    rr = np.diff(samples) * RESOLUTION
+    return RRSeries.from_rr(
+        rr, fs=1 / RESOLUTION, resolution=RESOLUTION, t0=samples[0] * RESOLUTION
+    )
+
+
+def fit_row(likelihood: str, data, seed: int, quick) -> dict:
+    """One fit's summary: per parameter the median and 94% HDI, convergence and wall time."""
+    from cardiotone.models import ConstantRates
+
+    t0 = time.perf_counter()
+    fit = run_fit(ConstantRates(likelihood=likelihood), data, seed=seed, quick=quick,
+                  max_loglik_bytes=2**26)  # fmt: skip
+    wall = time.perf_counter() - t0
+    table = fit.summary()
+    row = {
+        "likelihood": likelihood,
+        "converged": bool(fit.convergence.converged),
+        "steps": int(fit.convergence.n_steps),
+        "wall_s": wall,
+        "min_rr": float(data.rr.min()),
+    }
+    for p in fit.model.param_names:
+        row[f"{p}_median"] = float(table.loc[p, "median"])
+        row[f"{p}_lo"] = float(table.loc[p, "hdi94_lb"])
+        row[f"{p}_hi"] = float(table.loc[p, "hdi94_ub"])
+    row["T_sym_above_min_rr"] = (row["T_sym_median"] - row["min_rr"]) / RESOLUTION
+    return row
+
+
+def coverage_part(args, n_rep: int, n: int) -> pd.DataFrame:
+    """Fit every replicate under both likelihoods (resuming from ``fits.csv``)."""
+    path = args.out / "fits.csv"
+    done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
+    rows = done.to_dict(orient="records")
+    have = {(int(r["replicate"]), r["likelihood"]) for r in rows}
+    for rep in range(n_rep):
+        data = simulate_rounded(n, np.random.default_rng([SEED, rep]))
+        for lik in LIKELIHOODS:
+            if (rep, lik) in have:
+                continue
+            row = {"replicate": rep, **fit_row(lik, data, SEED + rep, args.quick)}
+            rows.append(row)
+            pd.DataFrame(rows).to_csv(path, index=False)
+            print(f"replicate {rep} {lik}: {row['wall_s']:.1f} s, converged {row['converged']}",
+                  file=sys.stderr, flush=True)  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def coverage_table(fits: pd.DataFrame) -> pd.DataFrame:
+    """Coverage of the 94% HDIs per likelihood and parameter, with Clopper-Pearson 95% CIs."""
+    from scipy.stats import binomtest
+
+    out = []
+    for lik, g in fits.groupby("likelihood", sort=False):
+        for p, truth in TRUTH.items():
+            inside = (g[f"{p}_lo"] <= truth) & (truth <= g[f"{p}_hi"])
+            k, n = int(inside.sum()), len(g)
+            ci = binomtest(k, n).proportion_ci(0.95)
+            out.append({
+                "likelihood": lik, "parameter": p, "truth": truth, "fits": n,
+                "covered": k, "coverage": k / n, "ci_lo": ci.low, "ci_hi": ci.high,
+                "median_bias": float((g[f"{p}_median"] - truth).mean()),
+                "hdi_width": float((g[f"{p}_hi"] - g[f"{p}_lo"]).mean()),
+                "converged": int(g["converged"].sum()),
+            })  # fmt: skip
+    return pd.DataFrame(out)
+
+
+def nsr001_part(args) -> pd.DataFrame:
+    """Both likelihoods on nsr001's first BEATS intervals and on the whole record."""
+    import cardiotone
+
+    rec = cardiotone.load_record(RECORD, download=False)
+    parts = [("first 300 [QUICK]", rec.window(0, beats=300))] if args.quick else [
+        (f"first {BEATS}", rec.window(0, beats=BEATS)), ("whole record", rec)]  # fmt: skip
+    rows = []
+    for label, data in parts:
+        for lik in LIKELIHOODS:
+            row = fit_row(lik, data, SEED, args.quick)
+            rows.append({"data": label, "intervals": len(data), **row})
+            print(f"{RECORD} {label} {lik}: {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
+    return pd.DataFrame(rows)
+
+
+def plot_coverage(table: pd.DataFrame, out: Path) -> None:
+    fig, axes = figure(size=(7.0, 3.6))
+    ax = axes[0, 0]
+    params = list(TRUTH)
+    x = np.arange(len(params))
+    for j, (lik, g) in enumerate(table.groupby("likelihood", sort=False)):
+        g = g.set_index("parameter").loc[params]
+        ax.errorbar(x + (j - 0.5) * 0.25, g["coverage"], fmt="o", label=lik,
+                    yerr=[g["coverage"] - g["ci_lo"], g["ci_hi"] - g["coverage"]])  # fmt: skip
+    ax.axhline(0.94, color="k", lw=0.8, ls="--")
+    ax.set_xticks(x, params)
+    ax.set_ylabel("coverage of the 94% HDI")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend()
+    ax.set_title("simulated rounded beat times (1/128 s), Clopper-Pearson 95% CIs", fontsize=9)
+    save_figure(fig, out, "coverage")
+
+
+def main(argv=None) -> int:
+    args = parse(STEM, __doc__.splitlines()[0], argv)
+    n_rep, n = (2, 200) if args.quick else (REPLICATES, N)
+    t0 = time.perf_counter()
+    fits = coverage_part(args, n_rep, n)
+    t_cov = time.perf_counter() - t0
+    if args.quick:
+        fits.to_csv(args.out / "fits.csv", index=False)
+    table = coverage_table(fits)
+    settings = describe_fit(args.quick or "cohort")
+    write_table(
+        table,
+        args.out,
+        "coverage",
+        f"{n_rep} series of {n} Case I intervals simulated with exact beat times at the truth, "
+        f"rounded to {RESOLUTION:g} s; coverage of the 94% HDI per likelihood (Clopper-Pearson "
+        f"95% CI), mean bias of the posterior median, mean HDI width; sampler {settings}.",
+    )
+    plot_coverage(table, args.out)
+    t1 = time.perf_counter()
+    rec = nsr001_part(args)
+    t_rec = time.perf_counter() - t1
+    cols = ["data", "intervals", "likelihood", "min_rr", "T_sym_median", "T_sym_lo", "T_sym_hi",
+            "T_sym_above_min_rr", "T_int_median", "T_int_lo", "T_int_hi", "T_vag_median",
+            "T_vag_lo", "T_vag_hi", "lam_sym_median", "lam_int_median", "lam_vag_median",
+            "converged", "wall_s"]  # fmt: skip
+    write_table(
+        rec[cols],
+        args.out,
+        "nsr001",
+        f"{RECORD}: posterior medians and 94% HDIs (s) under both likelihoods; "
+        "T_sym_above_min_rr = (median T_sym - min RR) / d in samples; sampler " + settings + ".",
+    )
+    cov = {
+        f"{r.likelihood}/{r.parameter}": {"coverage": r.coverage, "ci": [r.ci_lo, r.ci_hi]}
+        for r in table.itertuples()
+    }
+    write_json(
+        args.out / "summary.json",
+        {
+            "quick": args.quick,
+            "replicates": n_rep,
+            "n": n,
+            "truth": TRUTH,
+            "sampler": settings,
+            "coverage": cov,
+            "fits_converged": int(fits["converged"].sum()),
+            "fits": len(fits),
+            "fit_wall_s": {lik: float(g["wall_s"].sum()) for lik, g in fits.groupby("likelihood")},
+            "coverage_wall_s": t_cov,
+            "nsr001_wall_s": t_rec,
+            "nsr001": rec[cols].to_dict(orient="records"),
+            "failed": [],
+        },
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
