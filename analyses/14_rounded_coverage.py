@@ -40,6 +40,10 @@ TRUTH = {"lam_sym": 1.2, "lam_int": 1.6, "lam_vag": 0.6,
 LIKELIHOODS = ("rounded", "censored")
 RECORD = "nsr001"
 BEATS = 1000
+#: sampler of the 100 replicate fits: 2 ensembles of 16 walkers (>= 2 ndim), run to the
+#: package's convergence criteria (50 tau, R-hat < 1.01, bulk ESS >= 400); half the cohort's
+#: 32 walkers, which the 50-tau criterion, not the ESS, keeps running
+STUDY_FIT = {"nwalkers": 16, "chains": 2, "max_steps": 6000}
 
 
 def simulate_rounded(n: int, rng: np.random.Generator):
@@ -58,13 +62,23 @@ def simulate_rounded(n: int, rng: np.random.Generator):
     )
 
 
-def fit_row(likelihood: str, data, seed: int, quick) -> dict:
-    """One fit's summary: per parameter the median and 94% HDI, convergence and wall time."""
+def fit_row(likelihood: str, data, seed: int, mode) -> dict:
+    """One fit's summary: per parameter the median and 94% HDI, convergence and wall time.
+    ``mode``: "study" (:data:`STUDY_FIT`) or a key of the analyses' sampler settings."""
+    import warnings
+
+    from cardiotone.inference import fit as cardiotone_fit
     from cardiotone.models import ConstantRates
 
+    model = ConstantRates(likelihood=likelihood)
     t0 = time.perf_counter()
-    fit = run_fit(ConstantRates(likelihood=likelihood), data, seed=seed, quick=quick,
-                  max_loglik_bytes=2**26)  # fmt: skip
+    if mode == "study":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            fit = cardiotone_fit(model, data, rng=seed, progress=False, max_loglik_bytes=2**26,
+                                 **STUDY_FIT)  # fmt: skip
+    else:
+        fit = run_fit(model, data, seed=seed, quick=mode, max_loglik_bytes=2**26)
     wall = time.perf_counter() - t0
     table = fit.summary()
     row = {
@@ -82,23 +96,38 @@ def fit_row(likelihood: str, data, seed: int, quick) -> dict:
     return row
 
 
+def replicate_fit(rep: int, lik: str, n: int, quick) -> dict:
+    """Simulate replicate ``rep`` (its own seed) and fit it under ``lik``."""
+    data = simulate_rounded(n, np.random.default_rng([SEED, rep]))
+    return {"replicate": rep, **fit_row(lik, data, SEED + rep, quick or "study")}
+
+
 def coverage_part(args, n_rep: int, n: int) -> pd.DataFrame:
-    """Fit every replicate under both likelihoods (resuming from ``fits.csv``)."""
+    """Fit every replicate under both likelihoods (resuming from ``fits.csv``), in
+    ``args.jobs`` worker processes."""
+    from concurrent.futures import ProcessPoolExecutor
+
     path = args.out / "fits.csv"
     done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
     rows = done.to_dict(orient="records")
     have = {(int(r["replicate"]), r["likelihood"]) for r in rows}
-    for rep in range(n_rep):
-        data = simulate_rounded(n, np.random.default_rng([SEED, rep]))
-        for lik in LIKELIHOODS:
-            if (rep, lik) in have:
-                continue
-            row = {"replicate": rep, **fit_row(lik, data, SEED + rep, args.quick)}
-            rows.append(row)
-            pd.DataFrame(rows).to_csv(path, index=False)
-            print(f"replicate {rep} {lik}: {row['wall_s']:.1f} s, converged {row['converged']}",
-                  file=sys.stderr, flush=True)  # fmt: skip
-    return pd.DataFrame(rows)
+    todo = [(rep, lik) for rep in range(n_rep) for lik in LIKELIHOODS if (rep, lik) not in have]
+
+    def record(row):
+        rows.append(row)
+        pd.DataFrame(rows).sort_values(["replicate", "likelihood"]).to_csv(path, index=False)
+        print(f"replicate {row['replicate']} {row['likelihood']}: {row['wall_s']:.1f} s, "
+              f"converged {row['converged']}", file=sys.stderr, flush=True)  # fmt: skip
+
+    if args.jobs == 1:
+        for rep, lik in todo:
+            record(replicate_fit(rep, lik, n, args.quick))
+    else:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            futures = [pool.submit(replicate_fit, rep, lik, n, args.quick) for rep, lik in todo]
+            for fut in futures:
+                record(fut.result())
+    return pd.DataFrame(rows).sort_values(["replicate", "likelihood"])
 
 
 def coverage_table(fits: pd.DataFrame) -> pd.DataFrame:
@@ -126,7 +155,7 @@ def nsr001_part(args) -> pd.DataFrame:
     import cardiotone
 
     rec = cardiotone.load_record(RECORD, download=False)
-    parts = [("first 300 [QUICK]", rec.window(0, beats=300))] if args.quick else [
+    parts = [("first 200 [QUICK]", rec.window(0, beats=200))] if args.quick else [
         (f"first {BEATS}", rec.window(0, beats=BEATS)), ("whole record", rec)]  # fmt: skip
     rows = []
     for label, data in parts:
@@ -156,26 +185,42 @@ def plot_coverage(table: pd.DataFrame, out: Path) -> None:
 
 
 def main(argv=None) -> int:
-    args = parse(STEM, __doc__.splitlines()[0], argv)
-    n_rep, n = (2, 200) if args.quick else (REPLICATES, N)
+    def extra(p):
+        p.add_argument("--jobs", type=int, default=1, help="worker processes for the replicates")
+        p.add_argument("--parts", nargs="+", choices=("coverage", "nsr001"),
+                       default=["coverage", "nsr001"], help="what to (re)run")  # fmt: skip
+
+    args = parse(STEM, __doc__.splitlines()[0], argv, extra)
+    n_rep, n = (1, 150) if args.quick else (REPLICATES, N)
     t0 = time.perf_counter()
-    fits = coverage_part(args, n_rep, n)
+    if "coverage" in args.parts:
+        fits = coverage_part(args, n_rep, n)
+    else:
+        fits = pd.read_csv(args.out / "fits.csv")
     t_cov = time.perf_counter() - t0
     if args.quick:
         fits.to_csv(args.out / "fits.csv", index=False)
     table = coverage_table(fits)
     settings = describe_fit(args.quick or "cohort")
+    study = describe_fit(True) if args.quick else (
+        "cardiotone.fit (emcee, " + ", ".join(f"{k}={v}" for k, v in STUDY_FIT.items())
+        + "; stops at R-hat < 1.01, bulk ESS > 400, 50 tau)")  # fmt: skip
     write_table(
         table,
         args.out,
         "coverage",
         f"{n_rep} series of {n} Case I intervals simulated with exact beat times at the truth, "
         f"rounded to {RESOLUTION:g} s; coverage of the 94% HDI per likelihood (Clopper-Pearson "
-        f"95% CI), mean bias of the posterior median, mean HDI width; sampler {settings}.",
+        f"95% CI), mean bias of the posterior median, mean HDI width; sampler {study}.",
     )
     plot_coverage(table, args.out)
     t1 = time.perf_counter()
-    rec = nsr001_part(args)
+    rec_path = args.out / "nsr001_fits.csv"
+    if "nsr001" in args.parts or args.quick or not rec_path.is_file():
+        rec = nsr001_part(args)
+        rec.to_csv(rec_path, index=False)
+    else:
+        rec = pd.read_csv(rec_path)
     t_rec = time.perf_counter() - t1
     cols = ["data", "intervals", "likelihood", "min_rr", "T_sym_median", "T_sym_lo", "T_sym_hi",
             "T_sym_above_min_rr", "T_int_median", "T_int_lo", "T_int_hi", "T_vag_median",
@@ -199,7 +244,8 @@ def main(argv=None) -> int:
             "replicates": n_rep,
             "n": n,
             "truth": TRUTH,
-            "sampler": settings,
+            "sampler": study,
+            "sampler_nsr001": settings,
             "coverage": cov,
             "fits_converged": int(fits["converged"].sum()),
             "fits": len(fits),

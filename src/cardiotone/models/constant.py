@@ -367,6 +367,8 @@ class ConstantRates(Model):
 
             def log_bin_prob(lo, hi, rows=rows):
                 lo, hi, inv = _distinct_bins(lo, hi, prep.resolution / self.cells)
+                if self.thresholds == "fixed":
+                    return _eq16_fine_bins(lo, hi, rows)[:, inv]
                 out = kern.log_bin_prob(lo, hi, *self._batch(rows[:, None, :]), **kw)
                 return out[:, inv]
 
@@ -496,6 +498,33 @@ def _distinct_bins(lo: np.ndarray, hi: np.ndarray, width: float):
         return lo.ravel(), hi.ravel(), np.arange(lo.size).reshape(lo.shape)
     _, first, inv = np.unique(key, return_index=True, return_inverse=True)
     return lo.ravel()[first], hi.ravel()[first], inv.reshape(lo.shape)
+
+
+def _eq16_fine_bins(lo: np.ndarray, hi: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """log(F(hi) - F(lo)) of Eq. 16 for admissible rows (m, 6) and sorted bins (G,), (m, G):
+    a bin with no threshold inside has probability (1 - e^{-Lam (hi - lo)}) / Lam e^{-Lam lo}
+    sum_{T_i <= lo} lam_i e^{Lam T_i}, so its log is one line of arithmetic (the sum scaled by
+    e^{-Lam T_3} as in [26]); the (at most three) bins containing a threshold go through
+    :func:`._eq16.log_bin_prob`."""
+    lam, T = rows[:, 0:3], rows[:, 3:6]
+    Lam = lam.sum(1)[:, None]
+    first = np.searchsorted(lo, T)  # (m, 3): first bin with lo >= T_i
+    g = np.arange(lo.size)
+    with np.errstate(divide="ignore"):
+        logc = np.log((lam * np.exp(Lam * (T - T[:, 2:3]))).cumsum(1))  # (m, 3)
+        out = Lam * (T[:, 2:3] - lo) + np.log(-np.expm1(-Lam * (hi - lo)) / Lam)
+    base = np.where(g >= first[:, 2:3], logc[:, 2:3], -np.inf)
+    base = np.where(g < first[:, 2:3], logc[:, 1:2], base)
+    base = np.where(g < first[:, 1:2], logc[:, 0:1], base)
+    base = np.where(g < first[:, 0:1], -np.inf, base)
+    out += base
+    b, i = np.nonzero(first > 0)
+    k = first[b, i] - 1  # the last bin starting below T_i: T_i inside it if hi > T_i
+    inside = hi[k] > T[b, i]
+    b, k = b[inside], k[inside]
+    if b.size:
+        out[b, k] = _eq16.log_bin_prob(lo[k], hi[k], lam[b], T[b])
+    return out
 
 
 def _eq16_sufficient(rows: np.ndarray, prep: _Prepared) -> np.ndarray:
