@@ -187,13 +187,15 @@ def plot_coverage(table: pd.DataFrame, out: Path) -> None:
 def main(argv=None) -> int:
     def extra(p):
         p.add_argument("--jobs", type=int, default=1, help="worker processes for the replicates")
-        p.add_argument("--parts", nargs="+", choices=("coverage", "nsr001"),
-                       default=["coverage", "nsr001"], help="what to (re)run")  # fmt: skip
+        p.add_argument("--parts", nargs="*", choices=("coverage", "nsr001"),
+                       default=["coverage", "nsr001"],
+                       help="what to run; the tables are written from the stored fits of "
+                            "the others (none: only rewrite the tables)")  # fmt: skip
 
     args = parse(STEM, __doc__.splitlines()[0], argv, extra)
     n_rep, n = (1, 150) if args.quick else (REPLICATES, N)
     t0 = time.perf_counter()
-    if "coverage" in args.parts:
+    if "coverage" in args.parts or args.quick:
         fits = coverage_part(args, n_rep, n)
     else:
         fits = pd.read_csv(args.out / "fits.csv")
@@ -209,23 +211,26 @@ def main(argv=None) -> int:
         table,
         args.out,
         "coverage",
-        f"{n_rep} series of {n} Case I intervals simulated with exact beat times at the truth, "
-        f"rounded to {RESOLUTION:g} s; coverage of the 94% HDI per likelihood (Clopper-Pearson "
-        f"95% CI), mean bias of the posterior median, mean HDI width; sampler {study}.",
+        f"{fits.replicate.nunique()} series of {n} Case I intervals simulated with exact beat "
+        f"times at the truth, rounded to {RESOLUTION:g} s; coverage of the 94% HDI per "
+        f"likelihood (Clopper-Pearson 95% CI), mean bias of the posterior median, mean HDI "
+        f"width; sampler {study}.",
     )
     plot_coverage(table, args.out)
-    t1 = time.perf_counter()
-    rec_path = args.out / "nsr001_fits.csv"
-    if "nsr001" in args.parts or args.quick or not rec_path.is_file():
-        rec = nsr001_part(args)
-        rec.to_csv(rec_path, index=False)
-    else:
-        rec = pd.read_csv(rec_path)
-    t_rec = time.perf_counter() - t1
     cols = ["data", "intervals", "likelihood", "min_rr", "T_sym_median", "T_sym_lo", "T_sym_hi",
             "T_sym_above_min_rr", "T_int_median", "T_int_lo", "T_int_hi", "T_vag_median",
             "T_vag_lo", "T_vag_hi", "lam_sym_median", "lam_int_median", "lam_vag_median",
             "converged", "wall_s"]  # fmt: skip
+    t1 = time.perf_counter()
+    rec_path = args.out / "nsr001_fits.csv"
+    if "nsr001" in args.parts or args.quick:
+        rec = nsr001_part(args)
+        rec.to_csv(rec_path, index=False)
+    elif rec_path.is_file():
+        rec = pd.read_csv(rec_path)
+    else:
+        rec = pd.DataFrame(columns=cols)
+    t_rec = time.perf_counter() - t1
     write_table(
         rec[cols],
         args.out,
