@@ -147,7 +147,9 @@ def coverage_table(fits: pd.DataFrame) -> pd.DataFrame:
                 "hdi_width": float((g[f"{p}_hi"] - g[f"{p}_lo"]).mean()),
                 "converged": int(g["converged"].sum()),
             })  # fmt: skip
-    return pd.DataFrame(out)
+    cols = ["likelihood", "parameter", "truth", "fits", "covered", "coverage", "ci_lo", "ci_hi",
+            "median_bias", "hdi_width", "converged"]  # fmt: skip
+    return pd.DataFrame(out, columns=cols)
 
 
 def nsr001_part(args) -> pd.DataFrame:
@@ -167,6 +169,8 @@ def nsr001_part(args) -> pd.DataFrame:
 
 
 def plot_coverage(table: pd.DataFrame, out: Path) -> None:
+    if table.empty:
+        return
     fig, axes = figure(size=(7.0, 3.6))
     ax = axes[0, 0]
     params = list(TRUTH)
@@ -197,8 +201,10 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     if "coverage" in args.parts or args.quick:
         fits = coverage_part(args, n_rep, n)
-    else:
+    elif (args.out / "fits.csv").is_file():
         fits = pd.read_csv(args.out / "fits.csv")
+    else:  # the coverage part has not run yet: only the nsr001 tables
+        fits = pd.DataFrame(columns=["replicate", "likelihood", "converged", "wall_s"])
     t_cov = time.perf_counter() - t0
     if args.quick:
         fits.to_csv(args.out / "fits.csv", index=False)

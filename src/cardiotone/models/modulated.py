@@ -51,7 +51,7 @@ DEFAULTS = {
     "amp_int": 0.0, "freq_int": 0.1, "phase_int": 0.0,
     "amp_vag": 0.0, "freq_vag": 0.25, "phase_vag": 0.0,
 }  # fmt: skip
-_BIN_NODES = np.polynomial.legendre.leggauss(4)  # a bin is short: Lam * width << 1
+_BIN_NODES = np.polynomial.legendre.leggauss(3)  # a bin is short: Lam * width << 1
 _GAP_NODES = np.polynomial.legendre.leggauss(12)
 _GAP_PIECES = 4  # composite rule over each threshold gap
 _SAFE = {  # stand-in values for rows outside the support (their result is -inf anyway)
