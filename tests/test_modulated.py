@@ -115,3 +115,51 @@ def test_vectorised_support_and_errors():
     with pytest.raises(BadInput, match="neither free"):
         ModulatedRates(free=["lam_sym"])
     assert m.config()["fixed"]["freq_vag"] == 0.25
+
+
+@pytest.mark.parametrize("lik", ["censored", "density"])
+def test_separable_form_equals_direct_trigonometry(lik, rng):
+    """The separable evaluation (frequencies shared by all rows) against the per-row sines,
+    with bins above, straddling and below each threshold."""
+    m = ModulatedRates(likelihood=lik)
+    data = m.simulate(TH, 400, rng=5, resolution=1 / 128, history=np.full(50, 0.7))
+    rows = np.tile(TH, (7, 1))
+    rows[:, 3] = data.rr.min() - rng.uniform(0.0, 0.004, 7)  # T_sym at the shortest RR
+    rows[:, 4:6] = np.sort(rng.choice(np.unique(data.rr)[2:-2], (7, 2), replace=False), 1)
+    rows[:, 4:6] += rng.uniform(-1 / 256, 1 / 256, (7, 2))  # thresholds inside the data
+    rows[:, [6, 8]] = rng.uniform(0, 1, (7, 2))
+    rows[:, [7, 9]] = rng.uniform(0, 2 * np.pi, (7, 2))
+    fast = m.log_likelihood(rows, data, pointwise=True)
+    direct = m.log_likelihood(rows, data, pointwise=True, method="direct")
+    assert np.isfinite(fast).mean() > 0.9
+    np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(direct))
+    ok = np.isfinite(direct)
+    np.testing.assert_allclose(fast[ok], direct[ok], rtol=1e-11, atol=1e-12)
+    # free frequencies differ between rows: the direct route is taken
+    free = ModulatedRates(likelihood=lik, free=[*m.param_names, "freq_vag"])
+    freqs = np.linspace(0.2, 0.3, 7)
+    theta = dict(zip(m.param_names, rows.T, strict=True)) | {"freq_vag": freqs}
+    ref = [ModulatedRates(likelihood=lik, fixed={"freq_vag": f}).log_likelihood(r, data)
+           for r, f in zip(rows, freqs, strict=True)]  # fmt: skip
+    np.testing.assert_allclose(free.log_likelihood(theta, data), ref, rtol=1e-11)
+
+
+def test_cartesian_phase_is_the_same_law():
+    polar = ModulatedRates()
+    cart = ModulatedRates(phase="cartesian")
+    assert cart.param_names[6:] == ("sin_sym", "cos_sym", "sin_vag", "cos_vag")
+    a, phi = TH[[6, 8]], TH[[7, 9]]
+    th = np.concatenate([TH[:6], np.column_stack([a * np.cos(phi), a * np.sin(phi)]).ravel()])
+    data = polar.simulate(TH, 300, rng=2, resolution=1 / 128)
+    assert float(cart.log_likelihood(th, data)) == pytest.approx(
+        float(polar.log_likelihood(TH, data)), rel=1e-12
+    )
+    der = cart.derived(th)
+    np.testing.assert_allclose([der["amp_sym"], der["phase_sym"]], TH[6:8], rtol=1e-12)
+    np.testing.assert_allclose([der["amp_vag"], der["phase_vag"]], TH[8:10], rtol=1e-12)
+    out = th.copy()
+    out[6:8] = 0.8  # amplitude 1.13 > 1
+    assert not cart.support(out) and cart.log_likelihood(out, data) == -np.inf
+    assert cart.config()["phase"] == "cartesian" and "phase" not in polar.config()
+    with pytest.raises(BadInput, match="phase"):
+        ModulatedRates(phase="circular")

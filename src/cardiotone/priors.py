@@ -38,6 +38,9 @@ Defaults (rates in 1/s, times in s)
     the Nyquist frequency of beat-to-beat sampling at 60/min.
 ``phase_*``
     uniform on [0, 2 pi].
+``sin_*``, ``cos_*`` (ModulatedRates' cartesian form: a sin(w t + phi) = s sin(w t) + c cos(w t))
+    uniform on [-1, 1] each; with the model's s^2 + c^2 <= 1, uniform on the unit disc: every
+    modulation vector equally likely, the amplitude's density 2a on [0, 1] and the phase uniform.
 """
 
 from __future__ import annotations
@@ -95,6 +98,8 @@ RULES: tuple[PriorRule, ...] = (
     PriorRule("amp_", "uniform", (0.0, 1.0), "relative modulation depth keeping rates >= 0"),
     PriorRule("freq_", "uniform", (0.01, 0.49), "modulation frequency 0.01-0.5 Hz"),
     PriorRule("phase_", "uniform", (0.0, 2.0 * np.pi), "phase over a full cycle"),
+    PriorRule("sin_", "uniform", (-1.0, 2.0), "modulation coefficient; (sin, cos) on the disc"),
+    PriorRule("cos_", "uniform", (-1.0, 2.0), "modulation coefficient; (sin, cos) on the disc"),
 )
 
 

@@ -51,6 +51,17 @@ DEFAULTS = {
     "amp_int": 0.0, "freq_int": 0.1, "phase_int": 0.0,
     "amp_vag": 0.0, "freq_vag": 0.25, "phase_vag": 0.0,
 }  # fmt: skip
+#: the cartesian form: a sin(w t + phi) = s sin(w t) + c cos(w t), s = a cos phi, c = a sin phi
+PARAMS_CARTESIAN = (
+    *(f"lam_{c}" for c in CHANNELS),
+    *(f"T_{c}" for c in CHANNELS),
+    *(f"{k}_{c}" for c in CHANNELS for k in ("sin", "cos", "freq")),
+)
+DEFAULTS_CARTESIAN = {
+    **{f"{k}_{c}": 0.0 for c in CHANNELS for k in ("sin", "cos")},
+    **{f"freq_{c}": DEFAULTS[f"freq_{c}"] for c in CHANNELS},
+}
+PHASES = ("cartesian", "polar")
 _BIN_NODES = np.polynomial.legendre.leggauss(3)  # a bin is short: Lam * width << 1
 _GAP_NODES = np.polynomial.legendre.leggauss(12)
 _GAP_PIECES = 4  # composite rule over each threshold gap
@@ -59,6 +70,7 @@ _SAFE = {  # stand-in values for rows outside the support (their result is -inf 
     **{f"amp_{c}": 0.0 for c in CHANNELS},
     **{f"freq_{c}": 0.1 for c in CHANNELS},
     **{f"phase_{c}": 0.0 for c in CHANNELS},
+    **{f"{k}_{c}": 0.0 for c in CHANNELS for k in ("sin", "cos")},
     "T_sym": 0.3,
     "T_int": 0.4,
     "T_vag": 0.5,
@@ -80,11 +92,22 @@ class ModulatedRates(PartialModel):
         modulation. Frequencies are fixed unless made free.
     fixed : dict, optional
         Values of the non-free parameters (defaults: amp = 0, phase = 0, freq as above).
+    phase : {"polar", "cartesian"}
+        How each modulation is parametrised: ``polar`` by its amplitude and phase (``amp_i``,
+        ``phase_i``); ``cartesian`` by the coefficients of sin and cos,
+        a_i sin(w t + phi_i) = s_i sin(w t) + c_i cos(w t) (``sin_i`` = a cos phi,
+        ``cos_i`` = a sin phi). The phase is a circular variable: on its interval [0, 2 pi]
+        a posterior near 0 = 2 pi is cut in two and one of weak amplitude spreads over all of
+        it, both of which emcee explores badly; (s, c) has neither edge nor singularity.
+        The posterior then carries ``amp_i`` and ``phase_i`` as derived quantities. Default
+        priors: s, c uniform on [-1, 1] with s^2 + c^2 <= 1 (uniform on the unit disc, so
+        the amplitude's prior density is 2a instead of uniform).
 
     Notes
     -----
     Support: lam_i >= 0 with sum > 0, 0 < T_sym < T_int < T_vag, 0 <= amp_i <= 1, freq_i > 0,
-    0 <= phase_i <= 2 pi (the priors of cardiotone.priors use these names).
+    0 <= phase_i <= 2 pi, or sin_i^2 + cos_i^2 <= 1 (the priors of cardiotone.priors use
+    these names).
     """
 
     name = "modulated"
@@ -96,14 +119,45 @@ class ModulatedRates(PartialModel):
         "amp_sym", "phase_sym", "amp_vag", "phase_vag",
     )  # fmt: skip
 
-    def __init__(self, likelihood: str = "censored", free=None, fixed=None):
+    def __init__(self, likelihood: str = "censored", free=None, fixed=None, *, phase="polar"):
         if likelihood not in ("censored", "density"):
             raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
+        if phase not in PHASES:
+            raise BadInput(f"phase={phase!r}; use one of {PHASES}")
         self.likelihood = likelihood
+        self.phase = phase
+        if phase == "cartesian":
+            self.all_params = PARAMS_CARTESIAN
+            self.defaults = DEFAULTS_CARTESIAN
+            self.default_free = (*self.default_free[:6], "sin_sym", "cos_sym", "sin_vag",
+                                 "cos_vag")  # fmt: skip
         self._init_params(free, fixed)
 
     def config(self) -> dict:
-        return {**super().config(), "likelihood": self.likelihood}
+        out = {**super().config(), "likelihood": self.likelihood}
+        if self.phase != "polar":
+            out["phase"] = self.phase
+        return out
+
+    def full(self, theta) -> dict[str, np.ndarray]:
+        """Every parameter (see PartialModel.full); in the cartesian form also each channel's
+        amplitude and phase, a = hypot(s, c), phi = atan2(c, s) in [0, 2 pi)."""
+        p = super().full(theta)
+        if self.phase == "cartesian":
+            for ch in CHANNELS:
+                s, c = p[f"sin_{ch}"], p[f"cos_{ch}"]
+                p[f"amp_{ch}"] = np.hypot(s, c)
+                p[f"phase_{ch}"] = np.mod(np.arctan2(c, s), 2 * np.pi)
+        return p
+
+    def derived(self, theta) -> dict[str, np.ndarray]:
+        """In the cartesian form, the amplitude and phase of every modulated channel."""
+        if self.phase == "polar":
+            return {}
+        p = self.full(theta)
+        names = [f"{k}_{ch}" for ch in CHANNELS if f"sin_{ch}" in self.param_names
+                 for k in ("amp", "phase")]  # fmt: skip
+        return {n: p[n] for n in names}
 
     # ----------------------------------------------------------------- parameters
     def support(self, theta, data=None) -> np.ndarray:
