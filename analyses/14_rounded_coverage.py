@@ -134,6 +134,8 @@ def coverage_table(fits: pd.DataFrame) -> pd.DataFrame:
     """Coverage of the 94% HDIs per likelihood and parameter, with Clopper-Pearson 95% CIs."""
     from scipy.stats import binomtest
 
+    both = fits.groupby("replicate")["likelihood"].transform("nunique") == len(LIKELIHOODS)
+    fits = fits[both]  # replicates fitted under every likelihood
     out = []
     for lik, g in fits.groupby("likelihood", sort=False):
         for p, truth in TRUTH.items():
@@ -159,11 +161,19 @@ def nsr001_part(args) -> pd.DataFrame:
     rec = cardiotone.load_record(RECORD, download=False)
     parts = [("first 200 [QUICK]", rec.window(0, beats=200))] if args.quick else [
         (f"first {BEATS}", rec.window(0, beats=BEATS)), ("whole record", rec)]  # fmt: skip
-    rows = []
+    path = args.out / "nsr001_fits.csv"
+    done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
+    rows = done.to_dict(orient="records")
+    have = {(r["data"], r["likelihood"]) for r in rows}
     for label, data in parts:
+        if args.window_only and label == "whole record":
+            continue
         for lik in LIKELIHOODS:
+            if (label, lik) in have:
+                continue
             row = fit_row(lik, data, SEED, args.quick)
             rows.append({"data": label, "intervals": len(data), **row})
+            pd.DataFrame(rows).to_csv(path, index=False)
             print(f"{RECORD} {label} {lik}: {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
     return pd.DataFrame(rows)
 
@@ -191,6 +201,11 @@ def plot_coverage(table: pd.DataFrame, out: Path) -> None:
 def main(argv=None) -> int:
     def extra(p):
         p.add_argument("--jobs", type=int, default=1, help="worker processes for the replicates")
+        p.add_argument(
+            "--window-only",
+            action="store_true",
+            help="nsr001 part: the first 1000 intervals only, not the whole record",
+        )
         p.add_argument("--parts", nargs="*", choices=("coverage", "nsr001"),
                        default=["coverage", "nsr001"],
                        help="what to run; the tables are written from the stored fits of "
@@ -231,7 +246,6 @@ def main(argv=None) -> int:
     rec_path = args.out / "nsr001_fits.csv"
     if "nsr001" in args.parts or args.quick:
         rec = nsr001_part(args)
-        rec.to_csv(rec_path, index=False)
     elif rec_path.is_file():
         rec = pd.read_csv(rec_path)
     else:
