@@ -55,7 +55,7 @@ def figures(quick: bool) -> list[Figure]:
 
     n = 200 if quick else 500
     data = cardiotone.load_record("nsr001", download=False).window(0, beats=n)
-    model = ModulatedRates()
+    model = ModulatedRates(phase="polar")  # _rows are (amp, phase) pairs
     th = _rows(64)
     fast = model.log_likelihood(th, data)
     direct = model.log_likelihood(th, data, method="direct")
@@ -79,17 +79,19 @@ def figures(quick: bool) -> list[Figure]:
     if quick:
         options |= {"chains": 2, "max_steps": 1000}
     t_c, ok_c, note_c = _fit(ConstantRates(), data, options)
-    t_m, ok_m, note_m = _fit(model, data, options)
-    ratio = t_m / t_c
-    figs.append(
-        Figure(
-            name=f"fit ModulatedRates vs ConstantRates, nsr001 first {n}, to convergence",
-            ours_s=t_m,
-            baseline="ConstantRates fit, same data and settings",
-            baseline_s=t_c,
-            target=f"<= {TARGET_RATIO:g}x the ConstantRates fit" if not quick else "smoke run",
-            passed=(ratio <= TARGET_RATIO and ok_m and ok_c) if not quick else None,
-            note=f"{ratio:.1f}x; modulated: {note_m}; constant: {note_c}",
+    for phase in ("cartesian", "polar"):
+        t_m, ok_m, note_m = _fit(ModulatedRates(phase=phase), data, options)
+        ratio = t_m / t_c
+        figs.append(
+            Figure(
+                name=f"fit ModulatedRates (phase={phase}) vs ConstantRates, nsr001 first {n}, "
+                "to convergence",
+                ours_s=t_m,
+                baseline="ConstantRates fit, same data and settings",
+                baseline_s=t_c,
+                target=f"<= {TARGET_RATIO:g}x the ConstantRates fit" if not quick else "smoke",
+                passed=(ratio <= TARGET_RATIO and ok_m and ok_c) if not quick else None,
+                note=f"{ratio:.1f}x; modulated: {note_m}; constant: {note_c}",
+            )
         )
-    )
     return figs

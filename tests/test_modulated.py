@@ -12,6 +12,12 @@ from cardiotone.models import ConstantRates
 from cardiotone.models.modulated import ModulatedRates
 from cardiotone.records import RRSeries
 
+
+def _polar(**kw):
+    """The polar form (amp_*, phase_*), in which TH and TH_STRONG are written."""
+    return ModulatedRates(phase="polar", **kw)
+
+
 TH = np.array([4.0, 1.5, 6.0, 0.3, 0.45, 0.6, 0.5, 1.0, 0.8, 4.3])
 TH_STRONG = np.array([12.0, 1.0, 15.0, 0.3, 0.45, 0.6, 1.0, 0.0, 0.9, 2.5])
 
@@ -23,7 +29,7 @@ def _one(r, t0):
 @pytest.mark.parametrize("theta", [TH, TH_STRONG])
 @pytest.mark.parametrize("t0", [13.3, 86_000.7])
 def test_density_integrates_to_one_and_cdf_is_its_integral(theta, t0):
-    m = ModulatedRates(likelihood="density")
+    m = _polar(likelihood="density")
 
     def pdf(r):
         return float(np.exp(m.log_likelihood(theta, _one(r, t0))))
@@ -42,7 +48,7 @@ def test_density_integrates_to_one_and_cdf_is_its_integral(theta, t0):
 
 
 def test_integrated_intensity_against_quadrature(rng):
-    m = ModulatedRates()
+    m = _polar()
     coef = m._coef(m.full(TH_STRONG[None, :]))
     t0 = np.array([5.0, 1234.5])
     u = rng.uniform(0, 1.5, (1, 2, 3))
@@ -58,7 +64,7 @@ def test_integrated_intensity_against_quadrature(rng):
 
 
 def test_censored_bin_is_cdf_difference():
-    m = ModulatedRates(likelihood="censored")
+    m = _polar(likelihood="censored")
     d = RRSeries.from_rr(np.array([0.43, 0.61, 0.8, 0.302]), resolution=1 / 128, t0=7.0)
     ll = m.log_likelihood(TH, d, pointwise=True)
     t0 = d.times - d.rr
@@ -72,7 +78,7 @@ def test_censored_bin_is_cdf_difference():
 def test_no_modulation_is_constant_rates(lik, rng):
     rr = np.round((0.5 + rng.exponential(0.3, 500)) * 128) / 128
     data = RRSeries.from_rr(rr, fs=128, t0=3.0)
-    m = ModulatedRates(likelihood=lik)
+    m = _polar(likelihood=lik)
     th = TH.copy()
     th[[6, 8]] = 0.0  # amp_sym = amp_vag = 0
     ref = ConstantRates(likelihood=lik).log_likelihood(th[:6], data, pointwise=True)
@@ -81,7 +87,7 @@ def test_no_modulation_is_constant_rates(lik, rng):
 
 @pytest.mark.parametrize("theta", [TH, TH_STRONG, [0.0, 1.5, 6.0, 0.3, 0.45, 0.6, 0, 0, 0.8, 1.0]])
 def test_thinning_simulation_rescales_to_uniform(theta):
-    m = ModulatedRates(likelihood="density")
+    m = _polar(likelihood="density")
     data = m.simulate(theta, 2000, rng=3, history=np.full(10, 0.8))
     assert data.times[0] - data.rr[0] == pytest.approx(8.0)
     u = m.pit(theta, data)
@@ -91,18 +97,18 @@ def test_thinning_simulation_rescales_to_uniform(theta):
 
 
 def test_censored_pit_on_quantised_simulation():
-    m = ModulatedRates()
+    m = _polar()
     data = m.simulate(TH_STRONG, 2000, rng=4, resolution=1 / 128)
     assert ks_test(m.pit(TH_STRONG, data, rng=1)).pvalue > 0.01
     # the modulation is visible: rescaling under constant rates fails on the same data
-    const = ModulatedRates(free=["lam_sym", "lam_int", "lam_vag", "T_sym", "T_int", "T_vag"])
+    const = _polar(free=["lam_sym", "lam_int", "lam_vag", "T_sym", "T_int", "T_vag"])
     u = const.pit(TH_STRONG[:6], data, rng=1)
     acf = autocorrelation(u, lags=range(1, 11))
     assert ks_test(u).pvalue < 0.01 or acf.fraction_outside > 0.2
 
 
 def test_vectorised_support_and_errors():
-    m = ModulatedRates()
+    m = _polar()
     data = m.simulate(TH, 100, rng=1, resolution=1 / 128)
     th = np.stack([TH, TH_STRONG, TH])
     th[2, 6] = 1.5  # amplitude > 1
@@ -113,7 +119,7 @@ def test_vectorised_support_and_errors():
     with pytest.raises(BadInput, match="support"):
         m.simulate(th[2], 5)
     with pytest.raises(BadInput, match="neither free"):
-        ModulatedRates(free=["lam_sym"])
+        _polar(free=["lam_sym"])
     assert m.config()["fixed"]["freq_vag"] == 0.25
 
 
@@ -121,7 +127,7 @@ def test_vectorised_support_and_errors():
 def test_separable_form_equals_direct_trigonometry(lik, rng):
     """The separable evaluation (frequencies shared by all rows) against the per-row sines,
     with bins above, straddling and below each threshold."""
-    m = ModulatedRates(likelihood=lik)
+    m = _polar(likelihood=lik)
     data = m.simulate(TH, 400, rng=5, resolution=1 / 128, history=np.full(50, 0.7))
     rows = np.tile(TH, (7, 1))
     rows[:, 3] = data.rr.min() - rng.uniform(0.0, 0.004, 7)  # T_sym at the shortest RR
@@ -136,16 +142,16 @@ def test_separable_form_equals_direct_trigonometry(lik, rng):
     ok = np.isfinite(direct)
     np.testing.assert_allclose(fast[ok], direct[ok], rtol=1e-11, atol=1e-12)
     # free frequencies differ between rows: the direct route is taken
-    free = ModulatedRates(likelihood=lik, free=[*m.param_names, "freq_vag"])
+    free = _polar(likelihood=lik, free=[*m.param_names, "freq_vag"])
     freqs = np.linspace(0.2, 0.3, 7)
     theta = dict(zip(m.param_names, rows.T, strict=True)) | {"freq_vag": freqs}
-    ref = [ModulatedRates(likelihood=lik, fixed={"freq_vag": f}).log_likelihood(r, data)
+    ref = [_polar(likelihood=lik, fixed={"freq_vag": f}).log_likelihood(r, data)
            for r, f in zip(rows, freqs, strict=True)]  # fmt: skip
     np.testing.assert_allclose(free.log_likelihood(theta, data), ref, rtol=1e-11)
 
 
 def test_cartesian_phase_is_the_same_law():
-    polar = ModulatedRates()
+    polar = _polar()
     cart = ModulatedRates(phase="cartesian")
     assert cart.param_names[6:] == ("sin_sym", "cos_sym", "sin_vag", "cos_vag")
     a, phi = TH[[6, 8]], TH[[7, 9]]
@@ -160,6 +166,7 @@ def test_cartesian_phase_is_the_same_law():
     out = th.copy()
     out[6:8] = 0.8  # amplitude 1.13 > 1
     assert not cart.support(out) and cart.log_likelihood(out, data) == -np.inf
-    assert cart.config()["phase"] == "cartesian" and "phase" not in polar.config()
+    assert cart.config()["phase"] == "cartesian" and polar.config()["phase"] == "polar"
+    assert ModulatedRates().phase == "cartesian"
     with pytest.raises(BadInput, match="phase"):
         ModulatedRates(phase="circular")

@@ -87,15 +87,16 @@ class ModulatedRates(PartialModel):
         As for ConstantRates; ``censored`` needs the data's resolution (falls back to
         ``density`` with a warning).
     free : sequence of str, optional
-        Fitted parameters; default ``lam_*, T_*`` and the amplitudes and phases of the
-        sympathetic (Mayer, freq_sym = 0.1 Hz) and vagal (respiratory, freq_vag = 0.25 Hz)
-        modulation. Frequencies are fixed unless made free.
+        Fitted parameters; default ``lam_*, T_*`` and the modulation (``sin_*, cos_*``, or
+        ``amp_*, phase_*`` in the polar form) of the sympathetic (Mayer, freq_sym = 0.1 Hz)
+        and vagal (respiratory, freq_vag = 0.25 Hz) modulation. Frequencies are fixed unless
+        made free.
     fixed : dict, optional
         Values of the non-free parameters (defaults: amp = 0, phase = 0, freq as above).
-    phase : {"polar", "cartesian"}
-        How each modulation is parametrised: ``polar`` by its amplitude and phase (``amp_i``,
-        ``phase_i``); ``cartesian`` by the coefficients of sin and cos,
-        a_i sin(w t + phi_i) = s_i sin(w t) + c_i cos(w t) (``sin_i`` = a cos phi,
+    phase : {"cartesian", "polar"}
+        How each modulation is parametrised (default ``cartesian``): ``polar`` by its
+        amplitude and phase (``amp_i``, ``phase_i``); ``cartesian`` by the coefficients of
+        sin and cos, a_i sin(w t + phi_i) = s_i sin(w t) + c_i cos(w t) (``sin_i`` = a cos phi,
         ``cos_i`` = a sin phi). The phase is a circular variable: on its interval [0, 2 pi]
         a posterior near 0 = 2 pi is cut in two and one of weak amplitude spreads over all of
         it, both of which emcee explores badly; (s, c) has neither edge nor singularity.
@@ -119,7 +120,7 @@ class ModulatedRates(PartialModel):
         "amp_sym", "phase_sym", "amp_vag", "phase_vag",
     )  # fmt: skip
 
-    def __init__(self, likelihood: str = "censored", free=None, fixed=None, *, phase="polar"):
+    def __init__(self, likelihood: str = "censored", free=None, fixed=None, *, phase="cartesian"):
         if likelihood not in ("censored", "density"):
             raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
         if phase not in PHASES:
@@ -135,8 +136,7 @@ class ModulatedRates(PartialModel):
 
     def config(self) -> dict:
         out = {**super().config(), "likelihood": self.likelihood}
-        if self.phase != "polar":
-            out["phase"] = self.phase
+        out["phase"] = self.phase
         return out
 
     def full(self, theta) -> dict[str, np.ndarray]:
