@@ -33,13 +33,14 @@ def _fit(model, data, options):
 
     import cardiotone
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", cardiotone.ConvergenceWarning)
         result = cardiotone.fit(model, data, **options)
     wall = time.perf_counter() - t0
     c = result.convergence
     note = (
+        f"CPU {time.process_time() - cpu0:.1f} s; "
         f"{'converged' if c.converged else 'NOT converged'}; {c.chains} x {c.nwalkers} walkers "
         f"x {c.n_steps} steps, max tau {max(c.tau.values()):.1f}, min bulk ESS "
         f"{min(c.ess_bulk.values()):.0f}"
