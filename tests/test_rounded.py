@@ -81,7 +81,9 @@ def _brute_force(model, theta, rr):
 @pytest.mark.parametrize(
     ("kind", "theta"), [("fixed", FIXED), ("inverse_gaussian", IG), ("pareto", PARETO)]
 )
-@pytest.mark.parametrize("samples", [[0, 64, 146], [0, 64, 146, 248]])
+@pytest.mark.parametrize(
+    "samples", [[0, 64, 146], pytest.param([0, 64, 146, 248], marks=pytest.mark.slow)]
+)  # three intervals need a two-dimensional adaptive quadrature: ~1 min each
 def test_equals_brute_force_nested_quadrature(kind, theta, samples):
     """R = 0.5 s (3 ms above T_sym), 0.640625 (T_int inside its window), 0.796875 (T_vag)."""
     data = _series(samples)
