@@ -40,7 +40,16 @@ def test_scripts_found():
     assert {"01", "02", "03", "05"} <= stems
 
 
-@pytest.mark.parametrize("script", SCRIPTS, ids=[p.stem for p in SCRIPTS])
+#: Scripts whose quick run alone takes minutes on 2 cores (several fits, or ECG detection):
+#: their smoke runs are in the slow suite (`make test-slow`).
+SLOW = {"10_model_adequacy", "14_pressure_baroreflex", "15_rounded_coverage"}
+
+
+@pytest.mark.parametrize(
+    "script",
+    [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW else p for p in SCRIPTS],
+    ids=[p.stem for p in SCRIPTS],
+)
 def test_quick_run(script, out_root):
     out = out_root / script.stem
     _load(script).main(["--quick", "--out", str(out)])

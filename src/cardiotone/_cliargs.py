@@ -144,9 +144,10 @@ MODEL = option("--model", replay="always", choices=MODEL_NAMES, default="constan
 LIKELIHOOD = option(
     "--likelihood",
     replay="always",
-    choices=("censored", "density"),
+    choices=("censored", "density", "rounded"),
     default="censored",
-    help="censored: each RR known to its sampling bin (default); density: [16]",
+    help="censored: each RR known to its sampling bin (default); density: [16]; rounded: "
+    "the exact likelihood of beat times rounded to their samples (constant models)",
 )
 SEED = option(
     "--seed",

@@ -56,6 +56,9 @@ Defaults (rates in 1/s, times in s)
 ``kappa`` (IG-AR shape, s)
     log-uniform on [0.1, 1e7]: Var RR = mu^3 / kappa, so at mu = 0.8 s the RR's sd spans
     2.3 s (no regularity) down to 0.23 ms (below the 7.8 ms resolution of 128 Hz annotations).
+``sin_*``, ``cos_*`` (ModulatedRates' cartesian form: a sin(w t + phi) = s sin(w t) + c cos(w t))
+    uniform on [-1, 1] each; with the model's s^2 + c^2 <= 1, uniform on the unit disc: every
+    modulation vector equally likely, the amplitude's density 2a on [0, 1] and the phase uniform.
 """
 
 from __future__ import annotations
@@ -120,6 +123,8 @@ RULES: tuple[PriorRule, ...] = (
     PriorRule("theta_1", "uniform", (-3.0, 6.0), "IG-AR coefficient, lag 1; stable by support"),
     PriorRule("theta_", "uniform", (-1.0, 2.0), "IG-AR coefficients, lags >= 2; stable by support"),
     PriorRule("kappa", "loguniform", (0.1, 1e7), "IG-AR shape: RR sd 2.3 s to 0.23 ms at 0.8 s"),
+    PriorRule("sin_", "uniform", (-1.0, 2.0), "modulation coefficient; (sin, cos) on the disc"),
+    PriorRule("cos_", "uniform", (-1.0, 2.0), "modulation coefficient; (sin, cos) on the disc"),
 )
 
 
