@@ -313,7 +313,7 @@ def group_tones(records: list[dict], model: str) -> list[dict]:
         def auc(a, b):
             return float(np.mean(a[:, None] > b[None, :]) + 0.5 * np.mean(a[:, None] == b[None, :]))
 
-        lo, hi = bootstrap_ci(auc, h, c, rng=1)
+        _, lo, hi = bootstrap_ci(auc, h, c, rng=1)
         labels = [r[model]["labels"].get(k, "-") for r in res]
         out.append(
             {
