@@ -63,31 +63,15 @@ import numpy as np
 
 from . import _mcmc
 from . import priors as _priors
-from ._fitresult import (
-    CHAIN_LAYOUT,
-    Convergence,
-    ConvergenceWarning,
-    Fit,
-    LooWarning,
-    _datatree,
-    _jsonable,
-    compare,
-    load_fit,
-)
 from ._validate import as_rng
 from .errors import BadInput, TooFewIntervals
+from .fitresult import CHAIN_LAYOUT, Convergence, ConvergenceWarning, Fit, _datatree, _jsonable
+from .fitresult import LooWarning as LooWarning  # re-exported: documented in fitresult
+from .fitresult import compare as compare
+from .fitresult import load_fit as load_fit
 from .records import RRSeries
 
-__all__ = [
-    "MIN_INTERVALS",
-    "Convergence",
-    "ConvergenceWarning",
-    "Fit",
-    "LooWarning",
-    "compare",
-    "fit",
-    "load_fit",
-]
+__all__ = ["MIN_INTERVALS", "fit"]  # Fit, load_fit, compare, ...: cardiotone.fitresult
 
 MIN_INTERVALS = 10
 INITIAL_BLOCK = 500
