@@ -36,7 +36,8 @@ def test_drive_builds_the_pressure_model():
 
 
 def test_rebuilt_from_its_config():
-    from cardiotone.inference import _model_from_spec, _model_spec
+    from cardiotone.fitresult import _model_from_spec
+    from cardiotone.inference import _model_spec
 
     m = FeedbackRates(drive="pressure", pressure="mean", fixed={"tau_sym": 3, "tau_vag": 1})
     r = _model_from_spec(_model_spec(m))
