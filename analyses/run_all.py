@@ -439,8 +439,13 @@ def claim_adequacy(root: Path):
     rows = {r["model"]: r for r in s["models"]}
     parts = []
     for m, r in rows.items():
+        if r.get("both_inside") is None:  # e.g. pointprocess refused every window
+            parts.append(f"{m}: no window computed")
+            continue
         text = f"{m}: both inside on {r['both_inside']:.0%} of {r['windows']}"
-        if "tone_at_prior_edge" in r:
+        if r.get("refused"):
+            text += f" ({r['refused']:.0f} refused)"
+        if r.get("tone_at_prior_edge") is not None:
             text += f" (a tone at a prior edge on {r['tone_at_prior_edge']:.0%})"
         parts.append(text)
     hist = [r for m, r in rows.items() if m.startswith("history")]
