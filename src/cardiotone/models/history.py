@@ -45,7 +45,14 @@ from . import _eq16, _kernels
 from . import thresholds as _thresholds
 from .base import Model
 
-__all__ = ["HistoryRates", "MAX_ORDER", "check_history_data", "prepare_history", "stationary"]
+__all__ = [
+    "MAX_ORDER",
+    "HistoryRates",
+    "assemble",
+    "check_history_data",
+    "prepare_history",
+    "stationary",
+]
 
 MAX_ORDER = 30
 CHANNELS = ("sym", "int", "vag")
@@ -107,6 +114,21 @@ def prepare_history(data, order: int, likelihood: str, name: str) -> _Prepared:
     X = rr[km[:, None] - np.arange(1, order + 1)]
     half = 0.5 * data.resolution if kind == "censored" else 0.0
     return _Prepared(kind, len(data) - order, km - order, rr[km], X, half)
+
+
+def assemble(terms, ok, prep: _Prepared, batch, pointwise: bool) -> np.ndarray:
+    """The log-likelihood of every theta row from the terms (M,) of its admissible rows:
+    summed, or pointwise over the ``len(data) - order`` entries (0 where conditioned on);
+    -inf for rows off the support."""
+    if pointwise:
+        out = np.full((ok.size, prep.n_out), -np.inf)
+        full = np.zeros((terms.shape[0], prep.n_out))
+        full[:, prep.cols] = terms
+        out[ok] = full
+        return out.reshape(*batch, prep.n_out)
+    out = np.full(ok.size, -np.inf)
+    out[ok] = terms.sum(axis=1)
+    return out.reshape(batch)[()]
 
 
 def check_history_data(data, order: int, name: str) -> None:
@@ -372,15 +394,7 @@ class HistoryRates(Model):
         batch, flat, ok = self._rows(theta)
         rows = flat[ok]
         terms = self._terms(rows, prep, method) if rows.shape[0] else np.empty((0, prep.r.size))
-        if pointwise:
-            out = np.full((flat.shape[0], prep.n_out), -np.inf)
-            full = np.zeros((rows.shape[0], prep.n_out))
-            full[:, prep.cols] = terms
-            out[ok] = full
-            return out.reshape(*batch, prep.n_out)
-        out = np.full(flat.shape[0], -np.inf)
-        out[ok] = terms.sum(axis=1)
-        return out.reshape(batch)[()]
+        return assemble(terms, ok, prep, batch, pointwise)
 
     def pit(self, theta, data, *, rng=None) -> np.ndarray:
         """u_k = F_k(RR_k | history) of the modelled intervals, shape (..., M); under

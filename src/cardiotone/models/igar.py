@@ -31,7 +31,7 @@ from ..errors import BadInput
 from . import thresholds as _thresholds
 from ._igar_kernel import igar_terms
 from .base import Model
-from .history import HistoryRates, check_history_data, prepare_history, stationary
+from .history import HistoryRates, assemble, check_history_data, prepare_history, stationary
 
 __all__ = ["InverseGaussianAR"]
 
@@ -167,15 +167,7 @@ class InverseGaussianAR(Model):
             terms = igar_terms(prep.r, X, rows[:, 0], rows[:, 1:-1], rows[:, -1], prep.half)
         else:
             terms = self._terms(rows, prep, X)
-        if pointwise:
-            out = np.full((flat.shape[0], prep.n_out), -np.inf)
-            full = np.zeros((terms.shape[0], prep.n_out))
-            full[:, prep.cols] = terms
-            out[ok] = full
-            return out.reshape(*arr.shape[:-1], prep.n_out)
-        out = np.full(flat.shape[0], -np.inf)
-        out[ok] = terms.sum(axis=1)
-        return out.reshape(arr.shape[:-1])[()]
+        return assemble(terms, ok, prep, arr.shape[:-1], pointwise)
 
     def pit(self, theta, data, *, rng=None) -> np.ndarray:
         """u_k = F_k(RR_k) of the modelled intervals (randomised within the bin under
