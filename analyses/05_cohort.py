@@ -43,6 +43,7 @@ from _common import (
     describe_fit,
     figure,
     fit_settings,
+    interleave,
     modelled_intervals,
     parse,
     posterior_medians,
@@ -413,14 +414,6 @@ def prior_bound_counts(df_by_window: dict[str, pd.DataFrame]) -> dict:
                 "records": int(df[col].notna().sum()),
                 **{g: int((near.group == g).sum()) for g in ("healthy", "CHF")},
             }
-    return out
-
-
-def interleave(a, b) -> list[str]:
-    """Records of the two groups alternated (a partial run then covers both groups evenly)."""
-    out = []
-    for i in range(max(len(a), len(b))):
-        out += [x[i] for x in (a, b) if i < len(x)]
     return out
 
 

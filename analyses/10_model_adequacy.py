@@ -40,6 +40,7 @@ from _common import (
     daytime_window,
     describe_fit,
     fit_settings,
+    interleave,
     modelled_intervals,
     parse,
     read_json,
@@ -212,13 +213,6 @@ def record_job(job) -> dict:
             res = {**now, **res}
         write_json(path, res)
     return res
-
-
-def interleave(a, b) -> list[str]:
-    out = []
-    for i in range(max(len(a), len(b))):
-        out += [x[i] for x in (a, b) if i < len(x)]
-    return out
 
 
 # ------------------------------------------------------------------------------ summary

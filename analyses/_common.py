@@ -169,6 +169,14 @@ def daytime_window(rec):
     return rec.window(k, beats=WINDOW), k
 
 
+def interleave(a, b) -> list[str]:
+    """Records of the two groups alternated (a partial run then covers both groups evenly)."""
+    out = []
+    for i in range(max(len(a), len(b))):
+        out += [x[i] for x in (a, b) if i < len(x)]
+    return out
+
+
 def modelled_intervals(fit) -> np.ndarray:
     """Interval indices of the fit's stored pointwise log likelihood: the intervals its model
     models (history-dependent models condition on their first intervals and on those after a
