@@ -68,7 +68,7 @@ $(DOCS_STAMP): pyproject.toml $(STAMP)
 docs: $(DOCS_STAMP)
 	@rm -rf docs/_generated  # pages of modules or names that no longer exist must not linger
 	@start=$$(date +%s); \
-	$(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html && \
+	$(VENV)/bin/sphinx-build -E -W --keep-going -q -b html docs docs/_build/html && \
 	echo "docs: docs/_build/html/index.html ($$(( $$(date +%s) - start )) s)"
 
 lint: $(STAMP)
