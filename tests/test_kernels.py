@@ -136,3 +136,21 @@ def test_log_ndtr_matches_scipy():
     np.testing.assert_allclose(ours, ref, rtol=1e-13, atol=1e-300)
     pair = np.array([_kernels._phi_pair(v) for v in x])
     np.testing.assert_allclose(pair, ndtr(np.stack([x, -x], 1)), rtol=1e-13, atol=1e-300)
+
+
+def test_history_cdf_kernel_equals_eq16_cdf_at_the_shifted_point():
+    # the compiled CDF (tracking's PIT) against Eq. 16's numpy CDF at RR_k - s_k
+    from cardiotone.models import _eq16, _kernels
+
+    rng = np.random.default_rng(8)
+    M, B, p = 300, 7, 2
+    X = rng.normal(0.0, 0.05, size=(M, p))
+    y = rng.uniform(0.3, 1.4, size=M)
+    a = rng.uniform(-0.4, 0.4, size=(B, p))
+    lam = rng.uniform(0.0, 6.0, size=(B, 3))
+    lam[0, 1] = 0.0  # a silent channel
+    T = np.sort(rng.uniform(0.2, 0.9, size=(B, 3)), axis=1)
+    got = _kernels.history_eq16_cdf(y, X, a, lam, T)
+    want = _eq16.cdf(y[None, :] - a @ X.T, lam[:, None, :], T[:, None, :])
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-16)
+    assert np.mean((got > 0) & (got < 1)) > 0.05

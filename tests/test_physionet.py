@@ -149,8 +149,10 @@ def test_header_comments_parsed():
 
 
 def test_registry_stats_agree_with_headers(mirror):
+    clock = {"nsr001": None, "chf201": None, "16265": "08:04:00"}  # nsrdb's line: 8:04:00
     for db, rec in (("nsr2db", "nsr001"), ("chf2db", "chf201"), ("nsrdb", "16265")):
-        fs, comments = read_header(mirror / db / f"{rec}.hea")
+        fs, comments, base = read_header(mirror / db / f"{rec}.hea")
+        assert base == clock[rec]
         stats = _registry()[db]["stats"][rec]
         who = parse_comments(comments)
         assert (stats["age"], stats["sex"], fs) == (who["age"], who["sex"], 128.0)

@@ -40,6 +40,9 @@ _LAZY = {
     "simulate_constant": "simulate",
     "detect_beats": "signals.detect",
     "load_beats_file": "signals.formats",
+    "track": "tracking",
+    "load_track": "tracking",
+    "Track": "tracking",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]

@@ -370,8 +370,9 @@ def _wfdb():
         yield wfdb
 
 
-def read_header(path: Path) -> tuple[float, tuple[str, ...]]:
-    """Sampling frequency and comment lines of a WFDB header ``path`` (``.hea``)."""
+def read_header(path: Path) -> tuple[float, tuple[str, ...], str | None]:
+    """Sampling frequency, comment lines and base time (``"HH:MM:SS"``, or None when the
+    header gives none) of a WFDB header ``path`` (``.hea``)."""
     path = Path(path)
     try:
         with _wfdb() as wfdb:
@@ -380,7 +381,8 @@ def read_header(path: Path) -> tuple[float, tuple[str, ...]]:
         raise BadRecord(f"cannot read the header {path}: {exc}") from None
     if not (h.fs and h.fs > 0):
         raise BadRecord(f"header {path} gives no positive sampling frequency")
-    return float(h.fs), tuple(h.comments or ())
+    base = h.base_time.strftime("%H:%M:%S") if h.base_time is not None else None
+    return float(h.fs), tuple(h.comments or ()), base
 
 
 @lru_cache(maxsize=4)
@@ -499,9 +501,9 @@ def load_record(
                 f"cached file {folder / fname} has sha256 {sha[fname][:16]}..., not the "
                 f"registry's {want[:16]}...; delete it to download it again"
             )
-    fs, comments = d.fs, ()
+    fs, comments, base_time = d.fs, (), None
     if d.has_header:
-        fs, comments = read_header(folder / f"{record}.hea")
+        fs, comments, base_time = read_header(folder / f"{record}.hea")
     samples, symbols = read_annotations(folder / f"{record}.{d.annotator}")
     end, length, report = clean_intervals(samples, symbols, fs, clean=clean, rr_range=rr_range)
     if report.n_kept < 2:
@@ -512,6 +514,7 @@ def load_record(
     meta = {
         **parse_comments(comments),
         "comments": comments,
+        "base_time": base_time,
         "source": str(folder),
         "origin": origin,
         "files": tuple(str(folder / f) for f in sha),

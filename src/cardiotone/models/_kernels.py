@@ -42,7 +42,7 @@ import numpy as np
 
 from . import thresholds as _thresholds
 
-__all__ = ["history_eq16", "history_ig", "log_ndtr"]
+__all__ = ["history_eq16", "history_eq16_cdf", "history_ig", "log_ndtr"]
 
 
 def _log_c(lam: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -144,6 +144,36 @@ def history_eq16(r, X, a, lam, T, half: float) -> np.ndarray:
         _log_c(lam, T),
         float(half),
         half == 0,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _cdf_kernel(y, X, a, lam, T):
+    B, M, p = a.shape[0], y.shape[0], X.shape[1]
+    out = np.empty((B, M))
+    for b in range(B):
+        Lam = lam[b, 0] + lam[b, 1] + lam[b, 2]
+        for m in range(M):
+            s = 0.0
+            for j in range(p):
+                s += a[b, j] * X[m, j]
+            tot = 0.0
+            for i in range(3):
+                w = y[m] - s - T[b, i]
+                if w > 0.0:
+                    tot -= lam[b, i] * math.expm1(-Lam * w)
+            out[b, m] = tot / Lam
+    return out
+
+
+def history_eq16_cdf(y, X, a, lam, T) -> np.ndarray:
+    """F_k(y_k) of every interval under HistoryRates (fixed thresholds, constant rates):
+    Eq. 16's CDF sum_i (lam_i / Lam) (1 - exp(-Lam (y_k - s_k - T_i)_+)) at the shifted
+    argument, for every row; arguments as :func:`history_eq16`, ``y`` (M,) the points.
+    Returns ndarray (B, M)."""
+    f64 = np.float64
+    return _cdf_kernel(
+        *(np.ascontiguousarray(v, dtype=f64) for v in (y, X, a, lam, T)),
     )
 
 

@@ -473,20 +473,30 @@ class ConstantRates(Model):
             return RRSeries.from_rr(rr, resolution=resolution, meta=meta)
         return [RRSeries.from_rr(x, resolution=resolution, meta=meta) for x in rr]
 
+    def pit_parts(self, theta, data) -> tuple[np.ndarray, np.ndarray]:
+        """F at the lower edge of every interval's bin and the bin's mass, each of shape
+        theta.shape[:-1] + (N,): the randomised PIT is ``lower + V * mass`` (:meth:`pit`).
+        Without a known resolution ``lower`` is F(RR_k) and ``mass`` 0."""
+        self.check_data(data)
+        r = data.rr
+        d = data.resolution
+        if d is None:
+            lower = self.cdf(r, theta)
+            return lower, np.zeros_like(lower)
+        lo = self.cdf(np.maximum(r - 0.5 * d, 0.0), theta)
+        hi = self.cdf(r + 0.5 * d, theta)
+        lo, hi = np.broadcast_arrays(lo, hi)
+        return lo, hi - lo
+
     def pit(self, theta, data, *, rng=None) -> np.ndarray:
         """Probability-integral transform u_k = F(RR_k), Uniform(0, 1) under the model; for
         quantised data (known resolution d) the randomised PIT u = F(r - d/2) + V (F(r + d/2)
         - F(r - d/2)), V ~ U(0, 1) (also under ``rounded``: the bin of each interval, without
         the coupling of neighbouring intervals). Shape theta.shape[:-1] + (N,)."""
-        self.check_data(data)
-        r = data.rr
-        d = data.resolution
-        if d is None:
-            return self.cdf(r, theta)
-        lo = self.cdf(np.maximum(r - 0.5 * d, 0.0), theta)
-        hi = self.cdf(r + 0.5 * d, theta)
-        v = as_rng(rng).uniform(size=np.broadcast_shapes(lo.shape, hi.shape))
-        return lo + v * (hi - lo)
+        lower, mass = self.pit_parts(theta, data)
+        if data.resolution is None:
+            return lower
+        return lower + as_rng(rng).uniform(size=lower.shape) * mass
 
 
 def _distinct_bins(lo: np.ndarray, hi: np.ndarray, width: float):

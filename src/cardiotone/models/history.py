@@ -396,32 +396,43 @@ class HistoryRates(Model):
         terms = self._terms(rows, prep, method) if rows.shape[0] else np.empty((0, prep.r.size))
         return assemble(terms, ok, prep, batch, pointwise)
 
-    def pit(self, theta, data, *, rng=None) -> np.ndarray:
-        """u_k = F_k(RR_k | history) of the modelled intervals, shape (..., M); under
-        ``censored`` the randomised PIT F_k(r - d/2) + V (F_k(r + d/2) - F_k(r - d/2))."""
+    def pit_parts(self, theta, data) -> tuple[np.ndarray, np.ndarray]:
+        """F_k at the lower edge of each modelled interval's bin and the bin's mass, each of
+        shape (..., M): the randomised PIT is ``lower + V * mass`` (:meth:`pit`). Without a
+        known resolution (density) ``lower`` is F_k(RR_k) and ``mass`` 0. The mixture of such
+        parts over rows with one V is the PIT of the mixture (``cardiotone.track``)."""
         prep = self._prepare(data)
         batch, flat, ok = self._rows(theta)
         if not ok.all():
             raise BadInput(f"pit: theta row(s) {np.flatnonzero(~ok).tolist()} outside support")
-        s, lam, T, kappa = self._per_interval(flat, prep.X)
-        lam_b = lam if lam.ndim == 3 else lam[:, None, :]
-        args = (lam_b, T[:, None, :])
         h = prep.half
-        lo = np.maximum(prep.r - h, 0.0) - s
-        if kappa is None:
-            u = _eq16.cdf(lo, *args)
-            if h:
-                mass = np.exp(_eq16.log_bin_prob(lo, prep.r + h - s, *args))
+        lo_r = np.maximum(prep.r - h, 0.0)
+        if not self.rate_feedback and self.thresholds == "fixed":
+            lam, T, a = flat[:, 0:3], flat[:, 3:6], flat[:, 6 : 6 + self.order]
+            lower = _kernels.history_eq16_cdf(lo_r, prep.X, a, lam, T)
+            mass = np.exp(self._terms(flat, prep, "auto")) if h else np.zeros_like(lower)
         else:
-            args = (*args, kappa[:, None, :])
-            u = _thresholds.cdf(lo, *args, kind="inverse_gaussian")
-            if h:
-                mass = np.exp(
-                    _thresholds.log_bin_prob(lo, prep.r + h - s, *args, kind="inverse_gaussian")
-                )
-        if h:
-            u = u + mass * as_rng(rng).random(u.shape)
-        return u.reshape(*batch, u.shape[-1])
+            s, lam, T, kappa = self._per_interval(flat, prep.X)
+            lam_b = lam if lam.ndim == 3 else lam[:, None, :]
+            args = (lam_b, T[:, None, :])
+            kw = {}
+            if kappa is None:
+                cdf, bin_prob = _eq16.cdf, _eq16.log_bin_prob
+            else:
+                args, kw = (*args, kappa[:, None, :]), {"kind": "inverse_gaussian"}
+                cdf, bin_prob = _thresholds.cdf, _thresholds.log_bin_prob
+            lower = cdf(lo_r - s, *args, **kw)
+            mass = np.exp(bin_prob(lo_r - s, prep.r + h - s, *args, **kw)) if h else 0 * lower
+        shape = (*batch, lower.shape[-1])
+        return lower.reshape(shape), mass.reshape(shape)
+
+    def pit(self, theta, data, *, rng=None) -> np.ndarray:
+        """u_k = F_k(RR_k | history) of the modelled intervals, shape (..., M); under
+        ``censored`` the randomised PIT F_k(r - d/2) + V (F_k(r + d/2) - F_k(r - d/2))."""
+        lower, mass = self.pit_parts(theta, data)
+        if not mass.any():
+            return lower
+        return lower + mass * as_rng(rng).random(lower.shape)
 
     # ----------------------------------------------------------------- simulation
     def simulate(self, theta, n: int, *, rng=None, history=None, resolution=None):

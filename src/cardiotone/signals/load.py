@@ -36,7 +36,7 @@ def _from_annotations(w: Path, *, clean, rr_range) -> RRSeries:
     from ..cleaning import clean_intervals
     from ..physionet import read_annotations, read_header
 
-    fs, comments = read_header(w.with_name(w.name + ".hea"))
+    fs, comments, _ = read_header(w.with_name(w.name + ".hea"))
     samples, symbols = read_annotations(w.with_name(w.name + ".atr"))
     end, length, report = clean_intervals(samples, symbols, fs, clean=clean, rr_range=rr_range)
     if report.n_kept < 2:

@@ -1,0 +1,172 @@
+"""Tone trajectories (cardiotone.track): the grid filter against brute force, calibration on
+data simulated with a moving vagal rate, the Track contract, resume, bad input."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import cardiotone as ct
+from cardiotone import tracking
+from cardiotone.errors import BadInput, TooFewIntervals
+from cardiotone.models import ConstantRates, HistoryRates, InverseGaussianAR
+from cardiotone.records import RRSeries
+
+# a race whose three channels all matter (each wins 20-50% of beats), history as in nsr001
+TRUTH = {"lam_sym": 1.0, "lam_int": 0.8, "lam_vag": 3.0, "T_sym": 0.35, "T_int": 0.55,
+         "T_vag": 0.75, "a_1": 0.3, "a_2": 0.1}  # fmt: skip
+
+
+def _path(n, shape="sine", period_s=1800.0, rr_mean=0.9):
+    """theta per interval with lam_vag varying in time (log-sinusoid, step or drift)."""
+    t = np.arange(n) * rr_mean
+    if shape == "sine":
+        lv = 3.0 * np.exp(0.6 * np.sin(2 * np.pi * t / period_s))
+    elif shape == "step":
+        lv = np.where(t < t[-1] / 2, 2.0, 5.0)
+    else:
+        lv = 2.0 * np.exp(1.0 * t / t[-1])
+    theta = np.tile([TRUTH[k] for k in HistoryRates(2, center=rr_mean).param_names], (n, 1))
+    theta[:, 2] = lv
+    return theta
+
+
+def test_forward_backward_equal_brute_force_enumeration():
+    # 3 x 2 grid, 4 steps: the smoothed laws and the marginal likelihood by summing over all
+    # 6^4 state paths of the discretised walk
+    rng = np.random.default_rng(3)
+    axes = [np.array([-0.5, 0.0, 0.4]), np.array([0.1, 0.6])]
+    K1, K2 = tracking._kernels(axes, [0.3, 0.5])
+    shape = (3, 2)
+    G, n = 6, 4
+    L = rng.normal(size=(G, n))
+    init = rng.random(G)
+    init /= init.sum()
+    # the joint transition on the flattened grid
+    T = np.einsum("ac,bd->abcd", K1, K2).reshape(G, G)  # T[new, old]
+    pred, filt, logml = tracking._forward(init, L, K1, K2, shape)
+    gamma, _ = tracking._backward(np.ones(G), L, filt, K1, K2, shape)
+    post = np.zeros((n, G))
+    total = 0.0
+    for path in itertools.product(range(G), repeat=n):
+        w = sum(init[g0] * T[path[0], g0] for g0 in range(G))
+        for k in range(1, n):
+            w *= T[path[k], path[k - 1]]
+        w *= np.exp(sum(L[path[k], k] for k in range(n)))
+        total += w
+        for k in range(n):
+            post[k, path[k]] += w
+    np.testing.assert_allclose(logml, np.log(total), rtol=1e-12)
+    np.testing.assert_allclose(gamma, post / total, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(pred[0], T @ init, rtol=1e-12)
+
+
+def test_grid_quantiles_of_a_known_law():
+    # a lognormal law on a fine 1-D grid: q05/median/q95 within a cell of the exact ones
+    ax = np.linspace(-3, 3, 301)
+    g = tracking._Grid([ax], np.exp(ax)[:, None], {})
+    w = np.exp(-0.5 * (ax / 0.7) ** 2)
+    q = tracking._quantiles((w / w.sum())[None, :], g, ["x"])[0, 0]
+    exact = np.exp(0.7 * np.array([-1.6448536, 0.0, 1.6448536]))
+    np.testing.assert_allclose(np.log(q), np.log(exact), atol=0.02)
+
+
+@pytest.fixture(scope="module")
+def sine_track():
+    model = HistoryRates(2, center=0.9)
+    theta = _path(3000)
+    data = tracking.simulate_path(model, theta, rng=11, resolution=1 / 128)
+    tr = ct.track(data, HistoryRates(2), grid=24, fit_beats=2000, rng=5, progress=False)
+    return theta, data, tr
+
+
+def test_bands_cover_a_moving_vagal_rate(sine_track):
+    theta, data, tr = sine_track
+    j = tr.parameters.index("lam_vag")
+    q = tr.quantiles[j]
+    ok = np.isfinite(q[:, 1])
+    inside = (q[ok, 0] <= theta[ok, 2]) & (theta[ok, 2] <= q[ok, 2])
+    # one seed, autocorrelated errors: a loose band around the nominal 90%
+    assert 0.7 <= inside.mean() <= 1.0, inside.mean()
+    # and the trajectory follows the sinusoid (not a constant)
+    assert np.corrcoef(np.log(q[ok, 1]), np.log(theta[ok, 2]))[0, 1] > 0.7
+    # the one-step PIT is uniform where the model holds
+    ks = tr.segment_ks(1000)
+    assert ks.inside.all(), ks
+
+
+def test_track_contract_and_roundtrip(sine_track, tmp_path):
+    _, data, tr = sine_track
+    df = tr.to_dataframe()
+    assert list(df.columns) == ["time_s", "parameter", "median", "q05", "q95"]
+    assert {"lam_sym", "lam_vag", "P_vag"} <= set(df.parameter)
+    assert np.all(df.q05 <= df["median"]) and np.all(df["median"] <= df.q95)
+    u = tr.pit()
+    assert u.shape == (len(data),) and np.isnan(u[:2]).all() and np.isfinite(u[2:]).all()
+    assert ((u[2:] > 0) & (u[2:] < 1)).all()
+    np.testing.assert_allclose(tr.time_s, data.times - (data.times[0] - data.rr[0]))
+    path = tr.save(tmp_path / "track.nc")
+    back = ct.load_track(path)
+    np.testing.assert_array_equal(back.quantiles, tr.quantiles)
+    np.testing.assert_array_equal(back.u, tr.u)
+    assert back.parameters == tr.parameters and back.sigma == tr.sigma
+    assert back.meta["data_sha256"] == data.sha256
+
+
+def test_a_killed_run_resumes_to_the_same_track(tmp_path, monkeypatch):
+    model = HistoryRates(2, center=0.9)
+    data = tracking.simulate_path(model, _path(2500, "step"), rng=2, resolution=1 / 128)
+    kw = {"grid": 12, "fit_beats": 1000, "rng": 9, "progress": False}
+    whole = ct.track(data, HistoryRates(2), **kw)
+    ckpt = tmp_path / "track.ckpt.npz"
+    calls = {"n": 0}
+    real = tracking._block_terms
+
+    def dying(*args):
+        calls["n"] += 1
+        if calls["n"] == 6:  # after the sigma fit, mid-way through the passes
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(tracking, "CHECKPOINT_EVERY", 0.0)
+    monkeypatch.setattr(tracking, "_block_terms", dying)
+    with pytest.raises(KeyboardInterrupt):
+        ct.track(data, HistoryRates(2), checkpoint=ckpt, **kw)
+    monkeypatch.setattr(tracking, "_block_terms", real)
+    again = ct.track(data, HistoryRates(2), checkpoint=ckpt, **kw)
+    np.testing.assert_array_equal(again.quantiles, whole.quantiles)
+    np.testing.assert_array_equal(again.u, whole.u)
+    other = tracking.simulate_path(model, _path(2500, "step"), rng=3, resolution=1 / 128)
+    with pytest.raises(BadInput, match="another run"):
+        ct.track(other, HistoryRates(2), checkpoint=ckpt, **kw)
+
+
+def test_long_gaps_split_the_trajectory():
+    model = ConstantRates()
+    theta = np.tile([1.0, 0.8, 3.0, 0.35, 0.55, 0.75], (900, 1))
+    d = tracking.simulate_path(model, theta, rng=4, resolution=1 / 128)
+    # cut 300 intervals out of the middle: a gap of ~4 min
+    keep = np.r_[0:300, 600:900]
+    gapped = RRSeries(times=d.times[keep], rr=d.rr[keep], symbols=d.symbols[keep],
+                      resolution=d.resolution)  # fmt: skip
+    segs, gaps = tracking._segments(gapped, 30.0, 100, 0)
+    assert segs == [(0, 300), (300, 600)] and len(gaps) == 1 and gaps[0]["gap_s"] > 100
+
+
+def test_bad_input():
+    model = HistoryRates(2, center=0.9)
+    data = tracking.simulate_path(model, _path(400), rng=1, resolution=1 / 128)
+    with pytest.raises(TooFewIntervals, match="no run of >= 500"):
+        ct.track(data, min_segment=500, progress=False)
+    with pytest.raises(BadInput, match="not a parameter"):
+        ct.track(data, tracked=("lam_foo",), progress=False)
+    with pytest.raises(BadInput, match="only positive"):
+        ct.track(data, tracked=("a_1",), progress=False)
+    with pytest.raises(BadInput, match="cannot be tracked"):
+        ct.track(data, InverseGaussianAR(order=2), progress=False)
+    with pytest.raises(BadInput, match="grid="):
+        ct.track(data, grid=3, progress=False)
+    with pytest.raises(BadInput, match="RRSeries"):
+        ct.track(data.rr, progress=False)
