@@ -78,7 +78,7 @@ def sine_track():
     model = HistoryRates(2, center=0.9)
     theta = _path(3000)
     data = tracking.simulate_path(model, theta, rng=11, resolution=1 / 128)
-    tr = ct.track(data, HistoryRates(2), grid=24, fit_beats=2000, rng=5, progress=False)
+    tr = ct.track(data, HistoryRates(2), grid=24, fit_beats=1500, rng=5, progress=False)
     return theta, data, tr
 
 
@@ -124,14 +124,19 @@ def test_a_killed_run_resumes_to_the_same_track(tmp_path, monkeypatch):
     calls = {"n": 0}
     real = tracking._block_terms
 
-    def dying(*args):
+    def dying(*args, **kw):
         calls["n"] += 1
-        if calls["n"] == 6:  # after the sigma fit, mid-way through the passes
+        if calls["n"] == 3:  # the third block of the forward pass (search calls not counted)
             raise KeyboardInterrupt
-        return real(*args)
+        return real(*args, **kw)
+
+    def counting(*args, **kw):
+        if not kw.get("pit", True):
+            calls["n"] -= 1  # calls of the search do not count
+        return dying(*args, **kw)
 
     monkeypatch.setattr(tracking, "CHECKPOINT_EVERY", 0.0)
-    monkeypatch.setattr(tracking, "_block_terms", dying)
+    monkeypatch.setattr(tracking, "_block_terms", counting)
     with pytest.raises(KeyboardInterrupt):
         ct.track(data, HistoryRates(2), checkpoint=ckpt, **kw)
     monkeypatch.setattr(tracking, "_block_terms", real)

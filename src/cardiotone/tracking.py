@@ -24,11 +24,16 @@ would miss the skewed, bounded posteriors of rates near a prior edge. The pointw
 of HistoryRates is a compiled kernel, so the grid costs (grid points) x (intervals) kernel
 evaluations per pass.
 
-Hyperparameters (empirical Bayes): phi is the posterior mode of the model with constant
-parameters on a subsample of the record (``fit_beats`` intervals in blocks spread over it, the
-global search of :func:`cardiotone.fit`); sigma maximises the filter's marginal likelihood on
-the same subsample. Both are plug-in: the bands are the posterior of the trajectory given
-phi and sigma, and do not carry their uncertainty.
+Hyperparameters (empirical Bayes): phi and sigma maximise the filter's marginal likelihood
+times phi's prior density on a subsample of the record (``fit_beats`` intervals in blocks
+spread over it), on a coarser grid (20 points per axis) placed around the posterior mode of
+the model with constant parameters on the same subsample (the global search of
+:func:`cardiotone.fit`), which also starts the search. A mode of constant parameters alone
+would be biased: with the tones moving, the pooled intervals are a mixture that the static
+parameters would have to absorb. Both are plug-in: the bands are the posterior of the
+trajectory given phi and sigma and do not carry their uncertainty, which shows where a
+reported function depends on a static parameter (P_vag on lam_int: under-covered in
+analyses/11).
 
 One-step-ahead PIT: u_k = sum_g w_k(g) F_g(lower_k) + V_k sum_g w_k(g) mass_g,k with the
 predictive weights w_k (the filter before interval k), V_k ~ U(0, 1): the randomised PIT of
@@ -64,6 +69,7 @@ DEFAULT_TRACKED = ("lam_sym", "lam_vag")
 QUANTILES = (0.05, 0.5, 0.95)
 SIGMA_RANGE = (1e-4, 0.5)  # per-beat walk sd in log units searched by the marginal likelihood
 BLOCK = 1000  # intervals per likelihood block
+EB_GRID = 20  # grid points per tracked parameter while phi and sigma are estimated
 CHECKPOINT_EVERY = 20.0  # s between checkpoint writes
 
 
@@ -383,7 +389,7 @@ def _blocks(start: int, stop: int, size: int):
     return list(zip(edges, [*edges[1:], stop], strict=True))
 
 
-def _block_terms(model, rows, data: RRSeries, seg_start: int, a: int, b: int):
+def _block_terms(model, rows, data: RRSeries, seg_start: int, a: int, b: int, pit: bool = True):
     """Pointwise log-likelihood terms (G, b - a) of intervals a..b-1 (0 where conditioned
     on), their PIT parts (lower, mass) (G, b - a) (NaN lower where conditioned on), and the
     intervals (b - a,) that no grid point can produce (probability 0 under the static
@@ -394,11 +400,11 @@ def _block_terms(model, rows, data: RRSeries, seg_start: int, a: int, b: int):
     win = replace(data, times=data.times[lo:b], rr=data.rr[lo:b], symbols=data.symbols[lo:b])
     L = model.log_likelihood(rows, win, pointwise=True)  # (G, len(win) - c)
     mask = model.modelled(win)
-    lower_m, mass_m = model.pit_parts(rows, win)  # (G, M) over the modelled entries
     G = rows.shape[0]
     lower = np.full((G, mask.size), np.nan)
     mass = np.zeros((G, mask.size))
-    lower[:, mask], mass[:, mask] = lower_m, mass_m
+    if pit:
+        lower[:, mask], mass[:, mask] = model.pit_parts(rows, win)  # over the modelled entries
     L = np.where(mask, L, 0.0)
     impossible = ~np.isfinite(L.max(axis=0))
     L[:, impossible] = 0.0
@@ -540,9 +546,9 @@ def track(
         sub = _subsample(data, segments, fit_beats)
         post = _mcmc.LogPosterior(model, sub, pri)
         z_ends, _ = _mcmc.find_mode(post, np.random.default_rng([entropy, 0]), restarts=2)
-        state.static = pri.from_unconstrained(z_ends[:1])[0][0]
-        g = _make_grid(model, pri, state.static, cols, tracked, grid, span)
-        state.sigma = _fit_sigma(model, sub, g, state.static, cols)
+        start = pri.from_unconstrained(z_ends[:1])[0][0]
+        g = _make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
+        state.static, state.sigma = _empirical_bayes(model, pri, sub, start, cols, g)
         state.save(checkpoint)
     g = _make_grid(model, pri, state.static, cols, tracked, grid, span)
     K1, K2 = _kernels(g.axes, state.sigma)
@@ -580,7 +586,7 @@ def track(
         if b == s1 or state.beta is None:
             state.beta = np.ones(g.rows.shape[0])
         beta = state.beta
-        L = _block_terms(model, g.rows, data, s0, a, b)[0]
+        L = _block_terms(model, g.rows, data, s0, a, b, pit=False)[0]
         alpha = init if a == s0 else state.alpha[i - 1]
         _, filt, _ = _forward(alpha, L, K1, K2, g.shape)
         gamma, state.beta = _backward(beta, L, filt, K1, K2, g.shape)
@@ -661,20 +667,55 @@ def _initial(g: _Grid, static, cols) -> np.ndarray:
     return w / w.sum()
 
 
-def _fit_sigma(model, sub: RRSeries, g: _Grid, static, cols) -> np.ndarray:
-    """The walk sd maximising the filter's marginal likelihood on the subsample."""
-    pieces = _segments(sub, 0.0, model.n_conditioning + 10, model.n_conditioning)[0]
-    terms = [_block_terms(model, g.rows, sub, a, a, b)[0] for a, b in pieces]
-    init = _initial(g, static, cols)
+def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: _Grid):
+    """phi and sigma maximising the filter's marginal likelihood on the subsample, plus phi's
+    log prior density (type-II maximum a posteriori): first sigma alone at phi = ``start``
+    (the terms computed once), then phi and sigma together by Nelder-Mead in the priors'
+    unconstrained coordinates. The grid ``g`` (placed around ``start``) stays fixed. Any
+    interval that phi makes impossible for every grid point makes the objective -inf."""
+    c = model.n_conditioning
+    pieces = _segments(sub, 1e-3, c + 10, c)[0]
+    free = np.array([j for j in range(model.ndim) if j not in cols])
+    init = _initial(g, start, cols)
+    lo_s, hi_s = np.log(SIGMA_RANGE)
 
-    def neg(logs):
-        s = np.exp(np.clip(logs, *np.log(SIGMA_RANGE)))
-        K1, K2 = _kernels(g.axes, s)
-        return -sum(_forward(init, L, K1, K2, g.shape)[2] for L in terms)
+    def logml(rows, logs, terms=None):
+        K1, K2 = _kernels(g.axes, np.exp(np.clip(logs, lo_s, hi_s)))
+        tot = 0.0
+        for i, (a, b) in enumerate(pieces):
+            L, _, _, impossible = (
+                terms[i] if terms else _block_terms(model, rows, sub, a, a, b, pit=False)
+            )
+            if impossible.any():
+                return -np.inf
+            tot += _forward(init, L, K1, K2, g.shape)[2]
+        return tot
 
-    start = np.full(len(cols), np.log(0.02))
-    res = minimize(neg, start, method="Nelder-Mead", options={"xatol": 0.05, "fatol": 0.1})
-    return np.exp(np.clip(res.x, *np.log(SIGMA_RANGE)))
+    fixed = [_block_terms(model, g.rows, sub, a, a, b, pit=False) for a, b in pieces]
+    first = minimize(lambda w: -logml(g.rows, w, fixed), np.full(len(cols), np.log(0.02)),
+                     method="Nelder-Mead", options={"xatol": 0.05, "fatol": 0.1})  # fmt: skip
+    z0 = pri.to_unconstrained(start[None])[0]
+
+    def neg(w):
+        z = z0.copy()
+        z[free] = w[: free.size]
+        x, logj = pri.from_unconstrained(z[None])
+        lp = pri.logpdf(x)[0] + logj[0]
+        if not np.isfinite(lp):
+            return 1e300
+        rows = g.rows.copy()
+        rows[:, free] = x[0, free]
+        val = logml(rows, w[free.size :]) + lp
+        return -val if np.isfinite(val) else 1e300
+
+    w0 = np.concatenate([z0[free], first.x])
+    opts = {"maxfev": 60 * w0.size, "xatol": 1e-3, "fatol": 0.05, "adaptive": True}
+    res = minimize(neg, w0, method="Nelder-Mead", options=opts)
+    w = res.x if res.fun < neg(w0) else w0
+    z = z0.copy()
+    z[free] = w[: free.size]
+    static = pri.from_unconstrained(z[None])[0][0]
+    return static, np.exp(np.clip(w[free.size :], lo_s, hi_s))
 
 
 def _edge_mass(state, g: _Grid, tracked) -> dict:
