@@ -22,6 +22,7 @@ __all__ = [
     "ENSEMBLE",
     "EXECUTOR",
     "FORCE",
+    "GRID",
     "LIKELIHOOD",
     "MODEL",
     "QUIET",
@@ -168,7 +169,16 @@ ENSEMBLE = (
     option("--chains", replay="always", type=positive_int, default=4, help="independent ensembles"),
     option("--max-steps", type=positive_int, help="largest chain length per walker"),
 )
-QUIET = option("--quiet", replay="never", action="store_true", help="no progress bar")
+QUIET = option(
+    "--quiet", "--no-progress", replay="never", action="store_true", help="no progress bar"
+)
+#: Grid points per tracked parameter of :func:`cardiotone.track`.
+GRID = option(
+    "--grid",
+    type=positive_int,
+    default=40,
+    help="tracking grid points per tracked parameter, 10-80 (default 40)",
+)
 #: The seed and the ensemble sampler's settings.
 SAMPLER = (SEED, *ENSEMBLE)
 

@@ -34,6 +34,7 @@ from ._cliargs import (
     ENSEMBLE,
     EXECUTOR,
     FORCE,
+    GRID,
     LIKELIHOOD,
     MODEL,
     QUIET,
@@ -244,6 +245,46 @@ def _fit(args: argparse.Namespace) -> int:
         )
     )
     _print_run(result)
+    return 0
+
+
+@subcommand(
+    "track",
+    help="tone trajectories through a record (cardiotone.track): writes track.nc, "
+    "report.html, track.json and figures/ into --out; a killed run resumes when rerun with "
+    "the same arguments (the folder keeps its checkpoint track.ckpt.npz until the run ends)",
+    example="cardiotone track nsr001 --out results/nsr001-track",
+    options=(
+        *RECORD,
+        *WINDOW,
+        GRID,
+        SEED.but(default=0, help="seed of the static mode search and the PIT (default 0)"),
+        FORCE.but(help="overwrite a non-empty --out folder (a checkpoint in it is dropped)"),
+        QUIET,
+        option("--out", replay="never", required=True, help="output folder"),
+    ),
+)
+def _track(args: argparse.Namespace) -> int:
+    from .workflow import run_track
+
+    data = record_from_args(args)
+    report = _warnings_as_lines(
+        lambda: run_track(
+            data,
+            args.out,
+            seed=args.seed,
+            grid=args.grid,
+            force=args.force,
+            progress=not args.quiet,
+            command=replay(args),
+        )
+    )
+    c = report.content
+    print(f"{c['title']}: {c['duration_h']:.2f} h in {c['timings']['track_s']:.1f} s")
+    print("walk sd per beat: " + ", ".join(f"{k} {v:.3g}" for k, v in c["sigma"].items()))
+    print(c["segment_ks"]["sentence"])
+    print(c["night_band"]["description"])
+    print(f"report: {report.html}")
     return 0
 
 

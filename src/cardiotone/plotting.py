@@ -24,7 +24,9 @@ __all__ = [
     "ppc_plot",
     "rank_plot",
     "rr_histogram",
+    "segment_ks_plot",
     "trace_plot",
+    "track_plot",
 ]
 
 #: Colours of the three channels (sympathetic, intrinsic, vagal), used in every figure.
@@ -362,4 +364,72 @@ def ppc_plot(predicted: Mapping[str, np.ndarray], observed: Mapping[str, float])
         ax.axvline(obs, color="#c0392b", lw=2, label="observed")
     axes[0].legend(fontsize=8, frameon=False)
     fig.suptitle("Posterior-predictive checks (grey: simulated records; red: observed)")
+    return fig
+
+
+def _night(ax, night) -> None:
+    if night is not None:
+        ax.axvspan(*night, color="#5d6d7e", alpha=0.15, lw=0)
+
+
+def track_plot(
+    hours,
+    hr,
+    bands: Mapping[str, tuple],
+    *,
+    night: tuple[float, float] | None = None,
+    hr_label: str = "HR",
+):
+    """Panels over a record's time axis: heart rate, then each tracked quantity's median
+    with its band.
+
+    Parameters
+    ----------
+    hours : array (n,)
+        Time of each plotted point, hours since the series start.
+    hr : array (n,)
+        Heart rate (beats/min) at those points.
+    bands : mapping of str to (q_low, median, q_high)
+        Arrays (n,) per quantity, in stored units (NaN where not tracked: the line breaks).
+    night : (start_h, stop_h), optional
+        Shaded in every panel.
+    hr_label : str
+        Legend text of the HR line (say how it was smoothed).
+    """
+    names = list(bands)
+    fig = _figure(10.0, 1.9 * (len(names) + 1) + 0.4)
+    axes = fig.subplots(len(names) + 1, 1, sharex=True, squeeze=False)[:, 0]
+    axes[0].plot(hours, hr, color="k", lw=0.6, label=hr_label)
+    axes[0].set_ylabel("HR (beats/min)")
+    _night(axes[0], night)
+    axes[0].legend(fontsize=8, frameon=False, loc="upper right")
+    colors = {"lam_sym": CHANNEL_COLORS["sym"], "lam_vag": CHANNEL_COLORS["vag"]}
+    for ax, name in zip(axes[1:], names, strict=True):
+        f = _scale(name)
+        lo, med, hi = (np.asarray(x, dtype=float) * f for x in bands[name])
+        c = colors.get(name, CHANNEL_COLORS["vag"] if name == "P_vag" else "#1f4e79")
+        ax.fill_between(hours, lo, hi, color=c, alpha=0.25, lw=0, label="90% band (q05-q95)")
+        ax.plot(hours, med, color=c, lw=0.8, label="posterior median")
+        ax.set_ylabel(_label(name), fontsize=9)
+        _night(ax, night)
+    axes[1].legend(fontsize=8, frameon=False, loc="upper right", ncols=2)
+    axes[-1].set_xlabel("time since the series start (h)")
+    return fig
+
+
+def segment_ks_plot(mid_hours, ks, band, inside, *, night: tuple[float, float] | None = None):
+    """KS distance of the one-step PIT per segment against its 95% band (a misfit segment
+    is drawn red)."""
+    mid_hours, ks, band = (np.asarray(x, dtype=float) for x in (mid_hours, ks, band))
+    inside = np.asarray(inside, dtype=bool)
+    fig = _figure(10.0, 3.0)
+    ax = fig.add_subplot()
+    _night(ax, night)
+    ax.plot(mid_hours, band, color="#27ae60", lw=1.5, label="95% band 1.36/sqrt(n)")
+    ax.plot(mid_hours[inside], ks[inside], "o", color="k", ms=3, label="inside")
+    ax.plot(mid_hours[~inside], ks[~inside], "o", color="#c0392b", ms=3, label="outside")
+    ax.set_ylim(0, None)
+    ax.set_xlabel("segment midpoint, time since the series start (h)")
+    ax.set_ylabel("KS distance")
+    ax.legend(fontsize=8, frameon=False, ncols=3)
     return fig

@@ -610,6 +610,7 @@ def track(
         "impossible_intervals": int(state.impossible),
         "long_gaps": long_gaps,
         "base_time": data.meta.get("base_time"),
+        "series_start_s": float(t_start),  # time_s 0 in s since the record's start
         "base_date": data.meta.get("base_date"),
         "method": "point-mass grid filter and smoother; phi and sigma empirical Bayes",
         "seconds": time.perf_counter() - t0,

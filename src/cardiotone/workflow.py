@@ -1,9 +1,18 @@
 """Runs into folders: what the ``cardiotone fit / report / compare / simulate / demo`` commands do.
 
-A run folder holds ``fit.nc`` (the posterior DataTree), ``summary.csv``, ``report.html``,
+A fit folder holds ``fit.nc`` (the posterior DataTree), ``summary.csv``, ``report.html``,
 ``report.json``, ``figures/*.png``, the sampler's ``run.h5`` (emcee backend, so that an
 interrupted run can be resumed) and, for simulated data, ``truth.json``. Every file is written
 atomically (temporary file, then rename).
+
+A track folder (``cardiotone track``, :func:`run_track`) holds ``track.nc`` (the
+:class:`~cardiotone.tracking.Track`), ``report.html``, ``track.json`` and ``figures/*.png``;
+while the run is under way also ``track.ckpt.npz``, its checkpoint. The rule: a folder that
+is absent or empty is written; one holding a checkpoint is resumed (the same arguments
+continue the killed run; other arguments are refused, as the checkpoint belongs to another
+run); any other non-empty folder is refused unless ``force``, which starts afresh. The
+checkpoint is removed when the run completes, so a finished folder is not rerun by mistake.
+(``cardiotone fit`` asks for ``--resume`` instead: its sampler can also be extended.)
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ __all__ = [
     "prepare_output",
     "rebuild_report",
     "run_fit",
+    "run_track",
     "simulate_csv",
 ]
 
@@ -55,6 +65,8 @@ DEMO_TRUTH = {
 }
 
 _OUTPUTS = ("fit.nc", "summary.csv", "report.html", "report.json", "truth.json", "run.h5")
+TRACK_CHECKPOINT = "track.ckpt.npz"
+_TRACK_OUTPUTS = ("track.nc", "report.html", "track.json", TRACK_CHECKPOINT)
 
 
 @dataclass(frozen=True)
@@ -90,9 +102,19 @@ def make_model(name: str, *, likelihood: str = "censored"):
     raise BadInput(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}")
 
 
-def prepare_output(out, *, force: bool = False, resume: bool = False) -> Path:
+def prepare_output(
+    out,
+    *,
+    force: bool = False,
+    resume: bool = False,
+    outputs: tuple[str, ...] = _OUTPUTS,
+    resume_hint: str = "--resume to continue its run, ",
+) -> Path:
     """Create the run folder ``out``; refuse an existing non-empty one unless ``force``
-    (overwrite the run's files) or ``resume`` (continue the sampler stored in it).
+    (remove the run's files ``outputs``) or ``resume`` (continue the run stored in it).
+
+    ``resume_hint`` is the refusal's advice on resuming (``cardiotone track`` resumes
+    without a flag, so it gives none).
 
     Raises
     ------
@@ -104,11 +126,11 @@ def prepare_output(out, *, force: bool = False, resume: bool = False) -> Path:
         raise OutputExists(f"output {out} exists and is not a folder; choose another --out")
     if out.is_dir() and any(out.iterdir()) and not (force or resume):
         raise OutputExists(
-            f"output folder {out} is not empty; use --force to overwrite it, --resume to "
-            "continue its run, or choose another --out"
+            f"output folder {out} is not empty; use --force to overwrite it, {resume_hint}"
+            "or choose another --out"
         )
     if force and not resume:
-        for name in _OUTPUTS:
+        for name in outputs:
             (out / name).unlink(missing_ok=True)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     return out
@@ -259,3 +281,39 @@ def demo(
         truth=DEMO_TRUTH,
         ppc_draws=ppc_draws,
     )
+
+
+def run_track(
+    data,
+    out,
+    *,
+    seed=0,
+    grid: int = 40,
+    force: bool = False,
+    progress: bool = True,
+    command: str | None = None,
+):
+    """Track the tones of ``data`` (:func:`cardiotone.track`, default model and settings but
+    ``grid``) and write the track folder ``out`` (see the module docstring for the files and
+    the resume rule).
+
+    Returns
+    -------
+    Report
+        Of the written ``report.html`` and ``track.json``; ``report.content`` holds the
+        summary.
+    """
+    from .track_report import write_track_report
+    from .tracking import track
+
+    out = Path(out)
+    ckpt = out / TRACK_CHECKPOINT
+    resume = ckpt.is_file() and not force
+    prepare_output(out, force=force, resume=resume, outputs=_TRACK_OUTPUTS, resume_hint="")
+    t0 = time.perf_counter()
+    result = track(data, grid=grid, rng=seed, progress=progress, checkpoint=ckpt)
+    seconds = time.perf_counter() - t0
+    result.save(out / "track.nc")
+    report = write_track_report(result, out, command=command, timings={"track_s": seconds})
+    ckpt.unlink()
+    return report
