@@ -479,9 +479,9 @@ def _demo(args: argparse.Namespace) -> int:
 
 @subcommand(
     "cohort",
-    help="fit many records (one result folder each, as 'fit' writes) and tabulate them in "
-    "cohort.csv/.html; resumable, in parallel with --jobs or on a Dask cluster; exit 1 if "
-    "any record failed",
+    help="fit (or with --track, track) many records (one result folder each, as 'fit' or "
+    "'track' writes) and tabulate them in cohort.csv/.html; resumable, in parallel with --jobs "
+    "or on a Dask cluster; exit 1 if any record failed",
     example="cardiotone cohort nsr2db chf2db --beats 1000 --out results/cohort --jobs 2",
     options=(
         option("db", nargs="+", metavar="DB", help="databases to fit (nsr2db chf2db ...)"),
@@ -503,6 +503,13 @@ def _demo(args: argparse.Namespace) -> int:
         SEED.but(default=0, help="base seed (each record's derives from it)"),
         *ENSEMBLE,
         QUIET,
+        option(
+            "--track",
+            replay="always",
+            action="store_true",
+            help="track each record's tones as 'cardiotone track' does instead of fitting",
+        ),
+        GRID.but(help="with --track: grid points per tracked parameter, 10-80 (default 40)"),
     ),
 )
 def _cohort(args: argparse.Namespace) -> int:
@@ -519,12 +526,15 @@ def _cohort(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         executor=args.executor,
         scheduler=args.scheduler,
+        track=args.track,
+        grid=args.grid,
         **_sampler_settings(args),
     )
     for _, row in res.table[res.table["status"] == "failed"].iterrows():
         print(f"cardiotone: failed {row['record']}: {row['error']}", file=sys.stderr)
     print(
-        f"{len(res.table)} records: {res.n_fitted} fitted, {res.n_skipped} skipped (complete), "
+        f"{len(res.table)} records: {res.n_fitted} {'tracked' if args.track else 'fitted'}, "
+        f"{res.n_skipped} skipped (complete), "
         f"{res.n_failed} failed in {res.wall_s:.1f} s\ntable: {res.csv}\n       {res.html}"
     )
     return 1 if res.n_failed else 0

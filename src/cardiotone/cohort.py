@@ -11,6 +11,10 @@ Layout of the output folder ``out``::
     out/cohort.csv       one row per record: status, error, posterior medians and 94% HDIs,
     out/cohort.html      convergence flags and PSIS-LOO (elpd) -- see :data:`TABLE_COLUMNS`
 
+``track=True`` (``cardiotone cohort --track``) tracks every record instead, writing what
+``cardiotone track`` writes (track.nc, report.html, track.json, figures/); the table's columns
+are then :data:`TRACK_COLUMNS`. A record in flight when a run is killed is tracked afresh.
+
 Runs are resumable: a record whose folder holds a complete result fitted with the same settings
 is skipped (its row is rebuilt from its ``fit.nc``); a record that fails is recorded in the
 table with its error and does not stop the others (it is retried by the next run). Only one
@@ -48,7 +52,7 @@ import numpy as np
 from ._io import atomic_write
 from .errors import BadInput, CardiotoneError, OutputExists
 
-__all__ = ["EXECUTORS", "CohortResult", "cohort_records", "fit_cohort"]
+__all__ = ["EXECUTORS", "TRACK_COLUMNS", "CohortResult", "cohort_records", "fit_cohort"]
 
 EXECUTORS = ("process", "dask")
 HDI_PROB = 0.94  # as Fit.summary()
@@ -74,6 +78,12 @@ TABLE_COLUMNS = (
     "wall_s",
     "folder",
 )
+
+#: Leading columns of a tracking cohort's table (``track=True``); ``sigma_<p>`` follow.
+TRACK_COLUMNS = (*TABLE_COLUMNS[:5], "segment_ks_inside", "track_s", "wall_s", "folder")
+_TRACK_NOTE = ("segment_ks_inside: share of 1000-interval segments with the KS distance of the "
+               "one-step PIT inside its 95% band; sigma_*: walk sd per beat (log units, "
+               "empirical Bayes); track_s: tracking wall time.")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -172,15 +182,20 @@ def _record_seed(seed: int, source: str) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _load_valid(folder: Path):
-    """The Fit stored in ``folder``, or None if the folder is not a complete result."""
+def _load_valid(folder: Path, tracking: bool = False):
+    """The Fit in ``folder`` (``tracking``: its track.json), None if not a complete result."""
     from .inference import load_fit
+    from .tracking import load_track
 
-    if not (folder / "report.json").is_file() or not (folder / "fit.nc").is_file():
+    report, result = ("track.json", "track.nc") if tracking else ("report.json", "fit.nc")
+    if not (folder / report).is_file() or not (folder / result).is_file():
         return None
     try:
-        return load_fit(folder / "fit.nc")
-    except Exception:  # any unreadable fit.nc means "not complete": it is refitted
+        if tracking:
+            load_track(folder / result)
+            return json.loads((folder / report).read_text())
+        return load_fit(folder / result)
+    except Exception:  # any unreadable result means "not complete": it is redone
         return None
 
 
@@ -205,6 +220,28 @@ def _load(task: _Task):
     if s["start"] or s["beats"] is not None:
         data = data.window(s["start"], beats=s["beats"])
     return data
+
+
+def _write_track(task: _Task, folder: Path) -> None:
+    """Track one record and write its folder exactly as ``cardiotone track`` does."""
+    from .workflow import run_track
+
+    s = task.settings
+    seed = _record_seed(s["seed"], task.source)
+    command = f"cardiotone track {task.source} --grid {s['grid']} --seed {seed}" + "".join(
+        f" --{k} {s[k]}" for k in ("start", "beats") if s[k]
+    )
+    run_track(_load(task), folder, seed=seed, grid=s["grid"], force=True, progress=False,
+              command=command)  # fmt: skip
+
+
+def _track_row(summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The cohort row of one track (from its track.json)."""
+    return {
+        "n_intervals": summary["n_intervals"],
+        "segment_ks_inside": summary["segment_ks"]["share_inside"],
+        "track_s": summary["timings"]["track_s"],
+    } | {f"sigma_{k}": v for k, v in summary["sigma"].items()}
 
 
 def _write_fit(task: _Task, folder: Path) -> None:
@@ -246,6 +283,8 @@ def _run_task(task: _Task) -> dict[str, Any]:
     """Skip, or fit into a temporary folder and rename it into place; never raises."""
     t0 = time.perf_counter()
     base = {"db": task.db, "record": task.record, "folder": str(task.folder)}
+    tracking = task.settings.get("mode") == "track"
+    write, summarise = (_write_track, _track_row) if tracking else (_write_fit, _summary_row)
     try:
         stored = _stored_settings(task.folder)
         if task.folder.exists() and stored is None:
@@ -258,25 +297,25 @@ def _run_task(task: _Task) -> dict[str, Any]:
                 f"{task.folder} holds a fit with other settings ({stored}); "
                 "choose another --out to fit with these"
             )
-        fit = _load_valid(task.folder) if stored is not None else None
+        fit = _load_valid(task.folder, tracking) if stored is not None else None
         status = "skipped"
         if fit is None:
             status = "fitted"
             task.partial.mkdir(parents=True, exist_ok=True)
             tmp = Path(tempfile.mkdtemp(prefix=f"{task.record}.", dir=task.partial))
             try:
-                _write_fit(task, tmp)
+                write(task, tmp)
                 (tmp / MARKER).write_text(json.dumps(dict(task.settings), indent=1))
-                fit = _load_valid(tmp)
+                fit = _load_valid(tmp, tracking)
                 if fit is None:
-                    raise CardiotoneError(f"the fit of {task.source} wrote no loadable fit.nc")
+                    raise CardiotoneError(f"{task.source}: the run wrote no loadable result")
                 if task.folder.exists():  # our own earlier result whose fit.nc does not load
                     shutil.rmtree(task.folder)
                 task.folder.parent.mkdir(parents=True, exist_ok=True)
                 tmp.rename(task.folder)
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
-        row = base | {"status": status, "error": ""} | _summary_row(fit)
+        row = base | {"status": status, "error": ""} | summarise(fit)
     except Exception as exc:  # one record's failure must not stop the cohort
         row = base | {"status": "failed", "error": _error(exc)}
     return row | {"wall_s": time.perf_counter() - t0}
@@ -418,6 +457,8 @@ def fit_cohort(
     executor: str = "process",
     scheduler: str | None = None,
     progress: bool = True,
+    track: bool = False,
+    grid: int = 40,
 ) -> CohortResult:
     """Fit every record and write one result folder per record plus the cohort table.
 
@@ -442,6 +483,12 @@ def fit_cohort(
         Address of a running Dask scheduler (``dask`` only; default: a LocalCluster).
     progress : bool
         A progress bar over records (stderr).
+    track : bool
+        Track every record (:func:`cardiotone.track` on the window, as ``cardiotone track``
+        does) instead of fitting it; ``model``, ``likelihood`` and the sampler settings are
+        then unused.
+    grid : int
+        Tracking grid points per tracked parameter (``track`` only).
 
     Returns
     -------
@@ -479,6 +526,9 @@ def fit_cohort(
         "chains": chains,
         "max_steps": max_steps,
     }
+    if track:  # the settings a track depends on (a fit cohort's marker stays as it was)
+        settings = {k: settings[k] for k in ("start", "beats", "seed")}
+        settings |= {"mode": "track", "grid": int(grid)}
     rows: dict[str, dict[str, Any]] = {}  # by source, in the order given
     tasks = []
     for source in records:
@@ -497,10 +547,11 @@ def fit_cohort(
             bar.set_postfix_str(f"{task.source} {row['status']}")
             bar.update()
     table = pd.DataFrame(list(rows.values()))
-    table = table.reindex(columns=[*TABLE_COLUMNS, *[c for c in table if c not in TABLE_COLUMNS]])
+    lead = TRACK_COLUMNS if track else TABLE_COLUMNS
+    table = table.reindex(columns=[*lead, *[c for c in table if c not in lead]])
     csv, page = out / "cohort.csv", out / "cohort.html"
     atomic_write(csv, table.to_csv(index=False))
-    atomic_write(page, _html(table, settings, out))
+    atomic_write(page, _html(table, settings, out, track))
     counts = table["status"].value_counts()
     return CohortResult(
         table=table,
@@ -519,7 +570,7 @@ def _progress(total: int, enabled: bool):
     return tqdm(total=total, desc="cohort", unit="record", disable=not enabled)
 
 
-def _html(table, settings: Mapping[str, Any], out: Path) -> str:
+def _html(table, settings: Mapping[str, Any], out: Path, track: bool = False) -> str:
     """A self-contained HTML page of the cohort table; each record links to its report."""
     shown = table.copy()
 
@@ -542,6 +593,7 @@ def _html(table, settings: Mapping[str, Any], out: Path) -> str:
         "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}</style></head><body>\n"
         f"<h1>cardiotone cohort: {len(table)} records</h1>\n"
         f"<p>{html.escape(counts)}. Settings: {html.escape(json.dumps(dict(settings)))}. "
-        f"Medians and {HDI_PROB:.0%} HDIs of the posterior; LOO is PSIS-LOO.</p>\n"
+        + (_TRACK_NOTE if track else f"Medians and {HDI_PROB:.0%} HDIs; LOO is PSIS-LOO.")
+        + "</p>\n"
         f"{body}\n</body></html>\n"
     )
