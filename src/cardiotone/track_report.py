@@ -29,6 +29,7 @@ __all__ = [
     "NIGHT_CLOCK",
     "NIGHT_HOURS",
     "SEGMENT_SIZE",
+    "smoothed_hr",
     "track_report_content",
     "tracking_night_band",
     "write_track_report",
@@ -200,9 +201,9 @@ def _identified(track) -> dict[str, Any]:
         if s <= SIGMA_RANGE[0] * 1.01:
             lines.append(
                 f"{name}: the walk sd sits at the lower end of its search range "
-                f"({SIGMA_RANGE[0]:g} per beat): the marginal likelihood prefers no movement, so "
-                "the record does not show this tone moving; its trajectory is flat by "
-                "construction, not by measurement."
+                f"({SIGMA_RANGE[0]:g} per beat): the marginal likelihood on the subsample prefers "
+                "the least movement it may have, so slow drifts of this rate are not resolved; "
+                "steps in its trajectory are moves between neighbouring grid cells."
             )
         elif s >= SIGMA_RANGE[1] * 0.99:
             lines.append(
