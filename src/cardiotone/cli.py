@@ -34,6 +34,7 @@ from ._cliargs import (
     ENSEMBLE,
     EXECUTOR,
     FORCE,
+    GRID,
     LIKELIHOOD,
     MODEL,
     QUIET,
@@ -248,6 +249,46 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 @subcommand(
+    "track",
+    help="tone trajectories through a record (cardiotone.track): writes track.nc, "
+    "report.html, track.json and figures/ into --out; a killed run resumes when rerun with "
+    "the same arguments (the folder keeps its checkpoint track.ckpt.npz until the run ends)",
+    example="cardiotone track nsr001 --out results/nsr001-track",
+    options=(
+        *RECORD,
+        *WINDOW,
+        GRID,
+        SEED.but(default=0, help="seed of the static mode search and the PIT (default 0)"),
+        FORCE.but(help="overwrite a non-empty --out folder (a checkpoint in it is dropped)"),
+        QUIET,
+        option("--out", replay="never", required=True, help="output folder"),
+    ),
+)
+def _track(args: argparse.Namespace) -> int:
+    from .workflow import run_track
+
+    data = record_from_args(args)
+    report = _warnings_as_lines(
+        lambda: run_track(
+            data,
+            args.out,
+            seed=args.seed,
+            grid=args.grid,
+            force=args.force,
+            progress=not args.quiet,
+            command=replay(args),
+        )
+    )
+    c = report.content
+    print(f"{c['title']}: {c['duration_h']:.2f} h in {c['timings']['track_s']:.1f} s")
+    print("walk sd per beat: " + ", ".join(f"{k} {v:.3g}" for k, v in c["sigma"].items()))
+    print(c["segment_ks"]["sentence"])
+    print(c["night_band"]["description"])
+    print(f"report: {report.html}")
+    return 0
+
+
+@subcommand(
     "detect",
     help="detect the beats of an ECG record (consensus of XQRS and NeuroKit2 detectors over "
     "the leads, arterial pulses where present) and write them with their interval classes",
@@ -438,9 +479,9 @@ def _demo(args: argparse.Namespace) -> int:
 
 @subcommand(
     "cohort",
-    help="fit many records (one result folder each, as 'fit' writes) and tabulate them in "
-    "cohort.csv/.html; resumable, in parallel with --jobs or on a Dask cluster; exit 1 if "
-    "any record failed",
+    help="fit (or with --track, track) many records (one result folder each, as 'fit' or "
+    "'track' writes) and tabulate them in cohort.csv/.html; resumable, in parallel with --jobs "
+    "or on a Dask cluster; exit 1 if any record failed",
     example="cardiotone cohort nsr2db chf2db --beats 1000 --out results/cohort --jobs 2",
     options=(
         option("db", nargs="+", metavar="DB", help="databases to fit (nsr2db chf2db ...)"),
@@ -462,6 +503,13 @@ def _demo(args: argparse.Namespace) -> int:
         SEED.but(default=0, help="base seed (each record's derives from it)"),
         *ENSEMBLE,
         QUIET,
+        option(
+            "--track",
+            replay="always",
+            action="store_true",
+            help="track each record's tones as 'cardiotone track' does instead of fitting",
+        ),
+        GRID.but(help="with --track: grid points per tracked parameter, 10-80 (default 40)"),
     ),
 )
 def _cohort(args: argparse.Namespace) -> int:
@@ -478,12 +526,15 @@ def _cohort(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         executor=args.executor,
         scheduler=args.scheduler,
+        track=args.track,
+        grid=args.grid,
         **_sampler_settings(args),
     )
     for _, row in res.table[res.table["status"] == "failed"].iterrows():
         print(f"cardiotone: failed {row['record']}: {row['error']}", file=sys.stderr)
     print(
-        f"{len(res.table)} records: {res.n_fitted} fitted, {res.n_skipped} skipped (complete), "
+        f"{len(res.table)} records: {res.n_fitted} {'tracked' if args.track else 'fitted'}, "
+        f"{res.n_skipped} skipped (complete), "
         f"{res.n_failed} failed in {res.wall_s:.1f} s\ntable: {res.csv}\n       {res.html}"
     )
     return 1 if res.n_failed else 0
