@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cardiotone as ct
-from cardiotone import tracking
+from cardiotone import _gridfilter, tracking
 from cardiotone.errors import BadInput, TooFewIntervals
 from cardiotone.models import ConstantRates, HistoryRates, InverseGaussianAR
 from cardiotone.records import RRSeries
@@ -38,16 +38,15 @@ def test_forward_backward_equal_brute_force_enumeration():
     # 6^4 state paths of the discretised walk
     rng = np.random.default_rng(3)
     axes = [np.array([-0.5, 0.0, 0.4]), np.array([0.1, 0.6])]
-    K1, K2 = tracking._kernels(axes, [0.3, 0.5])
-    shape = (3, 2)
+    K1, K2 = _gridfilter.walk_kernels(axes, [0.3, 0.5])
     G, n = 6, 4
     L = rng.normal(size=(G, n))
     init = rng.random(G)
     init /= init.sum()
     # the joint transition on the flattened grid
     T = np.einsum("ac,bd->abcd", K1, K2).reshape(G, G)  # T[new, old]
-    pred, filt, logml = tracking._forward(init, L, K1, K2, shape)
-    gamma, _ = tracking._backward(np.ones(G), L, filt, K1, K2, shape)
+    pred, filt, logml = _gridfilter.forward(init, L, K1, K2)
+    gamma, _ = _gridfilter.backward(np.ones(G), L, filt, K1, K2)
     post = np.zeros((n, G))
     total = 0.0
     for path in itertools.product(range(G), repeat=n):
@@ -66,9 +65,9 @@ def test_forward_backward_equal_brute_force_enumeration():
 def test_grid_quantiles_of_a_known_law():
     # a lognormal law on a fine 1-D grid: q05/median/q95 within a cell of the exact ones
     ax = np.linspace(-3, 3, 301)
-    g = tracking._Grid([ax], np.exp(ax)[:, None], {})
+    g = _gridfilter.Grid([ax], np.exp(ax)[:, None], {})
     w = np.exp(-0.5 * (ax / 0.7) ** 2)
-    q = tracking._quantiles((w / w.sum())[None, :], g, ["x"])[0, 0]
+    q = _gridfilter.quantiles((w / w.sum())[None, :], g, ["x"])[0, 0]
     exact = np.exp(0.7 * np.array([-1.6448536, 0.0, 1.6448536]))
     np.testing.assert_allclose(np.log(q), np.log(exact), atol=0.02)
 

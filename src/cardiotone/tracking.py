@@ -57,16 +57,26 @@ import numpy as np
 from scipy.optimize import minimize
 
 from . import _mcmc
+from ._gridfilter import (
+    Grid,
+    backward,
+    edge_mass,
+    forward,
+    initial_law,
+    make_grid,
+    quantiles,
+    walk_kernels,
+)
 from ._io import atomic_path
 from ._validate import as_rng
 from .errors import BadInput, TooFewIntervals
 from .priors import resolve
 from .records import RRSeries
+from .trackresult import QUANTILES, Track, load_track
 
 __all__ = ["DEFAULT_TRACKED", "Track", "default_model", "load_track", "simulate_path", "track"]
 
 DEFAULT_TRACKED = ("lam_sym", "lam_vag")
-QUANTILES = (0.05, 0.5, 0.95)
 SIGMA_RANGE = (1e-4, 0.5)  # per-beat walk sd in log units searched by the marginal likelihood
 BLOCK = 1000  # intervals per likelihood block
 EB_GRID = 20  # grid points per tracked parameter while phi and sigma are estimated
@@ -106,261 +116,6 @@ def simulate_path(model, theta, *, rng=None, resolution=None) -> RRSeries:
         if np.any(rr <= 0):
             raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
     return RRSeries.from_rr(rr, resolution=resolution, meta={"simulated": model.config()})
-
-
-# ----------------------------------------------------------------- the result
-@dataclass(frozen=True)
-class Track:
-    """Posterior trajectories of a model's parameters through a record (:func:`track`).
-
-    Attributes
-    ----------
-    time_s : ndarray (N,)
-        End of every interval, s since the series start (the start of its first interval).
-    rr : ndarray (N,)
-    parameters : tuple of str
-        Tracked parameters, then derived ones (``P_sym``, ``P_vag``, ...).
-    quantiles : ndarray (len(parameters), N, 3)
-        q05, median, q95 of the smoothed posterior; NaN outside the tracked segments.
-    u : ndarray (N,)
-        One-step-ahead PIT; NaN where an interval is conditioned on.
-    segments : ndarray (S, 2)
-        [start, stop) interval ranges tracked, each with its own filter run.
-    static : dict
-        The static parameters phi (plug-in).
-    sigma : dict
-        The per-beat walk sd of each tracked parameter (log units).
-    meta : dict
-        Model, settings, grid, marginal log-likelihood, data provenance, versions, timing.
-    """
-
-    time_s: np.ndarray
-    rr: np.ndarray
-    parameters: tuple
-    quantiles: np.ndarray
-    u: np.ndarray
-    segments: np.ndarray
-    static: dict
-    sigma: dict
-    meta: dict = field(default_factory=dict)
-
-    def __repr__(self) -> str:
-        return (
-            f"Track({self.meta.get('record', 'unnamed')}, N={self.rr.size}, "
-            f"tracked={self.meta.get('tracked')}, segments={len(self.segments)})"
-        )
-
-    def to_dataframe(self):
-        """Long format: columns time_s, parameter, median, q05, q95 (tracked intervals only)."""
-        import pandas as pd
-
-        ok = np.isfinite(self.quantiles[0, :, 1])
-        frames = [
-            pd.DataFrame(
-                {
-                    "time_s": self.time_s[ok],
-                    "parameter": name,
-                    "median": self.quantiles[j, ok, 1],
-                    "q05": self.quantiles[j, ok, 0],
-                    "q95": self.quantiles[j, ok, 2],
-                }
-            )
-            for j, name in enumerate(self.parameters)
-        ]
-        return pd.concat(frames, ignore_index=True)
-
-    def pit(self) -> np.ndarray:
-        """u_k of every interval from the one-step-ahead predictive law (NaN where conditioned
-        on or outside the tracked segments)."""
-        return self.u.copy()
-
-    def segment_ks(self, size: int = 1000):
-        """KS distance of u over consecutive ``size``-interval segments (finite u only, in
-        order; the last partial segment dropped), with the 95% band 1.36/sqrt(n).
-
-        Returns a DataFrame: start_s, stop_s, n, ks, band, inside."""
-        import pandas as pd
-
-        from .checks.goodness import ks_test
-
-        idx = np.flatnonzero(np.isfinite(self.u))
-        rows = []
-        for i in range(0, idx.size - size + 1, size):
-            sel = idx[i : i + size]
-            res = ks_test(self.u[sel])
-            rows.append(
-                {
-                    "start_s": float(self.time_s[sel[0]] - self.rr[sel[0]]),
-                    "stop_s": float(self.time_s[sel[-1]]),
-                    "n": int(sel.size),
-                    "ks": res.distance,
-                    "band": res.band,
-                    "inside": bool(res.passed),
-                }
-            )
-        return pd.DataFrame(rows, columns=["start_s", "stop_s", "n", "ks", "band", "inside"])
-
-    def save(self, path) -> Path:
-        """Write the track as NetCDF (h5netcdf), atomically; :func:`load_track` reads it."""
-        import xarray as xr
-
-        ds = xr.Dataset(
-            {
-                "rr": ("interval", self.rr),
-                "u": ("interval", self.u),
-                "quantiles": (("parameter", "interval", "quantile"), self.quantiles),
-                "segments": (("segment", "bound"), self.segments.reshape(-1, 2)),
-            },
-            coords={
-                "time_s": ("interval", self.time_s),
-                "parameter": list(self.parameters),
-                "quantile": list(QUANTILES),
-            },
-            attrs={
-                "cardiotone_track": json.dumps(
-                    {"static": self.static, "sigma": self.sigma, "meta": self.meta}, default=str
-                )
-            },
-        )
-        path = Path(path)
-        with atomic_path(path) as tmp:
-            ds.to_netcdf(tmp, engine="h5netcdf")
-        return path
-
-
-def load_track(path) -> Track:
-    """Read a track written by :meth:`Track.save`."""
-    import xarray as xr
-
-    path = Path(path)
-    if not path.is_file():
-        raise BadInput(f"no track file at {path}")
-    try:
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
-            ds = ds.load()
-        extra = json.loads(ds.attrs["cardiotone_track"])
-    except (OSError, KeyError, ValueError) as exc:
-        raise BadInput(f"{path} is not a cardiotone track file ({exc})") from None
-    return Track(
-        time_s=ds["time_s"].values,
-        rr=ds["rr"].values,
-        parameters=tuple(str(p) for p in ds["parameter"].values),
-        quantiles=ds["quantiles"].values,
-        u=ds["u"].values,
-        segments=ds["segments"].values.astype(int).reshape(-1, 2),
-        static=extra["static"],
-        sigma=extra["sigma"],
-        meta=extra["meta"],
-    )
-
-
-# ----------------------------------------------------------------- the grid filter
-@dataclass
-class _Grid:
-    """The state grid: axes (log values) of the tracked parameters and the theta rows."""
-
-    axes: list  # per tracked parameter, (n,) log values
-    rows: np.ndarray  # (G, ndim) theta at every grid point (C order over the axes)
-    derived: dict  # name -> (G,) values at the grid points
-
-    @property
-    def shape(self) -> tuple:
-        return tuple(a.size for a in self.axes) + (1,) * (2 - len(self.axes))
-
-
-def _kernels(axes, sigma):
-    """Column-stochastic walk matrices K[i, i'] = P(z_i | z_i') on each axis: the Gaussian
-    walk of variance sigma^2 per beat as diffusion on the grid, K = expm(sigma^2 / 2 * D2)
-    with D2 the second-difference operator (spacing h, reflecting ends). It keeps the
-    variance sigma^2 per step however small sigma is against h (a sampled Gaussian kernel
-    would round a walk narrower than a cell to standing still). Identity padding to two
-    axes."""
-    out = []
-    for ax, s in zip(axes, sigma, strict=True):
-        n = ax.size
-        h = (ax[-1] - ax[0]) / (n - 1)
-        D2 = (np.diag(np.full(n - 1, 1.0), 1) + np.diag(np.full(n - 1, 1.0), -1)
-              - 2.0 * np.eye(n))  # fmt: skip
-        D2[0, 0] = D2[-1, -1] = -1.0
-        lam, V = np.linalg.eigh(D2 / h**2)
-        K = (V * np.exp(0.5 * s**2 * lam)) @ V.T
-        K = np.clip(K, 0.0, None)
-        out.append(K / K.sum(axis=0, keepdims=True))
-    while len(out) < 2:
-        out.append(np.ones((1, 1)))
-    return out
-
-
-def _forward(alpha, L, K1, K2, shape):
-    """Filter through a block: alpha (G,) the filtered law before the block, L (G, n) the
-    log-likelihood terms (0 where conditioned on). Returns the predictive laws (n, G), the
-    filtered laws (n, G) and the block's log marginal likelihood."""
-    n = L.shape[1]
-    G = alpha.size
-    pred = np.empty((n, G))
-    filt = np.empty((n, G))
-    logml = 0.0
-    a = alpha.reshape(shape)
-    for k in range(n):
-        p = K1 @ a @ K2.T
-        pred[k] = p.ravel()
-        lk = L[:, k]
-        m = lk.max()
-        if not np.isfinite(m):
-            return pred, filt, -np.inf
-        w = pred[k] * np.exp(lk - m)
-        tot = w.sum()
-        if not tot > 0:
-            return pred, filt, -np.inf
-        logml += m + np.log(tot)
-        filt[k] = w / tot
-        a = filt[k].reshape(shape)
-    return pred, filt, logml
-
-
-def _backward(beta, L, filt, K1, K2, shape):
-    """Smooth a block backwards: beta (G,) the backward message after the block's last
-    interval. Returns the smoothed laws (n, G) and the message before the block."""
-    n = L.shape[1]
-    gamma = np.empty_like(filt)
-    b = beta
-    for k in range(n - 1, -1, -1):
-        g = filt[k] * b
-        gamma[k] = g / g.sum()
-        lk = L[:, k]
-        w = (np.exp(lk - lk.max()) * b).reshape(shape)
-        b = (K1.T @ w @ K2).ravel()
-        b /= b.max()
-    return gamma, b
-
-
-def _quantiles(gamma, grid: _Grid, names):
-    """(len(names), n, 3) posterior quantiles from the smoothed laws gamma (n, G)."""
-    n = gamma.shape[0]
-    out = np.empty((len(names), n, len(QUANTILES)))
-    qs = np.asarray(QUANTILES)
-    for j, name in enumerate(names):
-        if j < len(grid.axes):  # a tracked axis: interpolate the marginal CDF between cells
-            ax = grid.axes[j]
-            marg = gamma.reshape(n, *grid.shape).sum(axis=2 - j if len(grid.axes) == 2 else 2)
-            marg = marg.reshape(n, ax.size)
-            h = np.diff(ax).mean() if ax.size > 1 else 1.0
-            edges = np.concatenate([[ax[0] - h / 2], ax + h / 2])
-            cdf = np.concatenate([np.zeros((n, 1)), np.cumsum(marg, axis=1)], axis=1)
-            for i, q in enumerate(qs):
-                pos = np.clip((cdf < q).sum(axis=1) - 1, 0, ax.size - 1)
-                lo, hi = cdf[np.arange(n), pos], cdf[np.arange(n), pos + 1]
-                frac = np.where(hi > lo, (q - lo) / np.where(hi > lo, hi - lo, 1.0), 0.5)
-                z = edges[pos] + np.clip(frac, 0, 1) * h
-                out[j, :, i] = np.exp(np.clip(z, ax[0], ax[-1]))  # inside the grid's range
-        else:  # a derived function of the grid point
-            f = grid.derived[name]
-            order = np.argsort(f, kind="stable")
-            cum = np.cumsum(gamma[:, order], axis=1)
-            for i, q in enumerate(qs):
-                idx = np.minimum((cum < q).sum(axis=1), f.size - 1)
-                out[j, :, i] = f[order][idx]
-    return out
 
 
 # ----------------------------------------------------------------- data layout
@@ -547,11 +302,11 @@ def track(
         post = _mcmc.LogPosterior(model, sub, pri)
         z_ends, _ = _mcmc.find_mode(post, np.random.default_rng([entropy, 0]), restarts=2)
         start = pri.from_unconstrained(z_ends[:1])[0][0]
-        g = _make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
+        g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
         state.static, state.sigma = _empirical_bayes(model, pri, sub, start, cols, g)
         state.save(checkpoint)
-    g = _make_grid(model, pri, state.static, cols, tracked, grid, span)
-    K1, K2 = _kernels(g.axes, state.sigma)
+    g = make_grid(model, pri, state.static, cols, tracked, grid, span)
+    K1, K2 = walk_kernels(g.axes, state.sigma)
     names = list(tracked) + sorted(g.derived)
 
     # 2. forward filter and backward smoother over every segment, block by block
@@ -560,14 +315,14 @@ def track(
     state.init(N, len(names))
     bar = _bar(progress, 2 * len(blocks) - state.done, f"tracking {data!r}")
     last = time.perf_counter()
-    init = _initial(g, state.static, cols)
+    init = initial_law(g, state.static, cols)
     for i, ((s0, _), (a, b)) in enumerate(blocks):  # forward
         if i < state.n_forward:
             continue
         L, lower, mass, impossible = _block_terms(model, g.rows, data, s0, a, b)
         state.impossible += int(impossible.sum())
         alpha = init if a == s0 else state.alpha[i - 1]
-        pred, filt, logml = _forward(alpha, L, K1, K2, g.shape)
+        pred, filt, logml = forward(alpha, L, K1, K2)
         v = np.random.default_rng([entropy, 1, a]).random(b - a)
         u = np.einsum("kg,gk->k", pred, np.nan_to_num(lower)) + v * np.einsum(
             "kg,gk->k", pred, mass
@@ -588,9 +343,9 @@ def track(
         beta = state.beta
         L = _block_terms(model, g.rows, data, s0, a, b, pit=False)[0]
         alpha = init if a == s0 else state.alpha[i - 1]
-        _, filt, _ = _forward(alpha, L, K1, K2, g.shape)
-        gamma, state.beta = _backward(beta, L, filt, K1, K2, g.shape)
-        state.q[:, a:b] = _quantiles(gamma, g, names)
+        _, filt, _ = forward(alpha, L, K1, K2)
+        gamma, state.beta = backward(beta, L, filt, K1, K2)
+        state.q[:, a:b] = quantiles(gamma, g, names)
         state.n_backward += 1
         bar.update(1)
         last = _maybe_save(state, checkpoint, last)
@@ -598,7 +353,7 @@ def track(
     state.save(checkpoint)
 
     t_start = data.times[0] - data.rr[0]
-    edge = _edge_mass(state, g, tracked)
+    edge = edge_mass(state, g, tracked)
     meta = {
         "record": f"{data.db}/{data.record}" if data.record else "unnamed",
         "data_sha256": data.sha256,
@@ -640,35 +395,7 @@ def track(
     )
 
 
-def _make_grid(model, pri, static, cols, tracked, n, span) -> _Grid:
-    axes = []
-    for c, name in zip(cols, tracked, strict=True):
-        lo, hi = (float(v) for v in pri[name].support())
-        centre = np.log(static[c])
-        a = max(centre - span, np.log(max(lo, 1e-12)))
-        b = min(centre + span, np.log(hi) if np.isfinite(hi) else np.inf)
-        axes.append(np.linspace(a, b, n))
-    mesh = np.meshgrid(*axes, indexing="ij")
-    rows = np.tile(static, (mesh[0].size, 1))
-    for c, m in zip(cols, mesh, strict=True):
-        rows[:, c] = np.exp(m.ravel())
-    der = {}
-    for name, val in model.derived(rows).items():
-        val = np.asarray(val, dtype=np.float64)
-        if val.shape == (rows.shape[0],) and np.ptp(val) > 1e-12 * max(1, np.abs(val).max()):
-            der[name] = val
-    return _Grid(axes, rows, der)
-
-
-def _initial(g: _Grid, static, cols) -> np.ndarray:
-    """The filter's law at a segment start: N(log phi, 1) per tracked axis on the grid."""
-    w = np.ones(g.rows.shape[0])
-    for c in cols:
-        w *= np.exp(-0.5 * (np.log(g.rows[:, c]) - np.log(static[c])) ** 2)
-    return w / w.sum()
-
-
-def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: _Grid):
+def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: Grid):
     """phi and sigma maximising the filter's marginal likelihood on the subsample, plus phi's
     log prior density (type-II maximum a posteriori): first sigma alone at phi = ``start``
     (the terms computed once), then phi and sigma together by Nelder-Mead in the priors'
@@ -677,11 +404,11 @@ def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: _Grid):
     c = model.n_conditioning
     pieces = _segments(sub, 1e-3, c + 10, c)[0]
     free = np.array([j for j in range(model.ndim) if j not in cols])
-    init = _initial(g, start, cols)
+    init = initial_law(g, start, cols)
     lo_s, hi_s = np.log(SIGMA_RANGE)
 
     def logml(rows, logs, terms=None):
-        K1, K2 = _kernels(g.axes, np.exp(np.clip(logs, lo_s, hi_s)))
+        K1, K2 = walk_kernels(g.axes, np.exp(np.clip(logs, lo_s, hi_s)))
         tot = 0.0
         for i, (a, b) in enumerate(pieces):
             L, _, _, impossible = (
@@ -689,7 +416,7 @@ def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: _Grid):
             )
             if impossible.any():
                 return -np.inf
-            tot += _forward(init, L, K1, K2, g.shape)[2]
+            tot += forward(init, L, K1, K2)[2]
         return tot
 
     fixed = [_block_terms(model, g.rows, sub, a, a, b, pit=False) for a, b in pieces]
@@ -717,20 +444,6 @@ def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: _Grid):
     z[free] = w[: free.size]
     static = pri.from_unconstrained(z[None])[0][0]
     return static, np.exp(np.clip(w[free.size :], lo_s, hi_s))
-
-
-def _edge_mass(state, g: _Grid, tracked) -> dict:
-    """Share of tracked intervals whose q05 or q95 sits in the outermost grid cell of each
-    tracked axis (a trajectory pressed against the grid or prior edge)."""
-    out = {}
-    for j, ax in enumerate(g.axes):
-        q = state.q[j]
-        ok = np.isfinite(q[:, 1])
-        h = np.diff(ax).mean() if ax.size > 1 else 0.0
-        low = np.log(q[ok, 0]) < ax[0] + h / 2
-        high = np.log(q[ok, 2]) > ax[-1] - h / 2
-        out[tracked[j]] = {"low": float(np.mean(low)), "high": float(np.mean(high))}
-    return out
 
 
 # ----------------------------------------------------------------- resumable state

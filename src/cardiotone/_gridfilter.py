@@ -1,0 +1,210 @@
+"""The point-mass grid filter of :func:`cardiotone.track`: the state grid, the walk as
+diffusion on it, compiled forward filtering and backward smoothing, and posterior quantiles.
+
+The forward and backward recursions run per interval over a (n1, n2) grid (n2 = 1 with one
+tracked parameter); they are compiled with numba (a per-step numpy loop spent ~45 us per
+interval in interpreter overhead on a 20 x 20 grid, which the marginal-likelihood search
+repeats hundreds of times). Tests hold them equal to enumeration over all state paths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .trackresult import QUANTILES
+
+__all__ = ["Grid", "backward", "edge_mass", "forward", "initial_law", "make_grid", "quantiles",
+           "walk_kernels"]  # fmt: skip
+
+
+@dataclass
+class Grid:
+    """The state grid: axes (log values) of the tracked parameters and the theta rows."""
+
+    axes: list  # per tracked parameter, (n,) log values
+    rows: np.ndarray  # (G, ndim) theta at every grid point (C order over the axes)
+    derived: dict  # name -> (G,) values at the grid points
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(a.size for a in self.axes) + (1,) * (2 - len(self.axes))
+
+
+def walk_kernels(axes, sigma):
+    """Column-stochastic walk matrices K[i, i'] = P(z_i | z_i') on each axis: the Gaussian
+    walk of variance sigma^2 per beat as diffusion on the grid, K = expm(sigma^2 / 2 * D2)
+    with D2 the second-difference operator (spacing h, reflecting ends). It keeps the
+    variance sigma^2 per step however small sigma is against h (a sampled Gaussian kernel
+    would round a walk narrower than a cell to standing still). Identity padding to two
+    axes."""
+    out = []
+    for ax, s in zip(axes, sigma, strict=True):
+        n = ax.size
+        h = (ax[-1] - ax[0]) / (n - 1)
+        D2 = (np.diag(np.full(n - 1, 1.0), 1) + np.diag(np.full(n - 1, 1.0), -1)
+              - 2.0 * np.eye(n))  # fmt: skip
+        D2[0, 0] = D2[-1, -1] = -1.0
+        lam, V = np.linalg.eigh(D2 / h**2)
+        K = (V * np.exp(0.5 * s**2 * lam)) @ V.T
+        K = np.clip(K, 0.0, None)
+        out.append(K / K.sum(axis=0, keepdims=True))
+    while len(out) < 2:
+        out.append(np.ones((1, 1)))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _forward_nb(alpha, Lt, K1, K2T):
+    n, G = Lt.shape
+    n1, n2 = K1.shape[0], K2T.shape[0]
+    pred = np.empty((n, G))
+    filt = np.empty((n, G))
+    a = alpha.reshape(n1, n2).copy()
+    logml = 0.0
+    for k in range(n):
+        p = np.ascontiguousarray(K1 @ a) @ K2T
+        pf = p.ravel()
+        m = -np.inf
+        for g in range(G):
+            m = max(m, Lt[k, g])
+        if m == -np.inf:
+            return pred, filt, -np.inf
+        tot = 0.0
+        for g in range(G):
+            pred[k, g] = pf[g]
+            w = pf[g] * np.exp(Lt[k, g] - m)
+            filt[k, g] = w
+            tot += w
+        if not tot > 0.0:
+            return pred, filt, -np.inf
+        logml += m + np.log(tot)
+        for g in range(G):
+            filt[k, g] /= tot
+        a = filt[k].reshape(n1, n2).copy()
+    return pred, filt, logml
+
+
+def forward(alpha, L, K1, K2):
+    """Filter through a block: alpha (G,) the filtered law before the block, L (G, n) the
+    log-likelihood terms (0 where conditioned on). Returns the predictive laws (n, G), the
+    filtered laws (n, G) and the block's log marginal likelihood (-inf, with the laws left
+    partly unset, once an interval has probability 0 at every grid point)."""
+    f64 = np.float64
+    return _forward_nb(
+        np.ascontiguousarray(alpha, dtype=f64),
+        np.ascontiguousarray(L.T, dtype=f64),
+        np.ascontiguousarray(K1, dtype=f64),
+        np.ascontiguousarray(K2.T, dtype=f64),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _backward_nb(beta, Lt, filt, K1T, K2):
+    n, G = Lt.shape
+    n1, n2 = K1T.shape[0], K2.shape[0]
+    gamma = np.empty((n, G))
+    b = beta.copy()
+    w = np.empty(G)
+    for k in range(n - 1, -1, -1):
+        tot = 0.0
+        for g in range(G):
+            gamma[k, g] = filt[k, g] * b[g]
+            tot += gamma[k, g]
+        for g in range(G):
+            gamma[k, g] /= tot
+        m = -np.inf
+        for g in range(G):
+            m = max(m, Lt[k, g])
+        for g in range(G):
+            w[g] = np.exp(Lt[k, g] - m) * b[g]
+        bb = np.ascontiguousarray(K1T @ w.reshape(n1, n2)) @ K2
+        b = bb.ravel() / bb.max()
+    return gamma, b
+
+
+def backward(beta, L, filt, K1, K2):
+    """Smooth a block backwards: beta (G,) the backward message after the block's last
+    interval, L (G, n), filt (n, G) from :func:`forward`. Returns the smoothed laws (n, G)
+    and the message before the block."""
+    f64 = np.float64
+    return _backward_nb(
+        np.ascontiguousarray(beta, dtype=f64),
+        np.ascontiguousarray(L.T, dtype=f64),
+        np.ascontiguousarray(filt, dtype=f64),
+        np.ascontiguousarray(K1.T, dtype=f64),
+        np.ascontiguousarray(K2, dtype=f64),
+    )
+
+
+def quantiles(gamma, grid: Grid, names):
+    """(len(names), n, 3) posterior quantiles from the smoothed laws gamma (n, G)."""
+    n = gamma.shape[0]
+    out = np.empty((len(names), n, len(QUANTILES)))
+    qs = np.asarray(QUANTILES)
+    for j, name in enumerate(names):
+        if j < len(grid.axes):  # a tracked axis: interpolate the marginal CDF between cells
+            ax = grid.axes[j]
+            marg = gamma.reshape(n, *grid.shape).sum(axis=2 - j if len(grid.axes) == 2 else 2)
+            marg = marg.reshape(n, ax.size)
+            h = np.diff(ax).mean() if ax.size > 1 else 1.0
+            edges = np.concatenate([[ax[0] - h / 2], ax + h / 2])
+            cdf = np.concatenate([np.zeros((n, 1)), np.cumsum(marg, axis=1)], axis=1)
+            for i, q in enumerate(qs):
+                pos = np.clip((cdf < q).sum(axis=1) - 1, 0, ax.size - 1)
+                lo, hi = cdf[np.arange(n), pos], cdf[np.arange(n), pos + 1]
+                frac = np.where(hi > lo, (q - lo) / np.where(hi > lo, hi - lo, 1.0), 0.5)
+                z = edges[pos] + np.clip(frac, 0, 1) * h
+                out[j, :, i] = np.exp(np.clip(z, ax[0], ax[-1]))  # inside the grid's range
+        else:  # a derived function of the grid point
+            f = grid.derived[name]
+            order = np.argsort(f, kind="stable")
+            cum = np.cumsum(gamma[:, order], axis=1)
+            for i, q in enumerate(qs):
+                idx = np.minimum((cum < q).sum(axis=1), f.size - 1)
+                out[j, :, i] = f[order][idx]
+    return out
+
+
+def make_grid(model, pri, static, cols, tracked, n, span) -> Grid:
+    axes = []
+    for c, name in zip(cols, tracked, strict=True):
+        lo, hi = (float(v) for v in pri[name].support())
+        centre = np.log(static[c])
+        a = max(centre - span, np.log(max(lo, 1e-12)))
+        b = min(centre + span, np.log(hi) if np.isfinite(hi) else np.inf)
+        axes.append(np.linspace(a, b, n))
+    mesh = np.meshgrid(*axes, indexing="ij")
+    rows = np.tile(static, (mesh[0].size, 1))
+    for c, m in zip(cols, mesh, strict=True):
+        rows[:, c] = np.exp(m.ravel())
+    der = {}
+    for name, val in model.derived(rows).items():
+        val = np.asarray(val, dtype=np.float64)
+        if val.shape == (rows.shape[0],) and np.ptp(val) > 1e-12 * max(1, np.abs(val).max()):
+            der[name] = val
+    return Grid(axes, rows, der)
+
+
+def initial_law(g: Grid, static, cols) -> np.ndarray:
+    """The filter's law at a segment start: N(log phi, 1) per tracked axis on the grid."""
+    w = np.ones(g.rows.shape[0])
+    for c in cols:
+        w *= np.exp(-0.5 * (np.log(g.rows[:, c]) - np.log(static[c])) ** 2)
+    return w / w.sum()
+
+
+def edge_mass(state, g: Grid, tracked) -> dict:
+    """Share of tracked intervals whose q05 or q95 sits in the outermost grid cell of each
+    tracked axis (a trajectory pressed against the grid or prior edge)."""
+    out = {}
+    for j, ax in enumerate(g.axes):
+        q = state.q[j]
+        ok = np.isfinite(q[:, 1])
+        h = np.diff(ax).mean() if ax.size > 1 else 0.0
+        low = np.log(q[ok, 0]) < ax[0] + h / 2
+        high = np.log(q[ok, 2]) > ax[-1] - h / 2
+        out[tracked[j]] = {"low": float(np.mean(low)), "high": float(np.mean(high))}
+    return out
