@@ -1,0 +1,170 @@
+"""Night and day: does the "vagal" channel of the tracked race behave as vagal physiology does?
+
+Vagal tone dominates in sleep. Per record of nsr2db, nsrdb (healthy) and chf2db (heart
+failure), the whole cleaned record is tracked with :func:`cardiotone.track` (package defaults:
+HistoryRates(2), lam_sym and lam_vag tracked on a 40 x 40 grid, phi and sigma by empirical
+Bayes) and the night band is taken as the tracking report takes it
+(:func:`cardiotone.track_report.tracking_night_band`: 00:00-06:00 by the header's clock where
+it gives a start time (nsrdb), else the 4-h window of lowest mean HR). Per record and per
+quantity (lam_vag, P_vag, lam_sym and the mean RR as the sanity check), the night value is the
+median over the night band's intervals of the posterior median, the day value the same over
+the rest of the record. Reported per database: the share of records with night > day, an
+exact two-sided sign test, the median log ratio night / day, and per record whether the
+tracked channel was identified (its band off the grid edge for >= 95% of the record) and the
+segment-KS share of the one-step PIT.
+
+Tracks are cached per record in ``tracks/`` (the run resumes after a kill: finished records
+are read back, the record in flight resumes from its checkpoint). Writes ``records.csv``,
+``night_day.csv/.md``, ``night_day.png`` and ``summary.json``; a run that did not reach every
+record says how many it covers.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+import pandas as pd
+from _common import figure, parse, save_figure, write_json, write_table
+
+STEM = "12_night_day"
+SEED = 20261216
+DATABASES = ("nsrdb", "chf2db", "nsr2db")
+QUANTITIES = ("lam_vag", "P_vag", "lam_sym", "RR")
+
+
+def _extra(p):
+    hint = "stop after this many records in total (interleaved over databases)"
+    p.add_argument("--max-records", type=int, default=None, help=hint)
+    p.add_argument("--budget-s", type=float, default=None,
+                   help="start no new record after this many seconds")  # fmt: skip
+
+
+def record_order() -> list[tuple[str, str]]:
+    """Records of the three databases interleaved (so a partial run covers all three)."""
+    import cardiotone
+
+    lists = [[(db, r) for r in cardiotone.list_records(db)] for db in DATABASES]
+    out = []
+    for i in range(max(len(x) for x in lists)):
+        out += [x[i] for x in lists if i < len(x)]
+    return out
+
+
+def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
+    """Track one record (or read its cached track) and compare night with day."""
+    import cardiotone
+    from cardiotone.track_report import tracking_night_band
+
+    path = out / "tracks" / f"{db}_{rec}.nc"
+    path.parent.mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    if path.is_file() and not quick:
+        tr = cardiotone.load_track(path)
+    else:
+        data = cardiotone.load_record(rec, db=db, download=False)
+        settings = {"grid": 12, "fit_beats": 1000} if quick else {}
+        if quick:
+            data = data.window(0, beats=30000)  # ~7 h: a 4-h night band and a day
+        ckpt = path.with_suffix(".ckpt.npz")
+        tr = cardiotone.track(data, rng=SEED, progress=False, checkpoint=ckpt, **settings)
+        tr.save(path)
+        ckpt.unlink(missing_ok=True)
+    night = tracking_night_band(tr)
+    in_night = (tr.time_s > night["start_s"]) & (tr.time_s <= night["stop_s"])
+    ok = np.isfinite(tr.quantiles[0, :, 1])
+    row = {"db": db, "record": rec, "rule": night["rule"], "night_h":
+           (night["stop_s"] - night["start_s"]) / 3600, "seconds": tr.meta.get("seconds"),
+           "wall_s": time.perf_counter() - t0}  # fmt: skip
+    for q in QUANTITIES:
+        x = tr.rr if q == "RR" else tr.quantiles[tr.parameters.index(q), :, 1]
+        row[f"{q}_night"] = float(np.median(x[ok & in_night]))
+        row[f"{q}_day"] = float(np.median(x[ok & ~in_night]))
+    edge = tr.meta.get("edge_mass", {})
+    for name in ("lam_vag", "lam_sym"):
+        e = edge.get(name, {"low": np.nan, "high": np.nan})
+        row[f"{name}_identified"] = bool(e["low"] + e["high"] <= 0.05)
+    ks = tr.segment_ks(1000)
+    row["segments_inside"] = float(ks.inside.mean()) if len(ks) else np.nan
+    row["sigma_vag"] = tr.sigma.get("lam_vag", np.nan)
+    return row
+
+
+def night_day_table(records: pd.DataFrame) -> pd.DataFrame:
+    from scipy.stats import binomtest
+
+    out = []
+    for db, g in records.groupby("db", sort=False):
+        for q in QUANTITIES:
+            both = np.isfinite(g[f"{q}_night"]) & np.isfinite(g[f"{q}_day"])
+            up = g.loc[both, f"{q}_night"] > g.loc[both, f"{q}_day"]
+            k, n = int(up.sum()), int(both.sum())
+            out.append({
+                "db": db, "quantity": q, "records": n, "night_higher": k,
+                "share": k / n if n else np.nan,
+                "sign_test_p": binomtest(k, n).pvalue if n else np.nan,
+                "median_log_ratio": float(np.median(np.log(g.loc[both, f"{q}_night"]
+                                                           / g.loc[both, f"{q}_day"]))),
+                "identified_records": int(g["lam_vag_identified"].sum()) if q == "lam_vag"
+                else np.nan,
+                "segments_inside_mean": float(g["segments_inside"].mean()),
+            })  # fmt: skip
+    return pd.DataFrame(out)
+
+
+def plot(records: pd.DataFrame, out: Path) -> None:
+    fig, axes = figure(1, 2, size=(8.0, 3.4))
+    for ax, q in zip(axes[0], ("lam_vag", "P_vag"), strict=True):
+        for j, (_, g) in enumerate(records.groupby("db", sort=False)):
+            r = np.log(g[f"{q}_night"] / g[f"{q}_day"])
+            ax.plot(np.full(r.size, j) + np.linspace(-0.15, 0.15, r.size), r, "o", ms=3)
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xticks(range(records.db.nunique()), list(records.groupby("db", sort=False).groups))
+        ax.set_ylabel(f"log({q} night / day)")
+    fig.suptitle("track() posterior medians, night band vs rest of the record", fontsize=9)
+    save_figure(fig, out, "night_day")
+
+
+def main(argv=None):
+    args = parse(STEM, __doc__.splitlines()[0], argv, extra=_extra)
+    order = record_order()
+    limit = 3 if args.quick else args.max_records
+    if limit is not None:
+        order = order[:limit]
+    path = args.out / "records.csv"
+    done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
+    rows = done.to_dict(orient="records")
+    have = {(r["db"], r["record"]) for r in rows}
+    t_start = time.perf_counter()
+    for db, rec in order:
+        if (db, rec) in have:
+            continue
+        if args.budget_s is not None and time.perf_counter() - t_start > args.budget_s:
+            break
+        row = one_record(db, rec, args.out, args.quick)
+        rows.append(row)
+        pd.DataFrame(rows).to_csv(path, index=False)
+        print(f"{db}/{rec}: lam_vag night/day {row['lam_vag_night']:.3g}/{row['lam_vag_day']:.3g}"
+              f", {row['wall_s']:.0f} s", file=sys.stderr, flush=True)  # fmt: skip
+    records = pd.DataFrame(rows)
+    table = night_day_table(records)
+    caption = "Night band vs rest of the record, per database (posterior medians of track())"
+    write_table(table, args.out, "night_day", caption)
+    plot(records, args.out)
+    total = len(record_order())
+    write_json(args.out / "summary.json", {
+        "quick": bool(args.quick), "records_done": len(records), "records_total": total,
+        "complete": len(records) == total and not args.quick,
+        "share_lam_vag_night_higher": {
+            r.db: r.share for r in table[table.quantity == "lam_vag"].itertuples()},
+        "sign_test_p_lam_vag": {
+            r.db: r.sign_test_p for r in table[table.quantity == "lam_vag"].itertuples()},
+    })  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
