@@ -1,6 +1,6 @@
 """`cardiotone track`, its report (night band, segment-wise KS) and `cardiotone cohort --track`.
 
-Runs are short windows on a coarse grid (3000 intervals, 12 points per axis): they test the
+Runs are short windows on a coarse grid (1500 intervals, 12 points per axis): they test the
 command, the folder rules and the report, not the trajectories (tests/test_tracking.py does).
 The night band is checked on synthetic series with a known answer.
 """
@@ -14,9 +14,9 @@ import pytest
 
 from cardiotone.cli import main
 from cardiotone.track_report import tracking_night_band
-from cardiotone.tracking import Track, load_track
+from cardiotone.trackresult import Track, load_track
 
-FAST = ["--beats", "3000", "--grid", "12", "--no-progress"]
+FAST = ["--beats", "1500", "--grid", "12", "--no-progress"]
 
 
 def _run(capsys, *argv):
@@ -27,7 +27,7 @@ def _run(capsys, *argv):
 
 @pytest.fixture(scope="module")
 def tracked(tmp_path_factory):
-    """One CLI track of nsr001's first 3000 intervals: its folder and its exit status."""
+    """One CLI track of nsr001's first 1500 intervals: its folder and its exit status."""
     out = tmp_path_factory.mktemp("track") / "nsr001"
     return out, main(["track", "nsr001", "--no-download", "--seed", "3", "--out", str(out), *FAST])
 
@@ -38,7 +38,7 @@ def test_track_writes_the_folder(tracked):
     assert {p.name for p in out.iterdir()} == {"track.nc", "report.html", "track.json", "figures"}
     assert {p.name for p in (out / "figures").iterdir()} == {"track.png", "segment_ks.png"}
     tr = load_track(out / "track.nc")
-    assert tr.rr.size == 3000 and tr.meta["settings"]["grid"] == 12
+    assert tr.rr.size == 1500 and tr.meta["settings"]["grid"] == 12
     summary = json.loads((out / "track.json").read_text())
     assert summary["record"] == "nsr2db/nsr001"
     assert summary["sigma"] == pytest.approx(tr.sigma)

@@ -41,8 +41,8 @@ _LAZY = {
     "detect_beats": "signals.detect",
     "load_beats_file": "signals.formats",
     "track": "tracking",
-    "load_track": "tracking",
-    "Track": "tracking",
+    "load_track": "trackresult",
+    "Track": "trackresult",
 }
 
 __all__ = ["CardiotoneError", "RRSeries", "__bibtex__", "__version__", *_LAZY]

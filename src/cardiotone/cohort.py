@@ -185,7 +185,7 @@ def _record_seed(seed: int, source: str) -> int:
 def _load_valid(folder: Path, tracking: bool = False):
     """The Fit in ``folder`` (``tracking``: its track.json), None if not a complete result."""
     from .inference import load_fit
-    from .tracking import load_track
+    from .trackresult import load_track
 
     report, result = ("track.json", "track.nc") if tracking else ("report.json", "fit.nc")
     if not (folder / report).is_file() or not (folder / result).is_file():

@@ -26,14 +26,18 @@ evaluations per pass.
 
 Hyperparameters (empirical Bayes): phi and sigma maximise the filter's marginal likelihood
 times phi's prior density on a subsample of the record (``fit_beats`` intervals in blocks
-spread over it), on a coarser grid (20 points per axis) placed around the posterior mode of
-the model with constant parameters on the same subsample (the global search of
-:func:`cardiotone.fit`), which also starts the search. A mode of constant parameters alone
-would be biased: with the tones moving, the pooled intervals are a mixture that the static
-parameters would have to absorb. Both are plug-in: the bands are the posterior of the
-trajectory given phi and sigma and do not carry their uncertainty, which shows where a
-reported function depends on a static parameter (P_vag on lam_int: under-covered in
-analyses/11).
+spread over it), on a coarser grid (20 points per axis). The search starts from each distinct
+end of three global searches for the posterior mode of the model with constant parameters on
+the same subsample (those of :func:`cardiotone.fit`) whose objective, with sigma alone
+fitted, is highest, and phi and sigma are then searched together from there: the race's
+likelihood is multimodal (a channel can fall silent, its threshold above the data, while
+another takes its role), and on simulated data with a step in lam_vag the best constant mode
+was such a silent-vagal arrangement, under which lam_vag cannot be tracked at all. A mode of
+constant parameters alone would also be biased: with the tones moving, the pooled intervals
+are a mixture that the static parameters would have to absorb. phi and sigma are plug-in:
+the bands are the posterior of the trajectory given them and do not carry their uncertainty,
+which shows where a reported function depends on a static parameter (P_vag on lam_int:
+under-covered in analyses/11).
 
 One-step-ahead PIT: u_k = sum_g w_k(g) F_g(lower_k) + V_k sum_g w_k(g) mass_g,k with the
 predictive weights w_k (the filter before interval k), V_k ~ U(0, 1): the randomised PIT of
@@ -72,14 +76,15 @@ from ._validate import as_rng
 from .errors import BadInput, TooFewIntervals
 from .priors import resolve
 from .records import RRSeries
-from .trackresult import QUANTILES, Track, load_track
+from .trackresult import QUANTILES, Track
 
-__all__ = ["DEFAULT_TRACKED", "Track", "default_model", "load_track", "simulate_path", "track"]
+__all__ = ["DEFAULT_TRACKED", "default_model", "simulate_path", "track"]
 
 DEFAULT_TRACKED = ("lam_sym", "lam_vag")
 SIGMA_RANGE = (1e-4, 0.5)  # per-beat walk sd in log units searched by the marginal likelihood
 BLOCK = 1000  # intervals per likelihood block
 EB_GRID = 20  # grid points per tracked parameter while phi and sigma are estimated
+MODES = 3  # searches for the constant-parameter mode; each distinct end starts an EB search
 CHECKPOINT_EVERY = 20.0  # s between checkpoint writes
 
 
@@ -300,10 +305,14 @@ def track(
     if state.static is None:
         sub = _subsample(data, segments, fit_beats)
         post = _mcmc.LogPosterior(model, sub, pri)
-        z_ends, _ = _mcmc.find_mode(post, np.random.default_rng([entropy, 0]), restarts=2)
-        start = pri.from_unconstrained(z_ends[:1])[0][0]
-        g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
-        state.static, state.sigma = _empirical_bayes(model, pri, sub, start, cols, g)
+        z_ends, _ = _mcmc.find_mode(post, np.random.default_rng([entropy, 0]), restarts=MODES)
+        screened = []  # every distinct end of the searches, scored with sigma alone fitted
+        for z in np.unique(np.round(z_ends, 6), axis=0):
+            start = pri.from_unconstrained(z[None])[0][0]
+            g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
+            screened.append((_empirical_bayes(model, pri, sub, start, cols, g, joint=False), g))
+        (start, _, _), g = max(screened, key=lambda x: x[0][2])
+        state.static, state.sigma, _ = _empirical_bayes(model, pri, sub, start, cols, g)
         state.save(checkpoint)
     g = make_grid(model, pri, state.static, cols, tracked, grid, span)
     K1, K2 = walk_kernels(g.axes, state.sigma)
@@ -395,11 +404,12 @@ def track(
     )
 
 
-def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: Grid):
-    """phi and sigma maximising the filter's marginal likelihood on the subsample, plus phi's
-    log prior density (type-II maximum a posteriori): first sigma alone at phi = ``start``
+def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: Grid, joint: bool = True):
+    """phi, sigma and the objective at them: the filter's marginal likelihood on the subsample
+    plus phi's log prior density (type-II maximum a posteriori), first sigma alone at ``start``
     (the terms computed once), then phi and sigma together by Nelder-Mead in the priors'
-    unconstrained coordinates. The grid ``g`` (placed around ``start``) stays fixed. Any
+    unconstrained coordinates (``joint=False``: sigma alone, phi = ``start``, the screening of
+    the starts). The grid ``g`` (placed around ``start``) stays fixed. Any
     interval that phi makes impossible for every grid point makes the objective -inf."""
     c = model.n_conditioning
     pieces = _segments(sub, 1e-3, c + 10, c)[0]
@@ -422,6 +432,8 @@ def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: Grid):
     fixed = [_block_terms(model, g.rows, sub, a, a, b, pit=False) for a, b in pieces]
     first = minimize(lambda w: -logml(g.rows, w, fixed), np.full(len(cols), np.log(0.02)),
                      method="Nelder-Mead", options={"xatol": 0.05, "fatol": 0.1})  # fmt: skip
+    if not joint:
+        return start, np.exp(np.clip(first.x, lo_s, hi_s)), -first.fun
     z0 = pri.to_unconstrained(start[None])[0]
 
     def neg(w):
@@ -439,11 +451,11 @@ def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: Grid):
     w0 = np.concatenate([z0[free], first.x])
     opts = {"maxfev": 60 * w0.size, "xatol": 1e-3, "fatol": 0.05, "adaptive": True}
     res = minimize(neg, w0, method="Nelder-Mead", options=opts)
-    w = res.x if res.fun < neg(w0) else w0
+    w, fun = (res.x, res.fun) if res.fun < neg(w0) else (w0, neg(w0))
     z = z0.copy()
     z[free] = w[: free.size]
     static = pri.from_unconstrained(z[None])[0][0]
-    return static, np.exp(np.clip(w[free.size :], lo_s, hi_s))
+    return static, np.exp(np.clip(w[free.size :], lo_s, hi_s)), -fun
 
 
 # ----------------------------------------------------------------- resumable state
