@@ -12,7 +12,9 @@ The procedure
    Nelder-Mead). Ensemble k starts at the end point of search k (best first), in a small
    ball (a tenth of the conditional posterior width) with every walker inside the support:
    the ensembles start apart, so a search that ended in another mode shows up as ensembles
-   that disagree (next step) instead of being averaged away.
+   that disagree (next step) instead of being averaged away. A search whose end lies more
+   than the lag threshold (below) under the best end is a known minor mode, which an
+   ensemble started there could not leave: that ensemble starts at the best end instead.
 3. Sampling: emcee's EnsembleSampler (``vectorize=True``) with differential-evolution moves
    (DEMove 0.8 + DESnookerMove 0.2), in blocks until converged: after discarding a burn-in of
    >= 2 tau, the kept chain is longer than 50 tau for every parameter (integrated
@@ -184,7 +186,13 @@ def fit(
         entropy = _entropy(rng)
         mode_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(2**32,)))
         z_ends, lp_ends = _mcmc.find_mode(post, mode_rng, restarts=max(3, chains))
-        starts = [k % len(z_ends) for k in range(chains)]  # ensemble k: search k's end point
+        # ensemble k starts at search k's end point, unless that end lies more than the lag
+        # threshold below the best one: it is then known to be a minor mode (posterior mass
+        # ~e^-25 of the best's at 6 parameters) that an ensemble started there cannot leave, and
+        # the ensemble starts at the best end instead (recorded in ensemble_starts). Searches
+        # ending in comparable modes still start separate ensembles, which then disagree.
+        minor = lp_ends < lp_ends[0] - _mcmc.lag_threshold(ndim)
+        starts = [0 if minor[k % len(z_ends)] else k % len(z_ends) for k in range(chains)]
         balls = [_mcmc.initial_ball(post, z_ends[k], nwalkers, mode_rng) for k in starts]
         z = np.stack([b[0] for b in balls])[:, None]  # the ball as step "-1", dropped below
         lp = np.stack([b[1] for b in balls])[:, None]
