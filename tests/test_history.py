@@ -206,16 +206,29 @@ def test_simulation_rescales_to_uniform(config):
     assert np.abs(autocorrelation(m.pit(flat, data, rng=5), lags=[1]).acf[0]) > 0.2
 
 
+def _sim_observed(model, theta, n, seed, burn=200, d=D):
+    """n intervals each rounded to its bin of width d, every interval drawn given the rounded
+    history: the data the censored likelihood describes. (``_sim`` rounds beat times and keeps
+    the exact history, so the observed history misstates the threshold shift by up to
+    a_1 * d ~ 7 ms, ten times T_sym's posterior sd at N = 1500.)"""
+    rng = np.random.default_rng(seed)
+    rr = [model.center] * model.order
+    for _ in range(n + burn):
+        x = model.simulate_array(theta, 1, rng=rng, history=rr[-model.order :])[0]
+        rr.append(np.round(x / d) * d)
+    return RRSeries.from_rr(np.array(rr[model.order + burn :]), resolution=d)
+
+
 @pytest.mark.slow
 def test_fit_recovers_the_truth():
-    """A converged fit of 1500 simulated intervals (rounded to 1/128 s) puts every true
-    parameter within 3.5 posterior sd of its posterior mean (for 8 parameters a calibrated
-    posterior fails this with probability ~0.4%; one 94% HDI per parameter would miss at
-    least one truth ~40% of the time)."""
+    """A converged fit of 1500 simulated intervals (binned to 1/128 s given the binned
+    history) puts every true parameter within 3.5 posterior sd of its posterior mean (for 8
+    parameters a calibrated posterior fails this with probability ~0.4%; one 94% HDI per
+    parameter would miss at least one truth ~40% of the time)."""
     import cardiotone
 
     m = HistoryRates(order=2, center=0.63)
-    data = _sim(m, TH, 1500, seed=21)
+    data = _sim_observed(m, TH, 1500, seed=21)
     f = cardiotone.fit(m, data, rng=3, progress=False)
     assert f.convergence.converged
     table = f.summary()
