@@ -41,7 +41,8 @@ demo: $(STAMP)
 
 # make test: the fast suite (minutes). make test-slow: only the slow end-to-end correctness
 # tests (fit recovery, feedback recovery, kill-and-resume equality, nsr001 regressions, whole
-# records, SBC power; tens of minutes). make test-all: both, i.e. the full suite, which CI runs.
+# records, SBC power; over an hour on one core). make test-all: both, i.e. the full suite
+# (CI, .ci/run, runs make test and make docs; the slow suite is not in CI yet).
 test: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
 
