@@ -32,7 +32,7 @@ from _common import bootstrap_ci, figure, parse, save_figure, write_json, write_
 STEM = "11_tracking_calibration"
 SEED = 20261216
 SHAPES = ("sine", "step", "drift")
-SEEDS = 6
+SEEDS = 4
 N = 4000
 RESOLUTION = 1 / 128
 CENTER = 0.9
