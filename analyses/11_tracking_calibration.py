@@ -169,8 +169,8 @@ def plot_example(n: int, settings: dict, out: Path) -> None:
 
 def main(argv=None):
     args = parse(STEM, __doc__.splitlines()[0], argv)
-    n_seeds, n = (2, 2000) if args.quick else (SEEDS, N)
-    settings = {"grid": 16, "fit_beats": 1000} if args.quick else TRACK
+    n_seeds, n = (1, 1500) if args.quick else (SEEDS, N)
+    settings = {"grid": 12, "fit_beats": 800} if args.quick else TRACK
     runs = runs_part(args, n_seeds, n, settings)
     table = coverage_table(runs)
     caption = "Coverage of track()'s 90% bands of the truth (share of intervals), per shape"

@@ -67,7 +67,7 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
         tr = cardiotone.load_track(path)
     else:
         data = cardiotone.load_record(rec, db=db, download=False)
-        settings = {"grid": 12, "fit_beats": 1000} if quick else {}
+        settings = {"grid": 10, "fit_beats": 800} if quick else {}
         if quick:
             data = data.window(0, beats=30000)  # ~7 h: a 4-h night band and a day
         ckpt = path.with_suffix(".ckpt.npz")
@@ -132,7 +132,7 @@ def plot(records: pd.DataFrame, out: Path) -> None:
 def main(argv=None):
     args = parse(STEM, __doc__.splitlines()[0], argv, extra=_extra)
     order = record_order()
-    limit = 3 if args.quick else args.max_records
+    limit = 1 if args.quick else args.max_records
     if limit is not None:
         order = order[:limit]
     path = args.out / "records.csv"
