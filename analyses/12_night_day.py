@@ -136,7 +136,9 @@ def main(argv=None):
     if limit is not None:
         order = order[:limit]
     path = args.out / "records.csv"
-    done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
+    # record names as text: nsrdb's are digits, which pandas would read back as integers
+    keep = path.is_file() and not args.quick
+    done = pd.read_csv(path, dtype={"record": str}) if keep else pd.DataFrame()
     rows = done.to_dict(orient="records")
     have = {(r["db"], r["record"]) for r in rows}
     t_start = time.perf_counter()
