@@ -20,7 +20,13 @@ import numpy as np
 from ._validate import as_rng
 from .errors import BadInput
 
-__all__ = ["GENERATORS", "SimulatedBeats", "simulate_beats", "simulate_constant"]
+__all__ = [
+    "GENERATORS",
+    "SimulatedBeats",
+    "round_to_samples",
+    "simulate_beats",
+    "simulate_constant",
+]
 
 GENERATORS = ("depooled", "pooled")
 
@@ -54,6 +60,24 @@ class SimulatedBeats:
 
     rr: np.ndarray
     origin: np.ndarray
+
+
+def round_to_samples(rr: np.ndarray, resolution: float) -> np.ndarray:
+    """Intervals between beat times rounded to multiples of ``resolution`` (as sample-index
+    annotations are), the times being the cumulative sums of ``rr`` along its last axis.
+
+    Raises
+    ------
+    BadInput
+        ``resolution`` not > 0, or so coarse that two beats fall in one sample.
+    """
+    if not resolution > 0:
+        raise BadInput(f"resolution={resolution!r} must be > 0 seconds")
+    ticks = np.rint(np.cumsum(rr, axis=-1) / resolution)
+    out = np.diff(ticks, axis=-1, prepend=0.0) * resolution
+    if np.any(out <= 0):
+        raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
+    return out
 
 
 def simulate_beats(

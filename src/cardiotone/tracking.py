@@ -76,6 +76,7 @@ from ._validate import as_rng
 from .errors import BadInput, TooFewIntervals
 from .priors import resolve
 from .records import RRSeries
+from .simulate import round_to_samples
 from .trackresult import QUANTILES, Track
 
 __all__ = ["DEFAULT_TRACKED", "default_model", "simulate_path", "track"]
@@ -116,10 +117,7 @@ def simulate_path(model, theta, *, rng=None, resolution=None) -> RRSeries:
             rr[p + k] = model.simulate_array(theta[k], 1, rng=rng, history=rr[k : k + p])[0]
         rr = rr[p:]
     if resolution is not None:
-        ticks = np.rint(np.cumsum(rr) / resolution)
-        rr = np.diff(ticks, prepend=0.0) * resolution
-        if np.any(rr <= 0):
-            raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
+        rr = round_to_samples(rr, resolution)
     return RRSeries.from_rr(rr, resolution=resolution, meta={"simulated": model.config()})
 
 

@@ -64,6 +64,14 @@ def _count(y, t0, t1, t2):  # the region: number of thresholds <= y
 
 
 @numba.njit(cache=True, nogil=True)
+def _shift(a, X, b, m):  # s = sum_j a_bj x_mj, the threshold shift of interval m under row b
+    s = 0.0
+    for j in range(X.shape[1]):
+        s += a[b, j] * X[m, j]
+    return s
+
+
+@numba.njit(cache=True, nogil=True)
 def _straddle(lo, hi, lam, T, Lam):
     """log(F(hi) - F(lo)) by the three-channel formula of _eq16.log_bin_prob."""
     terms = np.empty(3)
@@ -85,16 +93,14 @@ def _straddle(lo, hi, lam, T, Lam):
 
 @numba.njit(cache=True, nogil=True)
 def _kernel(r, X, a, lam, T, lc, half, density):
-    B, M, p = a.shape[0], r.shape[0], X.shape[1]
+    B, M = a.shape[0], r.shape[0]
     out = np.empty((B, M))
     for b in range(B):
         Lam = lam[b, 0] + lam[b, 1] + lam[b, 2]
         t0, t1, t2 = T[b, 0], T[b, 1], T[b, 2]
         full_bin = _log1mexp(Lam * 2.0 * half) - math.log(Lam) if half > 0 else 0.0
         for m in range(M):
-            s = 0.0
-            for j in range(p):
-                s += a[b, j] * X[m, j]
+            s = _shift(a, X, b, m)
             if density:
                 y = r[m] - s
                 out[b, m] = lc[b, _count(y, t0, t1, t2)] - Lam * y
@@ -149,14 +155,12 @@ def history_eq16(r, X, a, lam, T, half: float) -> np.ndarray:
 
 @numba.njit(cache=True, nogil=True)
 def _cdf_kernel(y, X, a, lam, T):
-    B, M, p = a.shape[0], y.shape[0], X.shape[1]
+    B, M = a.shape[0], y.shape[0]
     out = np.empty((B, M))
     for b in range(B):
         Lam = lam[b, 0] + lam[b, 1] + lam[b, 2]
         for m in range(M):
-            s = 0.0
-            for j in range(p):
-                s += a[b, j] * X[m, j]
+            s = _shift(a, X, b, m)
             tot = 0.0
             for i in range(3):
                 w = y[m] - s - T[b, i]
@@ -505,7 +509,7 @@ def _ig_logpdf_rr(y, Lam, T, kappa, lam, log_lam, closed, log_m, mu_t, skip, x_n
 
 @numba.njit(cache=True, nogil=True)
 def _ig_kernel(r, X, a, lam, T, kappa, half, x_n, logw_n):
-    B, M, p = a.shape[0], r.shape[0], X.shape[1]
+    B, M = a.shape[0], r.shape[0]
     per_element = lam.shape[1] > 1
     out = np.empty((B, M))
     log_lam, pr, log_m, mu_t = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
@@ -521,9 +525,7 @@ def _ig_kernel(r, X, a, lam, T, kappa, half, x_n, logw_n):
             if not math.isfinite(Lam):
                 out[b, m] = -math.inf
                 continue
-            s = 0.0
-            for j in range(p):
-                s += a[b, j] * X[m, j]
+            s = _shift(a, X, b, m)
             if half == 0.0:
                 out[b, m] = _ig_logpdf_rr(
                     r[m] - s, Lam, Tb, kb, lam_b, log_lam, closed, log_m, mu_t, skip, x_n, logw_n

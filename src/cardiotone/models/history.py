@@ -468,7 +468,7 @@ class HistoryRates(Model):
 
     def simulate_array(self, theta, n: int, *, rng=None, history=None, resolution=None):
         """As :meth:`simulate`, for any batch of theta rows, returning an array (..., n)."""
-        from ..simulate import simulate_beats
+        from ..simulate import round_to_samples, simulate_beats
 
         if not isinstance(n, (int, np.integer)) or n < 1:
             raise BadInput(f"n={n!r} must be a positive integer")
@@ -515,12 +515,7 @@ class HistoryRates(Model):
                 "the parameters are outside the range where the model is physical"
             )
         if resolution is not None:
-            if not resolution > 0:
-                raise BadInput(f"resolution={resolution!r} must be > 0 seconds")
-            ticks = np.rint(np.cumsum(out, axis=1) / resolution)
-            out = np.diff(ticks, axis=1, prepend=0.0) * resolution
-            if np.any(out <= 0):
-                raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
+            out = round_to_samples(out, resolution)
         return out.reshape(*batch, n)
 
     def _one_interval(self, rows, X):

@@ -222,10 +222,9 @@ class InverseGaussianAR(Model):
             buf[:, p + k] = rng.wald(mu, flat[:, -1])
         out = buf[:, p:]
         if resolution is not None:
-            ticks = np.rint(np.cumsum(out, axis=1) / resolution)
-            out = np.diff(ticks, axis=1, prepend=0.0) * resolution
-            if np.any(out <= 0):
-                raise BadInput(f"resolution={resolution} s merges beats; use a finer one")
+            from ..simulate import round_to_samples
+
+            out = round_to_samples(out, resolution)
         meta = {"simulated": self.config()}
         series = [RRSeries.from_rr(x, resolution=resolution, meta=meta) for x in out]
         return series[0] if arr.ndim == 1 else series
