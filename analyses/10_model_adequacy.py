@@ -70,6 +70,9 @@ def make_models() -> dict:
         "history4": HistoryRates(order=4),
         "history2_rf": HistoryRates(order=2, rate_feedback=True),
         "history2_ig": HistoryRates(order=2, thresholds="inverse_gaussian"),
+        "history1_gauss": HistoryRates(order=1, thresholds="gaussian"),
+        "history2_gauss": HistoryRates(order=2, thresholds="gaussian"),
+        "history4_gauss": HistoryRates(order=4, thresholds="gaussian"),
         "igar2": InverseGaussianAR(order=2),
         "igar9": InverseGaussianAR(order=9),
     }

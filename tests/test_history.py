@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import integrate
+from scipy import integrate, stats
 
 from cardiotone.checks.goodness import autocorrelation, ks_test
 from cardiotone.errors import BadInput
@@ -41,6 +41,8 @@ def _rows(rng, model, n=40):
         cols.append(rng.normal(0, 3, (n, 2 * p)))
     if model.thresholds == "inverse_gaussian":
         cols.append(rng.uniform(5, 200, (n, 3)))
+    if model.thresholds == "gaussian":
+        cols.append(rng.uniform(0.005, 0.03, (n, 1)))
     return np.concatenate(cols, axis=1)
 
 
@@ -94,10 +96,11 @@ def test_zero_filter_is_constant_rates(rng, thresholds, likelihood):
     np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("thresholds", ["fixed", "gaussian"])
 @pytest.mark.parametrize("likelihood", ["censored", "density"])
-def test_compiled_kernel_equals_numpy_route(rng, likelihood):
+def test_compiled_kernel_equals_numpy_route(rng, likelihood, thresholds):
     data = _data(rng, 600)
-    m = HistoryRates(order=4, likelihood=likelihood).bind(data)
+    m = HistoryRates(order=4, likelihood=likelihood, thresholds=thresholds).bind(data)
     rows = _rows(rng, m, 64)
     rows[:8, 3] = data.rr.min() + rng.uniform(-0.01, 0.004, 8)  # the first bins straddle T_sym
     fast = m.log_likelihood(rows, data, pointwise=True)
@@ -124,7 +127,21 @@ def _race_ig_pdf(y, lam, T, kappa):
     return sum(integrate.quad(integrand, 0, y, args=(i,), limit=200)[0] for i in range(3))
 
 
-@pytest.mark.parametrize("thresholds", ["fixed", "inverse_gaussian"])
+def _race_gauss_pdf(y, lam, T, sigma):
+    """The Gaussian-threshold race density by direct quadrature of its definition."""
+    Lam = sum(lam)
+
+    def integrand(t, i):
+        return lam[i] * stats.norm.pdf(t, T[i], sigma) * np.exp(-Lam * (y - t))
+
+    return sum(
+        integrate.quad(integrand, T[i] - 40 * sigma, y, args=(i,), limit=200)[0]
+        for i in range(3)
+        if y > T[i] - 40 * sigma
+    )
+
+
+@pytest.mark.parametrize("thresholds", ["fixed", "inverse_gaussian", "gaussian"])
 def test_interval_law_by_quadrature(rng, thresholds):
     """Each interval's censored probability is the integral of the shifted race density, with
     the rates set by that interval's history (rate feedback on): computed here by quadrature
@@ -143,15 +160,36 @@ def test_interval_law_by_quadrature(rng, thresholds):
 
             def pdf(y, lam=lam):
                 return _eq16_pdf(y, lam, row[3:6])
-        else:
+        elif thresholds == "inverse_gaussian":
 
             def pdf(y, lam=lam):
                 return _race_ig_pdf(y, lam, row[3:6], row[12:15])
+        else:
+
+            def pdf(y, lam=lam):
+                return _race_gauss_pdf(y, lam, row[3:6], row[12])
 
         lo, hi = rr[k] - D / 2 - s, rr[k] + D / 2 - s
         pts = [t for t in row[3:6] if lo < t < hi] if thresholds == "fixed" else None
         ref = integrate.quad(pdf, lo, hi, points=pts, epsabs=0, epsrel=1e-11)[0]
         assert got[k - 2] == pytest.approx(np.log(ref), rel=1e-8, abs=1e-8)
+
+
+def test_gaussian_thresholds_tend_to_fixed_and_keep_their_support(rng):
+    """jitter -> 0 gives the fixed-threshold law (Eq. 16) of every interval, to O(Lam jitter);
+    a jitter of T_sym / 6 or more is outside the support (a threshold below 0 would not be
+    negligible)."""
+    data = _data(rng)
+    fixed = HistoryRates(order=2, center=0.65)
+    jit = HistoryRates(order=2, center=0.65, thresholds="gaussian")
+    rows = _rows(rng, fixed, 5)
+    rows[:, 3] = np.minimum(rows[:, 3], data.rr.min() - 0.05)  # no bin near T_sym's shift
+    rows[:, 6:8] = [0.05, 0.0]
+    want = fixed.log_likelihood(rows, data, pointwise=True)
+    got = jit.log_likelihood(np.c_[rows, np.full(5, 1e-8)], data, pointwise=True)
+    np.testing.assert_allclose(got, want, rtol=1e-5)
+    edge = np.c_[np.tile(rows[0], (2, 1)), rows[0, 3] / 6 * np.array([0.99, 1.01])]
+    assert jit.support(edge).tolist() == [True, False]
 
 
 def test_gap_conditions_on_the_cut_history(rng):
@@ -182,6 +220,7 @@ def test_gap_conditions_on_the_cut_history(rng):
         {"thresholds": "fixed"},
         {"thresholds": "fixed", "rate_feedback": True},
         {"thresholds": "inverse_gaussian"},
+        {"thresholds": "gaussian"},
     ],
 )
 def test_simulation_rescales_to_uniform(config):
@@ -193,6 +232,8 @@ def test_simulation_rescales_to_uniform(config):
         theta += [8.0, 0.0, -10.0, 0.0]
     if m.thresholds == "inverse_gaussian":
         theta += [300.0, 150.0, 100.0]
+    if m.thresholds == "gaussian":
+        theta += [0.015]
     data = _sim(m, np.array(theta), 1500, seed=12)
     assert np.corrcoef(data.rr[1:], data.rr[:-1])[0, 1] > 0.5  # the history is there
     u = m.pit(np.array(theta), data, rng=5)

@@ -154,3 +154,30 @@ def test_history_cdf_kernel_equals_eq16_cdf_at_the_shifted_point():
     want = _eq16.cdf(y[None, :] - a @ X.T, lam[:, None, :], T[:, None, :])
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-16)
     assert np.mean((got > 0) & (got < 1)) > 0.05
+
+
+@pytest.mark.parametrize("likelihood", ["censored", "density"])
+def test_history_gauss_equals_direct_route(likelihood, rng):
+    """Gaussian (jittered) thresholds: the compiled kernel against the direct route (the
+    ``thresholds`` closed forms on the shifted edges) over jitter 0.1-100 ms and Lam
+    0.5-300 /s, with shifted edges far into both tails of every channel: the same -inf
+    entries; 1e-12 relative where the probability exceeds 1e-130, 1e-10 below it (there F
+    is a difference of G_i and I_i cancelling deep in a channel's left tail, in both
+    routes)."""
+    data = _data(rng)
+    model = HistoryRates(order=2, center=0.1, thresholds="gaussian", likelihood=likelihood)
+    rows = [
+        [*(Lam * SHARES), *T, *a, jitter]
+        for jitter, Lam, a in itertools.product(
+            (1e-4, 0.003, 0.02, 0.05), (0.5, 5.0, 40.0, 300.0), ((0.6, 0.25), (-0.3, 0.1))
+        )
+    ]
+    theta = np.array(rows)
+    assert model.support(theta).all()
+    fast = model.log_likelihood(theta, data, pointwise=True)
+    direct = model.log_likelihood(theta, data, pointwise=True, method="direct")
+    np.testing.assert_array_equal(np.isneginf(fast), np.isneginf(direct))
+    fin = np.isfinite(direct)
+    assert fin.mean() > 0.5 and (direct[fin] < -300).any()
+    rtol = np.where(direct[fin] > -300, 1e-12, 1e-10)
+    assert np.all(np.abs(fast[fin] - direct[fin]) <= rtol * np.abs(direct[fin]) + 1e-12)

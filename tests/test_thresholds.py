@@ -18,6 +18,12 @@ def _quad_conv(r, Lam, T, shape, kind):
             return stats.invgauss.pdf(t, T / shape, scale=shape)
 
         lo, pts = 0.0, [T / 3, T, 2 * T, r - 5 / Lam, r - 1 / Lam]
+    elif kind == "gaussian":
+
+        def g(t):
+            return stats.norm.pdf(t, T, shape)
+
+        lo, pts = T - 40 * shape, [T - shape, T, T + shape, r - 5 / Lam, r - 1 / Lam]
     else:
 
         def g(t):
@@ -42,7 +48,11 @@ def _cases(kind, closed, n, seed):
     out = []
     while len(out) < n:
         Lam, T = rng.uniform(1.0, 25.0), rng.uniform(0.3, 1.0)
-        shape = rng.uniform(0.5, 600.0) if kind == "inverse_gaussian" else rng.uniform(1.0, 15.0)
+        shape = {
+            "inverse_gaussian": rng.uniform(0.5, 600.0),
+            "pareto": rng.uniform(1.0, 15.0),
+            "gaussian": rng.uniform(0.002, 0.08),
+        }[kind]
         z = 2 * T**2 * Lam / shape
         if kind == "inverse_gaussian" and (z < 1) != closed:
             continue
@@ -55,11 +65,17 @@ def _cases(kind, closed, n, seed):
 
 @pytest.mark.parametrize(
     ("kind", "closed"),
-    [("inverse_gaussian", True), ("inverse_gaussian", False), ("pareto", False)],
-    ids=["ig-closed-form", "ig-quadrature", "pareto-quadrature"],
+    [
+        ("inverse_gaussian", True),
+        ("inverse_gaussian", False),
+        ("pareto", False),
+        ("gaussian", True),
+    ],
+    ids=["ig-closed-form", "ig-quadrature", "pareto-quadrature", "gaussian-closed-form"],
 )
 def test_conv_equals_adaptive_quadrature(kind, closed):
-    """The IG tilting closed form (z < 1) to 1e-10; the Gauss-Legendre paths likewise."""
+    """The IG tilting closed form (z < 1) and the Gaussian (exponentially modified) one to
+    1e-10; the Gauss-Legendre paths likewise."""
     for r, Lam, T, shape in _cases(kind, closed, 60, seed=1 + closed):
         want = _quad_conv(r, Lam, T, shape, kind)
         got = np.exp(th.log_conv(r, Lam, T, shape, kind=kind))
@@ -132,7 +148,11 @@ def test_pareto_law():
 def test_cdf_plus_sf_is_one_and_bins(kind):
     lam = np.array([3.0, 5.0, 2.0])
     T = np.array([0.5, 0.65, 0.8])
-    shape = np.array([150.0, 5.0, 250.0]) if kind == "inverse_gaussian" else np.array([6.0, 8, 3])
+    shape = {
+        "inverse_gaussian": np.array([150.0, 5.0, 250.0]),
+        "pareto": np.array([6.0, 8, 3]),
+        "gaussian": np.array([0.02, 0.05, 0.01]),
+    }[kind]
     r = np.linspace(0.3, 5.0, 200)
     F = th.cdf(r, lam, T, shape, kind=kind)
     S = th.sf(r, lam, T, shape, kind=kind)
@@ -151,6 +171,27 @@ def test_cdf_plus_sf_is_one_and_bins(kind):
     np.testing.assert_allclose(lb, lb2, rtol=1e-13)
     w = th.origin_weights(r[r > 0.6], lam, T, shape, kind=kind)
     np.testing.assert_allclose(w.sum(axis=-1), 1.0, rtol=1e-12)
+
+
+def test_gaussian_law_against_scipy():
+    """One channel with Gaussian thresholds is scipy's exponnorm (an independent route):
+    K = 1 / (Lam sigma), loc T, scale sigma; the threshold law itself is scipy's norm."""
+    lam, T, sigma = np.array([0.0, 40.0, 0.0]), np.array([0.5, 0.6, 0.7]), 0.015
+    shape = np.full(3, sigma)
+    r = np.linspace(0.5, 0.75, 101)
+    ref = stats.exponnorm(1.0 / (40.0 * sigma), loc=0.6, scale=sigma)
+    np.testing.assert_allclose(
+        np.exp(th.logpdf(r, lam, T, shape, kind="gaussian")), ref.pdf(r), rtol=1e-10
+    )
+    np.testing.assert_allclose(th.cdf(r, lam, T, shape, kind="gaussian"), ref.cdf(r), atol=1e-13)
+    np.testing.assert_allclose(th.sf(r, lam, T, shape, kind="gaussian"), ref.sf(r), rtol=1e-9)
+    t = np.linspace(0.4, 0.8, 9)
+    np.testing.assert_allclose(
+        th.threshold_logcdf(t, 0.6, sigma, kind="gaussian"), stats.norm.logcdf(t, 0.6, sigma)
+    )
+    np.testing.assert_allclose(
+        th.threshold_logsf(t, 0.6, sigma, kind="gaussian"), stats.norm.logsf(t, 0.6, sigma)
+    )
 
 
 def test_kernels_namespace():

@@ -26,6 +26,10 @@ Defaults (rates in 1/s, times in s)
     log-uniform on [0.5, 1e5]. The threshold time's coefficient of variation is
     sqrt(T / kappa): at T = 0.6 s this spans CV 1.1 (very noisy) to 0.0024 (1.5 ms, below the
     7.8 ms resolution of 128 Hz annotations, i.e. indistinguishable from a fixed threshold).
+``jitter`` (HistoryRates' Gaussian threshold jitter, s)
+    log-uniform on [1e-4, 0.2]: from 0.1 ms (far below the 7.8 ms resolution of 128 Hz
+    annotations: a fixed threshold) to 200 ms (the whole beat-to-beat spread of a resting
+    record); the model's support adds jitter < T_sym / 6.
 ``alpha_*`` (Pareto threshold shape)
     log-uniform on [1.1, 1000]: from a very heavy tail (alpha > 1 keeps the mean RR finite)
     to a mean extra delay T / (alpha - 1) below 1 ms at T = 0.6 s (a fixed threshold).
@@ -111,6 +115,7 @@ RULES: tuple[PriorRule, ...] = (
     PriorRule("T_", "uniform", (0.2, 2.3), "threshold time within the RR range 0.2-2.5 s"),
     PriorRule("rrref_", "uniform", (0.2, 2.3), "sigmoid reference RR within 0.2-2.5 s"),
     PriorRule("kappa_", "loguniform", (0.5, 1e5), "IG shape: threshold CV ~1 down to ~0.002"),
+    PriorRule("jitter", "loguniform", (1e-4, 0.2), "threshold jitter sd: 0.1 ms to 200 ms (s)"),
     PriorRule("alpha_", "loguniform", (1.1, 1e3), "Pareto shape: heavy tail to ~fixed"),
     PriorRule("beta_", "loguniform", (0.5, 50.0), "sigmoid steepness around the paper's 7"),
     PriorRule("amp_", "uniform", (0.0, 1.0), "relative modulation depth keeping rates >= 0"),

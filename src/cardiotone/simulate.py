@@ -102,9 +102,10 @@ def simulate_beats(
         Threshold times (fixed), inverse-Gaussian means, or Pareto scales (s).
     n : int
         Number of intervals per row.
-    thresholds : {"fixed", "inverse_gaussian", "pareto"}
+    thresholds : {"fixed", "inverse_gaussian", "pareto", "gaussian"}
     shape : array_like (..., 3), optional
-        kappa_i (inverse Gaussian) or alpha_i (Pareto); required for random thresholds.
+        kappa_i (inverse Gaussian), alpha_i (Pareto) or sigma_i (Gaussian sd); required for
+        random thresholds.
     generator : {"depooled", "pooled"}
     resolution : float, optional
         Round the beat times (cumulative sums) to multiples of ``resolution``, as annotations at
@@ -131,16 +132,20 @@ def simulate_beats(
     idx, wait = _draw_origin_and_wait(lam, int(n), generator, rng)
     if thresholds == "fixed":
         thr = _pick(T, idx)
-    elif thresholds in ("inverse_gaussian", "pareto"):
+    elif thresholds in ("inverse_gaussian", "pareto", "gaussian"):
         if shape is None:
             raise BadInput(f"thresholds={thresholds!r} needs the shape parameters")
         shp = _pick(np.broadcast_to(np.asarray(shape, dtype=np.float64), T.shape), idx)
         if thresholds == "inverse_gaussian":
             thr = rng.wald(_pick(T, idx), shp)
+        elif thresholds == "gaussian":
+            thr = rng.normal(_pick(T, idx), shp)
         else:
             thr = _pick(T, idx) * (1.0 + rng.pareto(shp))
     else:
-        raise BadInput(f"thresholds={thresholds!r}; choose fixed, inverse_gaussian or pareto")
+        raise BadInput(
+            f"thresholds={thresholds!r}; choose fixed, inverse_gaussian, pareto or gaussian"
+        )
     rr = wait + thr
     if resolution is not None:
         if not resolution > 0:

@@ -12,10 +12,25 @@ With inverse-Gaussian thresholds the shift moves the whole threshold time: RR_k 
 Case I law with IG(T_i, kappa_i) thresholds (so the shape of the threshold law does not change
 with the shift, and the exact tilting kernels of :mod:`.thresholds` apply at RR_k - s_k).
 
+With Gaussian thresholds (``thresholds="gaussian"``) the node's threshold is jittered beat to
+beat: T_i,k = T_i + s_k + e_k with e_k ~ N(0, jitter^2), one e_k whichever channel wins (the
+jitter belongs to the node, not to a nerve; only the winner's threshold enters RR_k, so a
+per-channel jitter of equal sd would give the same law). RR_k - s_k is then a mixture over the
+channels (weights P_i) of T_i + Exp(Lam) + N(0, jitter^2), the exponentially modified Gaussian
+of :mod:`.thresholds`, in closed form; jitter -> 0 gives Eq. 16. Why this structure: the
+fixed-threshold law rises in three steps at the shifted thresholds, and real conditional RR
+rise smoothly (analyses/10: the fixed model's KS distance stays outside its band while its
+ACF is inside). An AR(2) residual of the cohort windows is fitted within the KS band by
+exponential-plus-Gaussian noise, with a mean wait of 4-13 ms that its skewness identifies
+(README, "Model adequacy").
+
 The b's are the small-signal (log-linear) form of the paper's baroreflex sigmoids: a
 baroreflex sympathetic limb has b_sym > 0 (S rises with the sensed RR), a vagal limb
 b_vag < 0. The first p intervals, and any whose p predecessors are cut by a cleaning gap
 (``RRSeries.contiguous`` False), are conditioned on (:meth:`HistoryRates.modelled`).
+
+Support of the Gaussian jitter: 0 < jitter < T_sym / 6, so that a threshold below 0 has
+probability < Phi(-6) = 1e-9 (the closed forms integrate the threshold over the whole line).
 
 Stationarity rule (support): the shift filter must be stable, every root of
 z^p - a_1 z^(p-1) - ... - a_p inside the unit circle (spectral radius of the companion matrix
@@ -26,7 +41,8 @@ stable filter.
 
 Likelihoods: ``censored`` (each RR known to its sampling bin, log(F_k(r + d/2) - F_k(r - d/2)),
 the default) or ``density``. Without rate feedback the compiled kernels of :mod:`._kernels` are
-used (the region lookup for fixed thresholds, ``history_ig`` for inverse-Gaussian ones);
+used (the region lookup for fixed thresholds, ``history_ig`` for inverse-Gaussian ones,
+``history_gauss`` for Gaussian ones);
 everything else is evaluated per interval with the kernels of :mod:`._eq16` /
 :mod:`.thresholds` (``method="direct"`` forces that route).
 """
@@ -56,6 +72,7 @@ __all__ = [
 
 MAX_ORDER = 30
 CHANNELS = ("sym", "int", "vag")
+THRESHOLDS = ("fixed", "inverse_gaussian", "gaussian")
 _CHUNK = 1 << 22  # elements of the largest (rows x intervals [x channels x nodes]) temporary
 
 
@@ -152,8 +169,9 @@ class HistoryRates(Model):
         c (s), subtracted from the past intervals. None: the mean RR of the data the model is
         fitted to (``cardiotone.fit`` binds it through :meth:`bind`, so it is recorded in the
         model's configuration and in every saved fit).
-    thresholds : {"fixed", "inverse_gaussian"}
-        Fixed threshold times, or inverse-Gaussian ones (means ``T_*``, shapes ``kappa_*``).
+    thresholds : {"fixed", "inverse_gaussian", "gaussian"}
+        Fixed threshold times, inverse-Gaussian ones (means ``T_*``, shapes ``kappa_*``), or
+        Gaussian ones (means ``T_*``, one common sd ``jitter``).
     likelihood : {"censored", "density"}
         ``censored`` falls back to ``density`` (with a warning) when the data's resolution is
         unknown.
@@ -164,9 +182,11 @@ class HistoryRates(Model):
     -----
     Parameters, in ``param_names`` order: ``lam_sym, lam_int, lam_vag`` (1/s), ``T_sym, T_int,
     T_vag`` (s), ``a_1..a_p`` (dimensionless), then ``b_sym_1..b_sym_p, b_vag_1..b_vag_p``
-    (1/s) with rate feedback, then ``kappa_sym, kappa_int, kappa_vag`` (s) for IG thresholds.
+    (1/s) with rate feedback, then ``kappa_sym, kappa_int, kappa_vag`` (s) for IG thresholds
+    or ``jitter`` (s) for Gaussian ones.
     Support: rates >= 0 with a positive sum (lam_int > 0 with rate feedback), 0 < T_sym <
-    T_int < T_vag, a stable shift filter (:func:`stationary`), shapes > 0; with data and fixed
+    T_int < T_vag, a stable shift filter (:func:`stationary`), shapes > 0, 0 < jitter <
+    T_sym / 6; with data and fixed
     thresholds also T_sym + s_k below every modelled interval (its bin's upper edge when
     censored).
     """
@@ -187,8 +207,10 @@ class HistoryRates(Model):
             center = float(center)
             if not (np.isfinite(center) and center > 0):
                 raise BadInput(f"center={center!r} must be a positive RR in seconds (or None)")
-        if thresholds not in ("fixed", "inverse_gaussian"):
-            raise BadInput(f"thresholds={thresholds!r}; use 'fixed' or 'inverse_gaussian'")
+        if thresholds not in THRESHOLDS:
+            raise BadInput(
+                f"thresholds={thresholds!r}; use 'fixed', 'inverse_gaussian' or 'gaussian'"
+            )
         if likelihood not in ("censored", "density"):
             raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
         self.order = int(order)
@@ -196,7 +218,7 @@ class HistoryRates(Model):
         self.thresholds = thresholds
         self.likelihood = likelihood
         self.rate_feedback = bool(rate_feedback)
-        short = "ig" if thresholds == "inverse_gaussian" else "fixed"
+        short = {"fixed": "fixed", "inverse_gaussian": "ig", "gaussian": "gauss"}[thresholds]
         self.name = f"history{order}_{short}" + ("_rf" if rate_feedback else "")
         p = self.order
         names = [f"lam_{c}" for c in CHANNELS] + [f"T_{c}" for c in CHANNELS]
@@ -206,6 +228,8 @@ class HistoryRates(Model):
             names += [f"b_vag_{j}" for j in range(1, p + 1)]
         if thresholds == "inverse_gaussian":
             names += [f"kappa_{c}" for c in CHANNELS]
+        if thresholds == "gaussian":
+            names.append("jitter")
         self.param_names = tuple(names)
         self._cache = None
 
@@ -225,7 +249,9 @@ class HistoryRates(Model):
 
     def describe(self) -> str:
         """One line saying which configuration this is (for reports)."""
-        thr = "inverse-Gaussian" if self.thresholds == "inverse_gaussian" else "fixed"
+        thr = {"fixed": "fixed", "inverse_gaussian": "inverse-Gaussian", "gaussian": "jittered"}[
+            self.thresholds
+        ]
         fb = ", log-linear rate feedback" if self.rate_feedback else ", constant rates"
         c = "the data's mean RR" if self.center is None else f"{self.center:.4f} s"
         return (
@@ -243,17 +269,21 @@ class HistoryRates(Model):
 
     # ----------------------------------------------------------------- parameters
     def _split(self, arr):
-        """lam, T (B, 3), a (B, p), b_sym, b_vag (B, p) or None, kappa (B, 3) or None."""
+        """lam, T (B, 3), a (B, p), b_sym, b_vag (B, p) or None, and the threshold laws'
+        shapes (B, 3) or None: kappa_i (IG), or the jitter repeated for the three channels
+        (Gaussian)."""
         p = self.order
         a = arr[..., 6 : 6 + p]
         k = 6 + p
-        bs = bv = kappa = None
+        bs = bv = shape = None
         if self.rate_feedback:
             bs, bv = arr[..., k : k + p], arr[..., k + p : k + 2 * p]
             k += 2 * p
         if self.thresholds == "inverse_gaussian":
-            kappa = arr[..., k : k + 3]
-        return arr[..., 0:3], arr[..., 3:6], a, bs, bv, kappa
+            shape = arr[..., k : k + 3]
+        elif self.thresholds == "gaussian":
+            shape = np.repeat(arr[..., k : k + 1], 3, axis=-1)
+        return arr[..., 0:3], arr[..., 3:6], a, bs, bv, shape
 
     def _admissible(self, arr: np.ndarray) -> np.ndarray:
         lam, T, a, _, _, kappa = self._split(arr)
@@ -264,6 +294,8 @@ class HistoryRates(Model):
         ok &= (T[..., 0] > 0) & (T[..., 1] > T[..., 0]) & (T[..., 2] > T[..., 1])
         if kappa is not None:
             ok &= kappa.min(-1) > 0
+        if self.thresholds == "gaussian":
+            ok &= 6.0 * kappa[..., 0] < T[..., 0]
         ok &= stationary(np.where(ok[..., None], a, 0.0))
         return ok
 
@@ -334,9 +366,12 @@ class HistoryRates(Model):
         if not self.rate_feedback and self.thresholds == "inverse_gaussian" and method != "direct":
             lam, T, a, _, _, kappa = self._split(rows)
             return _kernels.history_ig(prep.r, prep.X, a, lam, T, kappa, prep.half)
+        if not self.rate_feedback and self.thresholds == "gaussian" and method != "direct":
+            lam, T, a, _, _, shape = self._split(rows)
+            return _kernels.history_gauss(prep.r, prep.X, a, lam, T, shape[:, 0], prep.half)
         B, M = rows.shape[0], prep.r.size
         out = np.empty((B, M))
-        per = 3 * (_thresholds.N_QUAD if self.thresholds != "fixed" else 1)
+        per = 3 * (_thresholds.N_QUAD if self.thresholds == "inverse_gaussian" else 1)
         step = max(1, _CHUNK // max(1, B * per))
         density = prep.kind == "density"
         for i in range(0, M, step):
@@ -351,7 +386,7 @@ class HistoryRates(Model):
                 if kappa is None:
                     val = _eq16.logpdf(lo, *args) if density else _eq16.log_bin_prob(lo, hi, *args)
                 else:
-                    kw = {"kind": "inverse_gaussian"}
+                    kw = {"kind": self.thresholds}
                     args = (*args, kappa[:, None, :])
                     val = (
                         _thresholds.logpdf(lo, *args, **kw)
@@ -419,7 +454,7 @@ class HistoryRates(Model):
             if kappa is None:
                 cdf, bin_prob = _eq16.cdf, _eq16.log_bin_prob
             else:
-                args, kw = (*args, kappa[:, None, :]), {"kind": "inverse_gaussian"}
+                args, kw = (*args, kappa[:, None, :]), {"kind": self.thresholds}
                 cdf, bin_prob = _thresholds.cdf, _thresholds.log_bin_prob
             lower = cdf(lo_r - s, *args, **kw)
             mass = np.exp(bin_prob(lo_r - s, prep.r + h - s, *args, **kw)) if h else 0 * lower
@@ -502,7 +537,7 @@ class HistoryRates(Model):
         B = flat.shape[0]
         buf = np.empty((B, p + n))
         buf[:, :p] = hist
-        kind = "fixed" if kappa is None else "inverse_gaussian"
+        kind = self.thresholds
         for k in range(n):
             X = buf[:, p + k - np.arange(1, p + 1)] - self.center
             s, lam_k = self._one_interval(flat, X)
@@ -533,7 +568,10 @@ class HistoryRates(Model):
     def start_candidates(self, x: np.ndarray, data, rng: np.random.Generator) -> np.ndarray:
         """Data-informed starts: the shift filter near the least-squares AR(p) fit of the
         modelled intervals (scaled by a random factor 0.5-1.1, other filter terms 0), then
-        the thresholds placed as :meth:`Model.start_candidates` does, on RR_k - s_k."""
+        the thresholds placed as :meth:`Model.start_candidates` does, on RR_k - s_k. With
+        Gaussian thresholds the jitter starts at 0.3-0.9 times the sd of RR_k - s_k and
+        T_sym up to two jitters below its 10th percentile (no threshold bounds the data
+        there)."""
         prep = self._prepare(data)
         p = self.order
         x = np.array(x, dtype=np.float64, copy=True)
@@ -547,9 +585,15 @@ class HistoryRates(Model):
         if self.rate_feedback:
             x[:, 6 + p : 6 + 3 * p] = rng.normal(0.0, 1.0, size=(n, 2 * p))
         resid = prep.r[None, :] - a @ prep.X.T  # (n, M)
-        lo = resid.min(axis=1)
         hi = np.quantile(resid, 0.995, axis=1)
-        t_sym = lo - 0.08 * rng.random(n) * np.abs(lo)
+        if self.thresholds == "gaussian":
+            jitter = resid.std(axis=1) * rng.uniform(0.3, 0.9, n)
+            x[:, self.param_names.index("jitter")] = jitter
+            t_sym = np.quantile(resid, 0.1, axis=1) - 2.0 * jitter * rng.random(n)
+            hi = np.quantile(resid, 0.9, axis=1)
+        else:
+            lo = resid.min(axis=1)
+            t_sym = lo - 0.08 * rng.random(n) * np.abs(lo)
         x[:, 3] = t_sym
         u = np.sort(rng.random((n, 2)), axis=1)
         x[:, 4] = t_sym + u[:, 0] * (hi - t_sym)

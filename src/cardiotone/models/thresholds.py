@@ -1,4 +1,4 @@
-"""Case I with random threshold times: inverse-Gaussian and Pareto thresholds.
+"""Case I with random threshold times: inverse-Gaussian, Pareto and Gaussian thresholds.
 
 After the winning spike of channel i (probability P_i = lambda_i / Lam [21]) at an Exp(Lam)
 waiting time w, the beat follows after a threshold time T ~ G_i drawn afresh, so RR = w + T and
@@ -12,6 +12,10 @@ I_i(r) = exp(-Lam r) M_i F_IG(r; mu_i', kappa_i), mu_i' = mu_i / sqrt(1 - z_i),
 log M_i = (kappa_i / mu_i)(1 - sqrt(1 - z_i)), z_i = 2 mu_i^2 Lam / kappa_i, valid for z_i < 1;
 for z_i >= 1, Gauss-Legendre quadrature. Pareto g_i (scale T_i, shape alpha_i): quadrature in
 u = log(t / T_i), where the integrand alpha exp(-alpha u - Lam (r - T_i e^u)) is smooth.
+Gaussian g_i = N(T_i, sigma_i^2) (a threshold jittered beat to beat; the integral runs over the
+whole line, so a model using it must keep T_i many sigma_i above 0): w + T is exponentially
+modified Gaussian, I_i(r) = exp(-Lam (r - T_i) + (Lam sigma_i)^2 / 2) Phi((r - T_i) / sigma_i
+- Lam sigma_i), in closed form everywhere; as sigma_i -> 0 the law tends to Eq. 16.
 
 The functions mirror :mod:`._eq16` (same names, broadcasting and log-space care) with a
 third parameter array ``shape`` (kappa or alpha, trailing axis of 3) and ``kind``.
@@ -44,7 +48,7 @@ __all__ = [
     "threshold_logsf",
 ]
 
-KINDS = ("inverse_gaussian", "pareto")
+KINDS = ("inverse_gaussian", "pareto", "gaussian")
 N_QUAD = 64  # Gauss-Legendre nodes: agrees with adaptive quadrature to ~1e-13 (tests)
 _X, _W = np.polynomial.legendre.leggauss(N_QUAD)
 _LOG_W = np.log(_W)
@@ -88,9 +92,12 @@ def _pareto_logsf(t, scale, alpha):
 
 
 def threshold_logcdf(t, T, shape, *, kind):
-    """log G_i(t) of the threshold time (IG mean T / Pareto scale T, shape kappa / alpha)."""
+    """log G_i(t) of the threshold time (IG mean T / Pareto scale T / Gaussian mean T, shape
+    kappa / alpha / sd sigma)."""
     if kind == "inverse_gaussian":
         return ig_logcdf(t, T, shape)
+    if kind == "gaussian":
+        return log_ndtr((t - T) / shape)
     with np.errstate(divide="ignore"):
         return np.log(-np.expm1(_pareto_logsf(t, T, shape)))
 
@@ -99,6 +106,8 @@ def threshold_logsf(t, T, shape, *, kind):
     """log(1 - G_i(t)) of the threshold time."""
     if kind == "inverse_gaussian":
         return ig_logsf(t, T, shape)
+    if kind == "gaussian":
+        return log_ndtr((T - t) / shape)
     return _pareto_logsf(t, T, shape)
 
 
@@ -194,12 +203,25 @@ def _pareto_log_conv(r, Lam, scale, alpha):
     return _on_mask(_pareto_log_conv_quad, r > scale, r, Lam, scale, alpha)
 
 
+def _gauss_log_conv(r, Lam, mu, sigma):
+    """log I(r) for Gaussian thresholds N(mu, sigma^2), integrated over the whole line: the
+    exponentially modified Gaussian, -Lam (r - mu) + c^2 / 2 + log Phi((r - mu) / sigma - c)
+    with c = Lam sigma."""
+    c = Lam * sigma
+    return -Lam * (r - mu) + 0.5 * c * c + log_ndtr((r - mu) / sigma - c)
+
+
 def log_conv(r, Lam, T, shape, *, kind):
-    """log I_i(r) = log integral_0^r g_i(t) exp(-Lam (r - t)) dt, elementwise (broadcasting)."""
+    """log I_i(r) = log integral g_i(t) exp(-Lam (r - t)) dt over t <= r (t >= 0 for the
+    positive IG and Pareto laws), elementwise (broadcasting)."""
     r, Lam, T, shape = np.broadcast_arrays(
         *(np.asarray(a, dtype=np.float64) for a in (r, Lam, T, shape))
     )
-    fn = _ig_log_conv if kind == "inverse_gaussian" else _pareto_log_conv
+    fn = {
+        "inverse_gaussian": _ig_log_conv,
+        "pareto": _pareto_log_conv,
+        "gaussian": _gauss_log_conv,
+    }[kind]
     return fn(r, Lam, T, shape)
 
 
