@@ -11,8 +11,11 @@
   2 x 64-node Gauss-Legendre quadrature; no target). The note gives the CPU time of one call
   beside the wall time (on a shared machine the two differ by the load).
 - InverseGaussianAR(order=9), censored, 1000 x 64 (no target; the numpy route).
-- Converged fits of nsr001's first 1000 intervals: HistoryRates(order=2) (target <= 30 s) and
-  IG-AR(9), package defaults; and HistoryRates(order=2) on the whole record (target <= 10 min).
+- HistoryRates(order=2, thresholds="gaussian"), 1000 x 64: the compiled kernel
+  (``history_gauss``) against the numpy route, censored and density (no target).
+- Converged fits of nsr001's first 1000 intervals: HistoryRates(order=2) with fixed and with
+  Gaussian thresholds (target <= 30 s) and IG-AR(9), package defaults; and HistoryRates(order=2)
+  on the whole record (target <= 10 min).
 
 ``quick``: 1e4 intervals, fits of 300 intervals with 2 ensembles (a smoke run; no targets).
 """
@@ -97,6 +100,38 @@ def _ig_figures(data, rows: int, rng) -> list[Figure]:
     return figs
 
 
+def _gauss_figures(data, rows: int, rng) -> list[Figure]:
+    """HistoryRates(2, gaussian): the compiled kernel against the numpy route, both
+    likelihoods, rows near a fitted-looking point (Lam ~ 75 /s, jitter ~ 11 ms)."""
+    from cardiotone.models import HistoryRates
+
+    th = np.tile([0.1, 38.0, 37.0, 0.61, 0.70, 0.71, 1.0, -0.08, 0.011], (rows, 1))
+    th *= rng.uniform(0.95, 1.05, th.shape)
+    th[:, 3:6] = np.sort(th[:, 3:6], axis=1)
+    figs = []
+    for lik in ("censored", "density"):
+        m = HistoryRates(order=2, thresholds="gaussian", likelihood=lik).bind(data)
+        fast_ll = m.log_likelihood(th, data, pointwise=True)  # compiles / loads the cache
+        direct_ll = m.log_likelihood(th, data, pointwise=True, method="direct")
+        fast = best_time(lambda m=m: m.log_likelihood(th, data), repeat=3)
+        direct = best_time(lambda m=m: m.log_likelihood(th, data, method="direct"), repeat=3)
+        fin = np.isfinite(direct_ll) & (direct_ll != 0)
+        rel = np.max(np.abs(fast_ll[fin] - direct_ll[fin]) / np.abs(direct_ll[fin]))
+        figs.append(
+            Figure(
+                f"HistoryRates(2, gaussian) {lik} log-lik, {m._prepare(data).r.size} intervals "
+                f"x {rows} rows",
+                fast,
+                "numpy thresholds kernels (kind gaussian) on the shifted edges",
+                direct,
+                "-",
+                None,
+                f"max rel. difference {rel:.1e}; best of 3 after a warm-up, both sides",
+            )
+        )
+    return figs
+
+
 def figures(quick: bool) -> list[Figure]:
     import cardiotone
     from cardiotone.models import HistoryRates, InverseGaussianAR
@@ -123,6 +158,7 @@ def figures(quick: bool) -> list[Figure]:
     ]
     win = rec.window(0, beats=1000)
     figs += _ig_figures(win, 16 if quick else 64, rng)
+    figs += _gauss_figures(win, 16 if quick else 64, rng)
     igar = InverseGaussianAR(order=9)
     theta = np.tile(np.r_[0.03, 0.65, 0.25, np.zeros(7), 1000.0], (64, 1))
     theta[:, 1] *= rng.uniform(0.98, 1.0, 64)
@@ -141,6 +177,7 @@ def figures(quick: bool) -> list[Figure]:
     data = win.window(0, beats=300) if quick else win
     for label, m, target in (
         ("HistoryRates(2)", HistoryRates(order=2), 30.0),
+        ("HistoryRates(2, gaussian)", HistoryRates(order=2, thresholds="gaussian"), 30.0),
         ("InverseGaussianAR(9)", InverseGaussianAR(order=9), None),
     ):
         wall, ok, note = _fit(m, data, quick)

@@ -276,3 +276,29 @@ def test_fit_recovers_the_truth():
     for name, true in zip(m.param_names, TH, strict=True):
         z = (table.loc[name, "mean"] - true) / table.loc[name, "sd"]
         assert abs(z) < 3.5, (name, z)
+
+
+def test_gaussian_thresholds_widen_the_rate_priors():
+    """Jittered thresholds bring their own rate priors (waits down to 1 ms); fixed ones keep
+    the name rules; a user's prior still wins."""
+    import scipy.stats
+
+    from cardiotone import priors
+
+    wide = priors.resolve(HistoryRates(thresholds="gaussian"))
+    assert [priors.describe(d) for d in wide.dists[:3]] == ["loguniform(0.01, 1000)"] * 3
+    assert priors.describe(wide.dists[-1]) == "loguniform(0.0001, 0.2)"  # jitter
+    plain = priors.resolve(HistoryRates())
+    assert [priors.describe(d) for d in plain.dists[:3]] == ["loguniform(0.01, 50)"] * 3
+    mine = priors.resolve(
+        HistoryRates(thresholds="gaussian"), {"lam_vag": scipy.stats.loguniform(0.1, 20)}
+    )
+    assert priors.describe(mine.dists[2]) == "loguniform(0.1, 20)"
+
+
+def test_command_line_names():
+    from cardiotone.workflow import make_model
+
+    assert make_model("history").thresholds == "fixed"
+    g = make_model("history-gauss", likelihood="density")
+    assert g.thresholds == "gaussian" and g.likelihood == "density"

@@ -347,7 +347,9 @@ class Priors:
 
 
 def resolve(model, priors: Mapping | None = None) -> Priors:
-    """The priors of ``model``'s parameters: the defaults, overridden by ``priors`` by name.
+    """The priors of ``model``'s parameters: the defaults (the model's own
+    :meth:`~cardiotone.models.base.Model.default_priors` before the rules of this module),
+    overridden by ``priors`` by name.
 
     Parameters
     ----------
@@ -361,6 +363,7 @@ def resolve(model, priors: Mapping | None = None) -> Priors:
         continuous scipy.stats distribution, or a parameter has no default and no prior.
     """
     priors = dict(priors or {})
+    own = model.default_priors()
     unknown = sorted(set(priors) - set(model.param_names))
     if unknown:
         raise BadInput(
@@ -369,7 +372,10 @@ def resolve(model, priors: Mapping | None = None) -> Priors:
         )
     dists = []
     for name in model.param_names:
-        dists.append(_check_dist(name, priors[name]) if name in priors else default_prior(name))
+        if name in priors:
+            dists.append(_check_dist(name, priors[name]))
+        else:
+            dists.append(own[name] if name in own else default_prior(name))
     return Priors(tuple(model.param_names), tuple(dists))
 
 

@@ -51,6 +51,7 @@ MODEL_NAMES = (
     "feedback",
     "modulated",
     "history",
+    "history-gauss",
     "igar",
 )
 
@@ -97,6 +98,8 @@ def make_model(name: str, *, likelihood: str = "censored"):
         return models.ModulatedRates(likelihood=likelihood)
     if name == "history":
         return models.HistoryRates(likelihood=likelihood)
+    if name == "history-gauss":
+        return models.HistoryRates(thresholds="gaussian", likelihood=likelihood)
     if name == "igar":
         return models.InverseGaussianAR(likelihood=likelihood)
     raise BadInput(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}")

@@ -127,6 +127,11 @@ class Model:
         left out of the stored pointwise log likelihood so PSIS-LOO does not count them)."""
         return np.ones(len(data) - self.n_conditioning, dtype=bool)
 
+    def default_priors(self) -> dict[str, Any]:
+        """Priors this model sets for some of its parameters in place of the name rules of
+        :mod:`cardiotone.priors` (a user's ``priors`` still override them); none by default."""
+        return {}
+
     def start_candidates(self, x: np.ndarray, data, rng: np.random.Generator) -> np.ndarray:
         """Data-informed starting points for the posterior-mode search.
 

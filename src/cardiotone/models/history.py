@@ -267,6 +267,19 @@ class HistoryRates(Model):
         cfg = {k: v for k, v in self.config().items() if k != "name"}
         return HistoryRates(**(cfg | {"center": float(np.mean(data.rr))}))
 
+    def default_priors(self) -> dict[str, Any]:
+        """With Gaussian thresholds the rates are log-uniform on [0.01, 1000] /s instead of
+        [0.01, 50]: the jitter carries the spread that a fixed threshold leaves to the
+        exponential wait, and the cohort windows' waits are 4-13 ms (Lam up to ~250 /s), past
+        the 50 /s per channel that bounds a fixed-threshold race. 1000 /s is a 1 ms wait,
+        an eighth of the 7.8 ms resolution of 128 Hz annotations: faster channels cannot be
+        told apart from an instant one."""
+        if self.thresholds != "gaussian":
+            return {}
+        import scipy.stats
+
+        return {f"lam_{c}": scipy.stats.loguniform(0.01, 1000.0) for c in CHANNELS}
+
     # ----------------------------------------------------------------- parameters
     def _split(self, arr):
         """lam, T (B, 3), a (B, p), b_sym, b_vag (B, p) or None, and the threshold laws'
