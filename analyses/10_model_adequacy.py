@@ -18,6 +18,10 @@ local windows, delta 5 ms, right censoring, alpha 0.02) on the same window; its 
 here with the standard statistic from its ``taus`` (u = 1 - exp(-tau)), not its reported
 ``ks_distance`` (which divides by sqrt(2)); refusals are recorded with their message.
 
+Without any race fit, on every planned window: the shape of the least-squares AR(2) residual
+(Gaussian against exponentially modified Gaussian, :func:`residual_shape`), the evidence for
+the jittered-threshold race (``HistoryRates(thresholds="gaussian")``).
+
 Per-record results are cached as ``records/<record>.json`` (each model written as it
 completes), so an interrupted run resumes; records alternate healthy and CHF so that a partial
 run covers both groups. The summary states how many windows each figure covers.
@@ -78,7 +82,7 @@ def make_models() -> dict:
     }
 
 
-DEFAULT_MODELS = ("constant", "history1", "history2", "history4", "igar9")
+DEFAULT_MODELS = ("constant", "history1", "history2", "history4", "history2_gauss", "igar9")
 
 
 def window_of(rec, quick: bool):
@@ -218,6 +222,49 @@ def record_job(job) -> dict:
     return res
 
 
+# ------------------------------------------------------------------------------ residual shape
+def residual_shape(name: str) -> dict:
+    """What shape the race must produce, read off the window without the race: the residual
+    e_k of the least-squares AR(2) fit of RR_k on RR_{k-1}, RR_{k-2} (with intercept),
+    fitted by maximum likelihood as Gaussian and as exponentially modified Gaussian (scipy's
+    ``norm`` and ``exponnorm``: N(0, sigma^2) plus an Exp wait of mean 1 / Lam, the law of
+    one race channel with a jittered threshold). The KS distance of each is that of the
+    randomised PIT over RR_k's 1/128 s bin, against the band 1.36 / sqrt(M); the AR
+    coefficients are estimated, so these are screens, not tests."""
+    from scipy import stats
+
+    import cardiotone
+    from cardiotone.checks.goodness import ks_test
+
+    win, _ = daytime_window(cardiotone.load_record(name, download=False))
+    rr, half = win.rr, 0.5 * win.resolution
+    y = rr[2:]
+    design = np.column_stack([np.ones(y.size), rr[1:-1], rr[:-2]])
+    e = y - design @ np.linalg.lstsq(design, y, rcond=None)[0]
+    v = np.random.default_rng(SEED + sum(map(ord, name))).random(e.size)
+
+    def pit(dist):
+        lo, hi = dist.cdf(e - half), dist.cdf(e + half)
+        return lo + v * (hi - lo)
+
+    gauss = stats.norm(*stats.norm.fit(e))
+    K, loc, scale = stats.exponnorm.fit(e)
+    exg = stats.exponnorm(K, loc, scale)
+    return {
+        "record": name,
+        "group": "healthy" if name.startswith("nsr") else "CHF",
+        "n": int(e.size),
+        "sd_ms": 1e3 * float(e.std()),
+        "skewness": float(stats.skew(e)),
+        "jitter_ms": 1e3 * float(scale),
+        "mean_wait_ms": 1e3 * float(K * scale),
+        "dloglik_exg_vs_gauss": float(np.sum(exg.logpdf(e)) - np.sum(gauss.logpdf(e))),
+        "ks_gauss": float(ks_test(pit(gauss)).distance),
+        "ks_exgauss": float(ks_test(pit(exg)).distance),
+        "ks_band": float(ks_test(pit(exg)).band),
+    }
+
+
 # ------------------------------------------------------------------------------ summary
 def model_table(records: list[dict], models) -> pd.DataFrame:
     rows = []
@@ -298,7 +345,7 @@ def group_tones(records: list[dict], model: str) -> list[dict]:
         return out
     keys = [
         k
-        for k in ("P_vag", "lam_vag", "lam_sym", "P_sym", "b_vag_1")
+        for k in ("P_vag", "lam_vag", "lam_sym", "P_sym", "b_vag_1", "mean_wait", "jitter")
         if k in res[0][model]["medians"]
     ]
     for k in keys:
@@ -404,11 +451,31 @@ def main(argv=None):
         "CHF) with a 95% bootstrap interval (2000 resamples), and the share of windows where "
         "the tone is identified (posterior contraction >= 0.99, no prior edge).",
     )
+    shape = pd.DataFrame([residual_shape(n) for n in names])
+    write_table(
+        shape,
+        args.out,
+        "residual_shape",
+        "Per window (all planned, no race fit): the least-squares AR(2) residual's sd and "
+        "skewness, its maximum-likelihood exponentially modified Gaussian (jitter sd, mean "
+        "wait) and the log-likelihood it gains over a Gaussian, and the KS distances of both "
+        "(randomised PIT over the 1/128 s bins) against the 95% band.",
+    )
+    shape_summary = {
+        "windows": len(shape),
+        "ks_gauss_inside": float(np.mean(shape.ks_gauss <= shape.ks_band)),
+        "ks_exgauss_inside": float(np.mean(shape.ks_exgauss <= shape.ks_band)),
+        "exgauss_gain_over_2_nats": float(np.mean(shape.dloglik_exg_vs_gauss > 2.0)),
+        "mean_wait_ms_median": float(shape.mean_wait_ms.median()),
+        "mean_wait_ms_range": [float(shape.mean_wait_ms.min()), float(shape.mean_wait_ms.max())],
+        "jitter_ms_median": float(shape.jitter_ms.median()),
+    }
     write_json(
         args.out / "summary.json",
         {
             "records": len(records),
             "records_planned": len(names),
+            "residual_shape": shape_summary,
             "models": table.to_dict(orient="records"),
             "loo_winners": loo["winners"],
             "history_ahead_of_igar": {
