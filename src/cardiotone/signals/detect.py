@@ -41,6 +41,7 @@ from .formats import Signal, choose_channels, read_signal
 from .vote import (
     SEARCH_BACK_VOTE,
     _drop_extra,
+    _placing,
     _refractory,
     _search_back,
     _vote,
@@ -385,7 +386,8 @@ def detect_beats(
             groups.append(i)
     gap = int(round(CLUSTER_S * fs_))
     weights = _weights(cands, groups, n_win, win, tol)
-    beats, frac, k = _vote(cands, weights, win, gap)
+    place, ref_lead = _placing(weights, groups, min_quality)
+    beats, frac, k = _vote(cands, weights, win, gap, place)
     pulse_delay = None
     if use_pressure and pressure:
         p = sig.data[:, pressure[0]]
@@ -399,7 +401,8 @@ def detect_beats(
                 voters.append(f"{sig.names[pressure[0]]}:pulses")
                 groups.append(-1)
                 weights = _weights(cands, groups, n_win, win, tol)
-                beats, frac, k = _vote(cands, weights, win, gap)
+                place, ref_lead = _placing(weights, groups, min_quality)
+                beats, frac, k = _vote(cands, weights, win, gap, place)
     quality = weights.max(axis=0)
     noisy_win = quality < min_quality
     usable = ~noisy_win[k]
@@ -407,16 +410,13 @@ def detect_beats(
     spare = (frac >= SEARCH_BACK_VOTE) & ~accept & usable
     beats, frac = _refractory(beats[accept], frac[accept], int(round(REFRACTORY_S * fs_)))
     beats, frac = _drop_extra(beats, frac)
-    spare_b, spare_f = _vote_rest(cands, weights, win, gap, spare)
+    spare_b, spare_f = _vote_rest(cands, weights, win, gap, place, spare)
     for _ in range(SEARCH_BACK_PASSES):  # one beat per long interval and pass
         n_before = beats.size
         beats, frac = _search_back(beats, frac, spare_b, spare_f)
         if beats.size == n_before:
             break
     noise = _segments(noisy_win, win, n, fs_)
-    best = max(
-        leads, key=lambda i: float(np.mean(weights[voters.index(f"{sig.names[i]}:{detectors[0]}")]))
-    )
     classes, reasons = _ectopic.classify(beats, fs_, [cleaned[i] for i in leads], noise=noise)
     pbeats = None
     if use_pressure and pressure:
@@ -431,7 +431,7 @@ def detect_beats(
         "mean_voter_weight": {
             v: round(float(w), 4) for v, w in zip(voters, weights.mean(1), strict=True)
         },
-        "reference_lead": sig.names[best],
+        "reference_lead": sig.names[ref_lead],
         "pressure_channel": sig.names[pressure[0]] if pressure else None,
         "pulse_delay_s": pulse_delay,
         "settings": {

@@ -50,8 +50,28 @@ def _weights(cands, groups, n_win, win, tol):
     return out
 
 
-def _vote(cands, weights, win, gap, power=VOTE_POWER):
-    """Clusters of candidates (gaps > ``gap`` samples split them) and their weighted vote."""
+def _placing(weights, groups, min_quality):
+    """Which voters place the beats of each window, shape (V, n_win), and the reference lead.
+
+    Every lead's candidates sit at that lead's R apex, and the apexes of two leads are not the
+    same instant (one lead's largest deflection can be the S wave, 20-30 ms after the other's
+    R). A cluster's median candidate would then hop between leads from beat to beat, and the
+    intervals would carry that hop as jitter. So beats are placed by one lead: the reference
+    lead (best mean weight over the record), or in a window where it is noise (its weight
+    below ``min_quality``) that window's best lead."""
+    groups = np.asarray(groups)
+    leads = np.unique(groups[groups >= 0])
+    lead_w = np.stack([weights[groups == g].mean(axis=0) for g in leads])
+    ref = int(np.argmax(lead_w.mean(axis=1)))
+    pick = np.where(lead_w[ref] >= min_quality, ref, np.argmax(lead_w, axis=0))
+    return groups[:, None] == leads[pick][None, :], int(leads[ref])
+
+
+def _vote(cands, weights, win, gap, place, power=VOTE_POWER):
+    """Clusters of candidates (gaps > ``gap`` samples split them) and their weighted vote.
+
+    A beat sits at the median candidate of the voters that ``place`` it in its window (see
+    :func:`_placing`), or of all its candidates when none of those voted for it."""
     t = np.concatenate(cands)
     v = np.concatenate([np.full(c.size, i) for i, c in enumerate(cands)])
     order = np.argsort(t, kind="stable")
@@ -74,11 +94,13 @@ def _vote(cands, weights, win, gap, power=VOTE_POWER):
     np.add.at(got, pc, w[pv, k[pc]])
     total = w.sum(axis=0)[k]
     frac = np.divide(got, total, out=np.zeros(n_cl), where=total > 0)
-    # the beat sits at the median candidate of its cluster
     med = np.empty(n_cl, dtype=np.int64)
     bounds = np.r_[0, np.flatnonzero(np.diff(cid)) + 1, t.size]
     for i in range(n_cl):
         seg = t[bounds[i] : bounds[i + 1]]
+        by_ref = place[v[bounds[i] : bounds[i + 1]], k[i]]
+        if by_ref.any():
+            seg = seg[by_ref]
         med[i] = seg[(seg.size - 1) // 2]
     return med, frac, k
 
@@ -128,9 +150,9 @@ def _drop_extra(beats, frac, *, sure=0.9):
     return beats[keep], frac[keep]
 
 
-def _vote_rest(cands, weights, win, gap, spare):
+def _vote_rest(cands, weights, win, gap, place, spare):
     """The clusters of :func:`_vote` picked by ``spare`` (their samples and votes)."""
-    med, frac, _ = _vote(cands, weights, win, gap)
+    med, frac, _ = _vote(cands, weights, win, gap, place)
     return med[spare], frac[spare]
 
 
