@@ -31,11 +31,11 @@ __all__ = [
     "CLASSES",
     "REASONS",
     "classify",
-    "morphology_correlation",
-    "qrs_width",
+    "premature",
     "sinus_template_beats",
+    "template_correlation",
     "timing_classes",
-    "wide_qrs",
+    "template_distance",
 ]
 
 #: Interval classes, in the order of precedence when several apply.
@@ -50,8 +50,9 @@ REASONS = {
     "normal": "",
 }
 QRS_S = 0.06
-MIN_CORR = 0.75
-WIDTH_EXCESS = 0.12
+FENCE_IQR = 3.0
+STRONG_IQR = 10.0
+PREMATURE = 0.15
 
 
 def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
@@ -100,64 +101,75 @@ def _segments(beats, y, half):
     return y[idx]
 
 
-def sinus_template_beats(beats, fs: float, *, timing_ectopic=None) -> np.ndarray:
-    """Beats that start the template: not premature (the interval before is at least the
-    running median of 21 intervals) and not ectopic by timing. With frequent ventricular
-    beats (bigeminy) these are mostly the sinus beats after the pauses."""
+def _local_median(rr):
+    """Running median of 21 intervals, one per interval."""
     import pandas as pd
 
+    return pd.Series(rr).rolling(21, center=True, min_periods=1).median().to_numpy()
+
+
+def sinus_template_beats(beats, fs: float, *, timing_ectopic=None) -> np.ndarray:
+    """Beats that make the sinus template: not premature (the interval before is at least the
+    running median of 21 intervals) and not ectopic by timing. With frequent ventricular
+    beats (bigeminy) these are mostly the sinus beats after the pauses."""
     beats = np.asarray(beats, dtype=np.int64)
     rr = np.diff(beats).astype(float)
-    med = pd.Series(rr).rolling(21, center=True, min_periods=1).median().to_numpy()
-    before = np.r_[False, rr >= med]
+    before = np.r_[False, rr >= _local_median(rr)]
     if timing_ectopic is not None:
         before &= ~timing_ectopic
     return before if before.sum() >= 5 else np.ones(beats.size, dtype=bool)
 
 
-def morphology_correlation(beats, leads, fs: float, *, normal=None) -> np.ndarray:
-    """Correlation of each beat's QRS (+-60 ms, mean removed, unit norm) with the sinus
-    template of each lead, the largest over the (cleaned) leads (a ventricular beat is unlike
-    the template on every lead; noise usually spoils one), shape (len(beats),).
-
-    The template is the median QRS of the ``normal`` beats."""
+def template_correlation(beats, leads, fs: float, *, template):
+    """Correlation of each beat's QRS (+-60 ms, mean removed) with the median QRS of the
+    ``template`` beats, per lead, shape (len(leads), len(beats)); and per lead the correlation
+    the template loses against itself one sample off (the fiducial's own resolution)."""
     beats = np.asarray(beats, dtype=np.int64)
     half = int(round(QRS_S * fs))
-    normal = np.ones(beats.size, dtype=bool) if normal is None else normal
-    if normal.sum() < 5:
-        normal = np.ones(beats.size, dtype=bool)
-    corr = np.full(beats.size, -np.inf)
-    for y in leads:
+    corr = np.empty((len(leads), beats.size))
+    jitter = np.empty(len(leads))
+    for k, y in enumerate(leads):
         seg = _segments(beats, y, half)
         seg = seg - seg.mean(axis=1, keepdims=True)
         norm = np.linalg.norm(seg, axis=1, keepdims=True)
         seg = np.divide(seg, norm, out=np.zeros_like(seg), where=norm > 0)
-        tmpl = np.median(seg[normal], axis=0)
-        corr = np.maximum(corr, seg @ (tmpl / max(np.linalg.norm(tmpl), 1e-12)))
-    return corr
+        tmpl = np.median(seg[template], axis=0)
+        tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
+        corr[k] = seg @ tmpl
+        a, b = tmpl[1:] - tmpl[1:].mean(), tmpl[:-1] - tmpl[:-1].mean()
+        jitter[k] = 1.0 - a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
+    return corr, jitter
 
 
-def qrs_width(beats, y, fs: float) -> np.ndarray:
-    """Fraction of the signal energy of +-100 ms around each beat (median removed) lying
-    outside +-40 ms: near 0 for a narrow QRS, large for a wide (ventricular) one."""
-    h = int(round(0.1 * fs))
-    seg = _segments(np.asarray(beats, dtype=np.int64), y, h)
-    e = (seg - np.median(seg, axis=1, keepdims=True)) ** 2
-    core = np.abs(np.arange(-h, h + 1)) <= int(round(0.04 * fs))
-    tot = e.sum(axis=1)
-    return 1.0 - np.divide(e[:, core].sum(axis=1), tot, out=np.ones_like(tot), where=tot > 0)
+def template_distance(corr, jitter, template) -> np.ndarray:
+    """How far below the template beats each beat's correlation falls, per lead, shape
+    (len(leads), len(beats)), and the lead whose template beats are most alike.
+
+    On each lead the distance is ``(Q1 - corr) / scale``, with Q1 the first quartile of the
+    template beats' correlations and ``scale`` their interquartile range, or the correlation
+    the template loses to one sample of fiducial jitter if larger. The scale follows each
+    lead's spread: on a clean lead sinus beats correlate within a few thousandths and a
+    ventricular beat falls tens of scales below; on a lead that is poor for the whole record
+    the spread is wide and the lead judges little."""
+    q1, q3 = np.quantile(corr[:, template], [0.25, 0.75], axis=1)
+    scale = np.maximum(q3 - q1, jitter)
+    return (q1[:, None] - corr) / scale[:, None], int(np.argmin(scale))
 
 
-def wide_qrs(beats, leads, fs: float, *, normal) -> np.ndarray:
-    """Beats whose QRS is wider than the sinus beats' by more than WIDTH_EXCESS on the lead
-    where the sinus QRS is narrowest."""
-    widths = [qrs_width(beats, y, fs) for y in leads]
-    base = [float(np.median(w[normal])) for w in widths]
-    k = int(np.argmin(base))
-    return widths[k] - base[k] > WIDTH_EXCESS
+def premature(beats, fs: float) -> np.ndarray:
+    """Beats out of the sinus rhythm by timing: the interval before is shorter than the running
+    median by more than PREMATURE, or the interval after is longer than the one before by more
+    than PREMATURE (the compensatory pause, which holds in bigeminy too, where the median sits
+    between the short and the long intervals)."""
+    beats = np.asarray(beats, dtype=np.int64)
+    rr = np.diff(beats).astype(float)
+    med = _local_median(rr)
+    before = np.r_[np.inf, rr]
+    after = np.r_[rr, 0.0]
+    return (before < (1 - PREMATURE) * np.r_[np.inf, med]) | (after > (1 + PREMATURE) * before)
 
 
-def classify(beats, fs: float, leads, *, noise=(), min_corr: float | None = None):
+def classify(beats, fs: float, leads, *, noise=()):
     """Class and exclusion reason of every interval between detected beats.
 
     Parameters
@@ -169,8 +181,6 @@ def classify(beats, fs: float, leads, *, noise=(), min_corr: float | None = None
         Cleaned ECG leads (for morphology); empty to skip it.
     noise : sequence of (start_s, end_s)
         Segments where no lead is usable; intervals touching one are ``noise``.
-    min_corr : float
-        Morphology threshold on the template correlation.
 
     Returns
     -------
@@ -180,14 +190,13 @@ def classify(beats, fs: float, leads, *, noise=(), min_corr: float | None = None
     beats = np.asarray(beats, dtype=np.int64)
     n_int = max(beats.size - 1, 0)
     masks = timing_classes(beats, fs)
+    masks["morphology"] = np.zeros(n_int, dtype=bool)
     if leads and beats.size >= 5:
-        corr = morphology_correlation(beats, leads, fs, normal=~masks["ectopic_beat"])
-        odd = corr < (MIN_CORR if min_corr is None else min_corr)
-        sinus = sinus_template_beats(beats, fs, timing_ectopic=masks["ectopic_beat"])
-        odd |= wide_qrs(beats, leads, fs, normal=sinus)
+        template = sinus_template_beats(beats, fs, timing_ectopic=masks["ectopic_beat"])
+        corr, jitter = template_correlation(beats, leads, fs, template=template)
+        z, best = template_distance(corr, jitter, template)
+        odd = ((z.max(axis=0) > FENCE_IQR) & premature(beats, fs)) | (z[best] > STRONG_IQR)
         masks["morphology"] = odd[:-1] | odd[1:]
-    else:
-        masks["morphology"] = np.zeros(n_int, dtype=bool)
     nz = np.zeros(n_int, dtype=bool)
     t = beats / fs
     for a, b in noise:
