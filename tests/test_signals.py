@@ -242,21 +242,85 @@ def test_lipponen_tarvainen_missed_and_extra():
     assert set(np.flatnonzero(m["extra"])) == {200, 201}
 
 
+def test_lipponen_tarvainen_floor_at_one_sample():
+    """A steady rhythm whose intervals change by a few samples at most is all normal; without
+    the floor NeuroKit2's quartile deviation collapses and those steps are "ectopic"."""
+    import neurokit2 as nk
+
+    rng = np.random.default_rng(3)
+    step = rng.integers(-2, 3, 400)  # 0.63 s +- 2 samples, often the same interval again
+    step[rng.random(400) < 0.3] = 0
+    beats = np.cumsum(np.r_[360, 226 + step])
+    art, _ = nk.signal_fixpeaks(beats, sampling_rate=360.0, iterative=False, method="kubios")
+    assert len(art["ectopic"]) > 0  # what the floor removes
+    m = ectopic.timing_classes(beats, 360.0)
+    assert not any(m[k].any() for k in ("ectopic", "missed", "extra", "longshort"))
+
+
+def _ecg(rng, fs, n, odd, *, width=0.05, sign=-0.8, noise=0.01, beats=None):
+    """A lead of Gaussian QRS complexes once a second (or at ``beats``); the beats in ``odd``
+    wide and inverted, like ventricular beats."""
+    t = np.arange(int((n + 2) * fs)) / fs
+    if beats is None:
+        beats = (np.arange(1, n + 1) * fs).astype(np.int64)
+    y = noise * rng.standard_normal(t.size)
+    for k, b in enumerate(beats):
+        w, s = (width, sign) if k in odd else (0.012, 1.0)
+        y += s * np.exp(-0.5 * ((t - b / fs) / w) ** 2)
+    return beats, y
+
+
 def test_morphology_flags_an_unlike_qrs(rng):
     fs = 360.0
-    t = np.arange(int(120 * fs)) / fs
-    beats = np.arange(1, 119) * fs
-    beats = beats.astype(np.int64)
-    y = 0.01 * rng.standard_normal(t.size)
-    for k, b in enumerate(beats):
-        w = 0.012 if k != 60 else 0.05  # beat 60 wide and inverted, like a ventricular beat
-        s = 1.0 if k != 60 else -0.8
-        y += s * np.exp(-0.5 * ((t - b / fs) / w) ** 2)
-    corr = ectopic.morphology_correlation(beats, [y], fs)
-    assert corr[60] < 0.5 and np.delete(corr, 60).min() > 0.95
+    beats, y = _ecg(rng, fs, 118, {60})
+    template = ectopic.sinus_template_beats(beats, fs)
+    corr, jitter = ectopic.template_correlation(beats, [y], fs, template=template)
+    assert corr[0, 60] < 0.5 and np.delete(corr[0], 60).min() > 0.95
+    z, best = ectopic.template_distance(corr, jitter, template)
+    assert best == 0 and z[0, 60] > ectopic.STRONG_IQR
+    assert np.delete(z[0], 60).max() < ectopic.FENCE_IQR
     classes, reasons = ectopic.classify(beats, fs, [y])
     assert set(np.flatnonzero(classes == "morphology")) == {59, 60}
     assert reasons[59] == ectopic.REASONS["morphology"] and reasons[0] == ""
+
+
+def test_morphology_near_the_fence_needs_the_rr_pattern(rng):
+    """A beat a little unlike the template (beyond the fence, not far beyond) is excluded when
+    it is premature and not when it comes on time."""
+    fs = 360.0
+    beats, y = _ecg(rng, fs, 118, {60}, width=0.025, sign=1.0, noise=0.002)
+    template = ectopic.sinus_template_beats(beats, fs)
+    corr, jitter = ectopic.template_correlation(beats, [y], fs, template=template)
+    z, _ = ectopic.template_distance(corr, jitter, template)
+    assert ectopic.FENCE_IQR < z[0, 60] < ectopic.STRONG_IQR, z[0, 60]
+    assert not (ectopic.classify(beats, fs, [y])[0] == "morphology").any()
+    early = beats.copy()
+    early[60] -= int(0.25 * fs)  # the beat 250 ms early: premature, then a pause
+    _, y_early = _ecg(rng, fs, 118, {60}, width=0.025, sign=1.0, noise=0.002, beats=early)
+    assert ectopic.premature(early, fs)[60] and ectopic.premature(early, fs).sum() == 1
+    classes = ectopic.classify(early, fs, [y_early])[0]
+    assert set(np.flatnonzero(classes != "normal")) == {59, 60}
+
+
+def test_beats_are_placed_by_one_lead():
+    """Two leads whose apexes are 9 samples apart, one of lead 1's detectors missing every
+    other beat: the cluster median would hop between the leads from beat to beat; every beat
+    sits on the reference lead's apex instead."""
+    from cardiotone.signals.vote import _placing, _vote
+
+    a = np.arange(1, 60) * 300
+    cands = [a, a, a + 9, a + 9, a[::2] + 9]  # lead 0: 2 detectors, lead 1: 3
+    groups = [0, 0, 1, 1, 1]
+    weights = np.ones((5, 3))
+    weights[2:] = 0.7
+    place, ref = _placing(weights, groups, 0.6)
+    assert ref == 0 and place[:2].all() and not place[2:].any()
+    beats, _, _ = _vote(cands, weights, 6000, 20, place)
+    assert np.array_equal(beats, a)
+    weights[:2, 2] = 0.3  # lead 0 is noise in the last window: lead 1 places its beats
+    place, ref = _placing(weights, groups, 0.6)
+    beats, _, _ = _vote(cands, weights, 6000, 20, place)
+    assert ref == 0 and np.array_equal(beats, np.where(a < 12000, a, a + 9))
 
 
 # ------------------------------------------------------------------------------ pressure

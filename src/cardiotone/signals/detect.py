@@ -12,8 +12,10 @@ finder), moved back by their median delay after the R wave. Then:
    150 ms: the bSQI of Li, Clifford and Mark 2008, which the best entries of the 2014
    PhysioNet/CinC Challenge used to pick leads); a voter agreeing with nobody counts nothing;
 3. candidates within 60 ms of one another form a cluster; a cluster is a beat when the
-   weights of the voters in it reach half the window's total weight (weights squared, so a
-   few good voters outvote many poor ones);
+   weights of the voters in it reach half the window's total weight (weights raised to a
+   high power, so a few good voters outvote many poor ones); the beat sits at the
+   candidate of one lead, the reference lead (or a window's best where the reference lead
+   is noise), since two leads' apexes can be 20-30 ms apart;
 4. a window where no voter agrees with the others (best weight below ``min_quality``) is
    noise: its candidates are not beats and the intervals touching it are excluded, with the
    segment reported.
@@ -40,6 +42,7 @@ from . import ectopic as _ectopic
 from .formats import Signal, choose_channels, read_signal
 from .vote import (
     SEARCH_BACK_VOTE,
+    VOTE_POWER,
     _drop_extra,
     _placing,
     _refractory,
@@ -440,7 +443,8 @@ def detect_beats(
             "cluster_s": CLUSTER_S,
             "match_s": MATCH_S,
             "min_quality": min_quality,
-            "vote": "weighted half, weights = bSQI^2",
+            "vote": f"weighted half, weights = bSQI^{VOTE_POWER:g}",
+            "placement": "the reference lead's candidate (a window's best lead where it is noise)",
         },
         "versions": {p: version(p) for p in ("wfdb", "neurokit2")},
         "timings_s": {**timings, "total": round(time.perf_counter() - t_start, 3)},

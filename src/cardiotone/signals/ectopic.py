@@ -6,12 +6,29 @@ The interval classes come from NeuroKit2's implementation of Lipponen and Tarvai
 beats (not iterated: its indices must stay those of our beats). Its corrections are not used:
 non-sinus intervals are excluded, not interpolated, as ``clean="nn"`` does for annotations.
 
-Morphology adds what interval timing misses (bigeminy, frequent or interpolated ventricular
-beats, which widen the Lipponen-Tarvainen thresholds): a beat is ventricular-like when its QRS
-(+-60 ms of the cleaned lead, z-scored) correlates below ``min_corr`` with the median QRS of
-the beats the timing calls normal, on every lead, or when its QRS is wider than the sinus
-beats' (energy outside +-40 ms of +-100 ms) by more than ``WIDTH_EXCESS`` on the lead where
-the sinus QRS is narrowest. Both intervals touching it are excluded.
+Lipponen and Tarvainen's thresholds are 5.2 quartile deviations of the local dRR; with a
+steady rhythm the beat times' own resolution (one sample) sets a floor under the quartile
+deviation, else a change of one sample is called ectopic (:func:`timing_classes`).
+
+Morphology adds what interval timing misses (bigeminy and frequent ventricular beats widen
+the Lipponen-Tarvainen thresholds until a regular bigeminy passes as normal). Each beat's QRS
+(+-60 ms) is correlated, per lead, with the median QRS of the sinus-template beats (not
+premature, not ectopic by timing); the distance of a beat is how far its correlation falls
+below the template beats' first quartile, in units of their interquartile range (floored at
+the correlation one sample of fiducial jitter costs). So the threshold comes from each
+record's and lead's own distribution, not from a fixed correlation. A beat is
+ventricular-like when
+
+* it is beyond Tukey's far-out fence (3 IQR) on some lead **and** the RR pattern agrees: the
+  interval before is over 15% shorter than the running median, or the interval after is over
+  15% longer than the one before (the compensatory pause); or
+* it is beyond 10 IQR on the lead whose template beats are most alike, whatever its timing
+  (late-coupled ventricular beats and couplets, mitdb 208).
+
+Why: noise on one lead spoils the correlation of sinus beats there, which on the expert
+labels was the main source of sinus intervals wrongly excluded; shape alone is trusted only
+far out and on the record's cleanest lead, and near the fence only with timing agreeing.
+Both intervals touching a ventricular-like beat are excluded.
 
 Interval ``j`` joins beat ``j`` and beat ``j + 1``. An ectopic or extra beat excludes both
 intervals touching it; a missed beat or a long/short interval excludes the interval itself.
@@ -50,6 +67,7 @@ REASONS = {
     "normal": "",
 }
 QRS_S = 0.06
+LT_ALPHA = 5.2  # Lipponen and Tarvainen's threshold, in quartile deviations of dRR
 FENCE_IQR = 3.0
 STRONG_IQR = 10.0
 PREMATURE = 0.15
@@ -77,21 +95,39 @@ def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
     # pattern: with a premature beat at peak i - 1, rr[i - 1] is short and rr[i] long), so the
     # ectopic beat is peak i - 1 and the intervals touching it are ours i - 2 and i - 1. An
     # "extra" index is the extra peak itself (it ends the short interval).
+    #
+    # Lipponen and Tarvainen's threshold is 5.2 quartile deviations of the local |dRR|. With a
+    # steady rhythm sampled at fs, |dRR| is mostly 0 or 1 sample, the quartile deviation
+    # collapses to a fraction of a sample (or to zero), and one sample of change becomes
+    # "ectopic". The quartile deviation cannot be finer than the beat times are, so a flag
+    # stands only where the change of interval at it (or at the next peak) exceeds 5.2
+    # samples: the threshold with the quartile deviation floored at one sample.
+    d = np.diff(beats)
+    step = np.full(beats.size + 1, np.inf)
+    step[2:-1] = np.abs(np.diff(d))
+
+    def resolved(i):
+        return max(step[i], step[i + 1]) > LT_ALPHA
+
     def flag(key, k):
         if 0 <= k < n_int:
             out[key][k] = True
 
-    for i in map(int, art["ectopic"]):
+    art = {
+        k: [i for i in map(int, art[k]) if resolved(i)]
+        for k in ("ectopic", "missed", "extra", "longshort")
+    }
+    for i in art["ectopic"]:
         flag("ectopic", i - 2)
         flag("ectopic", i - 1)
         if i >= 1:
             out["ectopic_beat"][i - 1] = True
-    for i in map(int, art["extra"]):
+    for i in art["extra"]:
         flag("extra", i - 1)
         flag("extra", i)
         out["ectopic_beat"][min(i, beats.size - 1)] = True
     for key in ("missed", "longshort"):
-        for i in map(int, art[key]):
+        for i in art[key]:
             flag(key, i - 1)
     return out
 
