@@ -323,6 +323,30 @@ def test_beats_are_placed_by_one_lead():
     assert ref == 0 and np.array_equal(beats, np.where(a < 12000, a, a + 9))
 
 
+def test_search_back_needs_one_leads_majority_and_another_lead():
+    """Of the clusters the vote rejected, the search-back takes the one most of a lead's
+    detectors saw with a sign on the other lead, not one lead's alone nor a minority's."""
+    from cardiotone.signals.vote import _placing, _vote_rest
+
+    a = np.arange(1, 30) * 600
+    beat, lone, minority = 3300, 6300, 9300  # three rejected clusters, mid-interval
+    cands = [
+        a,
+        a,
+        np.r_[a, beat + 40],  # lead 0: one detector sees the beat, 40 samples off
+        np.sort(np.r_[a, beat, lone, minority]),
+        np.sort(np.r_[a, beat, lone]),
+        np.sort(np.r_[a, lone]),
+    ]
+    groups = [0, 0, 0, 1, 1, 1]
+    weights = np.ones((6, 1))
+    place, _ = _placing(weights, groups, 0.6)
+    rest = np.ones(a.size + 4, dtype=bool)  # every cluster eligible: the rule decides
+    got, vote = _vote_rest(cands, weights, 18000, 20, place, rest, groups, 54)
+    assert beat in got and lone not in got and minority not in got
+    assert np.all(vote >= 0.5)
+
+
 # ------------------------------------------------------------------------------ pressure
 
 

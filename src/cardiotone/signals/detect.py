@@ -19,6 +19,8 @@ finder), moved back by their median delay after the R wave. Then:
 4. a window where no voter agrees with the others (best weight below ``min_quality``) is
    noise: its candidates are not beats and the intervals touching it are excluded, with the
    segment reported.
+5. an interval over 1.3 local medians is searched for a rejected cluster that most of one
+   lead's detectors took and another lead also shows (see ``vote._vote_rest``).
 
 References
 ----------
@@ -41,7 +43,6 @@ from ..records import CleaningReport, RRSeries
 from . import ectopic as _ectopic
 from .formats import Signal, choose_channels, read_signal
 from .vote import (
-    SEARCH_BACK_VOTE,
     VOTE_POWER,
     _drop_extra,
     _placing,
@@ -85,7 +86,8 @@ class BeatDetection:
         ``normal``, ``ectopic``, ``missed``, ``extra``, ``longshort``, ``morphology`` or
         ``noise`` (see :mod:`cardiotone.signals.ectopic`).
     votes : ndarray of float
-        The weighted vote fraction each beat won (0.5..1).
+        The weighted vote fraction each beat won (0.5..1); for a beat found by the search-back,
+        the vote among the detectors of the lead that saw it.
     noise : tuple of (float, float)
         Segments (s) judged noise on every lead: no beats are taken there.
     pressure : PressureBeats or None
@@ -410,10 +412,9 @@ def detect_beats(
     noisy_win = quality < min_quality
     usable = ~noisy_win[k]
     accept = (frac >= 0.5) & usable
-    spare = (frac >= SEARCH_BACK_VOTE) & ~accept & usable
     beats, frac = _refractory(beats[accept], frac[accept], int(round(REFRACTORY_S * fs_)))
     beats, frac = _drop_extra(beats, frac)
-    spare_b, spare_f = _vote_rest(cands, weights, win, gap, place, spare)
+    spare_b, spare_f = _vote_rest(cands, weights, win, gap, place, ~accept & usable, groups, tol)
     for _ in range(SEARCH_BACK_PASSES):  # one beat per long interval and pass
         n_before = beats.size
         beats, frac = _search_back(beats, frac, spare_b, spare_f)

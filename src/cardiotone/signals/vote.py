@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SEARCH_BACK_VOTE", "VOTE_POWER"]
+__all__ = ["SEARCH_BACK_LONG", "SEARCH_BACK_VOTE", "VOTE_POWER"]
 
 VOTE_POWER = 12.0
-SEARCH_BACK_VOTE = 0.2
+#: The weighted vote among one lead's detectors that a rejected cluster needs to be searched back.
+SEARCH_BACK_VOTE = 0.5
+#: An interval this many local medians long may hide a beat the vote rejected.
+SEARCH_BACK_LONG = 1.3
 
 
 def _matched(a, b, tol):
@@ -150,16 +153,36 @@ def _drop_extra(beats, frac, *, sure=0.9):
     return beats[keep], frac[keep]
 
 
-def _vote_rest(cands, weights, win, gap, place, spare):
-    """The clusters of :func:`_vote` picked by ``spare`` (their samples and votes)."""
-    med, frac, _ = _vote(cands, weights, win, gap, place)
-    return med[spare], frac[spare]
+def _vote_rest(cands, weights, win, gap, place, rest, groups, tol):
+    """The clusters of :func:`_vote` picked by ``rest`` that most of one lead's detectors saw
+    (a weighted vote of SEARCH_BACK_VOTE among that lead's voters): their samples and that
+    vote, the largest over the leads.
+
+    The cluster must also have a candidate of another lead (or the pressure pulses) within
+    ``tol`` samples, where there is another. A beat is an event of the heart, seen on every
+    lead if small on some; a cluster most of one lead's detectors took, with some sign on
+    another lead, is mostly a beat the window's vote missed (a ventricular beat small on the
+    dominant lead, a dropout of that lead); one that few detectors took, or one lead alone, is
+    mostly a T wave or an artifact of that lead (on mitdb 106 and 208 the one-lead clusters
+    were artifacts)."""
+    groups = np.asarray(groups)
+    med, _, _ = _vote(cands, weights, win, gap, place)
+    by_lead = np.zeros(med.size)
+    for g in np.unique(groups[groups >= 0]):
+        mine = groups == g
+        own = _vote(cands, np.where(mine[:, None], weights, 0.0), win, gap, place)[1]
+        other = [c for c, m in zip(cands, mine, strict=True) if not m]
+        seen = _matched(med, np.unique(np.concatenate(other)), tol) if other else True
+        by_lead = np.maximum(by_lead, np.where(seen, own, 0.0))
+    pick = rest & (by_lead >= SEARCH_BACK_VOTE)
+    return med[pick], by_lead[pick]
 
 
 def _search_back(beats, frac, spare, spare_frac):
-    """Add back a rejected cluster (vote >= SEARCH_BACK_VOTE) lying inside an interval over
-    1.5 times the local median, at least 0.3 of the median from both ends (a beat most
-    detectors missed: wide or small ventricular beats), the best-voted first."""
+    """Add back a rejected cluster of :func:`_vote_rest` lying inside an interval over
+    SEARCH_BACK_LONG times the local median, at least 0.3 of the median from both ends (a
+    beat most detectors missed: wide or small ventricular beats, a lead's dropout), the
+    best-voted first."""
     if beats.size < 5 or spare.size == 0:
         return beats, frac
     fresh = ~np.isin(spare, beats)
@@ -170,7 +193,11 @@ def _search_back(beats, frac, spare, spare_frac):
     j, spare, spare_frac = j[ok], spare[ok], spare_frac[ok]
     rr = beats[j + 1] - beats[j]
     m = med[j]
-    fit = (rr > 1.5 * m) & (spare - beats[j] > 0.3 * m) & (beats[j + 1] - spare > 0.3 * m)
+    fit = (
+        (rr > SEARCH_BACK_LONG * m)
+        & (spare - beats[j] > 0.3 * m)
+        & (beats[j + 1] - spare > 0.3 * m)
+    )
     if not fit.any():
         return beats, frac
     order = np.argsort(-spare_frac[fit], kind="stable")
