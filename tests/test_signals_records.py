@@ -33,11 +33,13 @@ def _short(reason):
         ("mitdb/101", 0.995),
         ("mitdb/103", 0.995),
         pytest.param(
-            "mitdb/105", 0.995, marks=_short("+P 99.26% < 99.5% (Se 99.61%; noise episodes)")
+            "mitdb/105",
+            0.995,
+            marks=_short("+P 99.30% < 99.5% (Se 99.76%; 18 FP, noise spikes every detector takes)"),
         ),
         ("mitdb/106", 0.995),
-        pytest.param("mitdb/108", 0.98, marks=_short("Se 97.59%, +P 96.10% < 98%")),
-        pytest.param("mitdb/208", 0.995, marks=_short("Se 99.32% < 99.5% (+P 99.59%)")),
+        pytest.param("mitdb/108", 0.98, marks=_short("Se 97.70%, +P 96.26% < 98%")),
+        ("mitdb/208", 0.995),
         ("challenge2014/1003", 0.995),
     ],
 )
@@ -51,17 +53,33 @@ def test_detection_goal(name, goal):
 @pytest.mark.parametrize(
     "name",
     [
+        "mitdb/100",
+        "mitdb/101",
+        "mitdb/103",
+        pytest.param(
+            "mitdb/105",
+            marks=_short("N-N wrongly excluded 6.5% > 1%: beats distorted in the noise episodes"),
+        ),
         "mitdb/106",
         pytest.param(
-            "mitdb/208", marks=_short("N-N wrongly excluded 5.5% > 1% (V-touching 99.9%)")
+            "mitdb/108",
+            marks=_short("N-N wrongly excluded 8.1% > 1%: beats distorted by noise on both leads"),
+        ),
+        "mitdb/208",
+        pytest.param(
+            "challenge2014/1003",
+            marks=_short("N-N wrongly excluded 1.6% > 1%: premature beats the reference calls N"),
         ),
     ],
 )
 def test_ectopic_validation(name):
+    """At most 1% of the N-N intervals excluded; at least 90% of the intervals touching a V
+    beat excluded where there are some (10 or more)."""
     sig, det = _detected(name)
     ref, sym = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
     nn, touches_v = interval_labels(det.samples, ref, sym, sig.fs)
-    assert det.excluded[touches_v].mean() >= 0.90
+    if touches_v.sum() >= 10:
+        assert det.excluded[touches_v].mean() >= 0.90
     assert det.excluded[nn].mean() <= 0.01
 
 
