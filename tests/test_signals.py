@@ -297,7 +297,7 @@ def test_morphology_near_the_fence_needs_the_rr_pattern(rng):
     early = beats.copy()
     early[60] -= int(0.25 * fs)  # the beat 250 ms early: premature, then a pause
     _, y_early = _ecg(rng, fs, 118, {60}, width=0.025, sign=1.0, noise=0.002, beats=early)
-    assert ectopic.premature(early, fs)[60] and ectopic.premature(early, fs).sum() == 1
+    assert ectopic.premature(early)[60] and ectopic.premature(early).sum() == 1
     classes = ectopic.classify(early, fs, [y_early])[0]
     assert set(np.flatnonzero(classes != "normal")) == {59, 60}
 

@@ -177,7 +177,7 @@ def template_correlation(beats, leads, fs: float, *, template):
     return corr, jitter
 
 
-def template_distance(corr, jitter, template) -> np.ndarray:
+def template_distance(corr, jitter, template) -> tuple[np.ndarray, int]:
     """How far below the template beats each beat's correlation falls, per lead, shape
     (len(leads), len(beats)), and the lead whose template beats are most alike.
 
@@ -192,7 +192,7 @@ def template_distance(corr, jitter, template) -> np.ndarray:
     return (q1[:, None] - corr) / scale[:, None], int(np.argmin(scale))
 
 
-def premature(beats, fs: float) -> np.ndarray:
+def premature(beats) -> np.ndarray:
     """Beats out of the sinus rhythm by timing: the interval before is shorter than the running
     median by more than PREMATURE, or the interval after is longer than the one before by more
     than PREMATURE (the compensatory pause, which holds in bigeminy too, where the median sits
@@ -231,7 +231,7 @@ def classify(beats, fs: float, leads, *, noise=()):
         template = sinus_template_beats(beats, fs, timing_ectopic=masks["ectopic_beat"])
         corr, jitter = template_correlation(beats, leads, fs, template=template)
         z, best = template_distance(corr, jitter, template)
-        odd = ((z.max(axis=0) > FENCE_IQR) & premature(beats, fs)) | (z[best] > STRONG_IQR)
+        odd = ((z.max(axis=0) > FENCE_IQR) & premature(beats)) | (z[best] > STRONG_IQR)
         masks["morphology"] = odd[:-1] | odd[1:]
     nz = np.zeros(n_int, dtype=bool)
     t = beats / fs
