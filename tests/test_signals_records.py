@@ -106,7 +106,15 @@ def test_end_to_end_nn_agreement(name):
                 "[0.67, 1.05]); the detected series' fit (0.83) sits in the seed-8 mode"
             ),
         ),
-        "mitdb/103",
+        pytest.param(
+            "mitdb/103",
+            marks=_short(
+                "the fits with rng=7, chains=2 do not converge: the annotated series' own fit "
+                "has tau 516 for T_int (18529 steps kept, not > 50 tau) and R-hat 1.03 for "
+                "T_vag, the detected series' R-hat 1.0103 for T_int; T_vag medians 0.8310 "
+                "(detected) and 0.8332 (annotated) lie outside each other's HDI"
+            ),
+        ),
     ],
 )
 def test_constant_model_posteriors_agree(name):
