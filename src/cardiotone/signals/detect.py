@@ -12,11 +12,15 @@ finder), moved back by their median delay after the R wave. Then:
    150 ms: the bSQI of Li, Clifford and Mark 2008, which the best entries of the 2014
    PhysioNet/CinC Challenge used to pick leads); a voter agreeing with nobody counts nothing;
 3. candidates within 60 ms of one another form a cluster; a cluster is a beat when the
-   weights of the voters in it reach half the window's total weight (weights squared, so a
-   few good voters outvote many poor ones);
+   weights of the voters in it reach half the window's total weight (weights raised to a
+   high power, so a few good voters outvote many poor ones); the beat sits at the
+   candidate of one lead, the reference lead (or a window's best where the reference lead
+   is noise), since two leads' apexes can be 20-30 ms apart;
 4. a window where no voter agrees with the others (best weight below ``min_quality``) is
    noise: its candidates are not beats and the intervals touching it are excluded, with the
    segment reported.
+5. an interval over 1.3 local medians is searched for a rejected cluster that most of one
+   lead's detectors took and another lead also shows (see ``vote._vote_rest``).
 
 References
 ----------
@@ -39,8 +43,9 @@ from ..records import CleaningReport, RRSeries
 from . import ectopic as _ectopic
 from .formats import Signal, choose_channels, read_signal
 from .vote import (
-    SEARCH_BACK_VOTE,
+    VOTE_POWER,
     _drop_extra,
+    _placing,
     _refractory,
     _search_back,
     _vote,
@@ -81,7 +86,8 @@ class BeatDetection:
         ``normal``, ``ectopic``, ``missed``, ``extra``, ``longshort``, ``morphology`` or
         ``noise`` (see :mod:`cardiotone.signals.ectopic`).
     votes : ndarray of float
-        The weighted vote fraction each beat won (0.5..1).
+        The weighted vote fraction each beat won (0.5..1); for a beat found by the search-back,
+        the vote among the detectors of the lead that saw it.
     noise : tuple of (float, float)
         Segments (s) judged noise on every lead: no beats are taken there.
     pressure : PressureBeats or None
@@ -385,7 +391,8 @@ def detect_beats(
             groups.append(i)
     gap = int(round(CLUSTER_S * fs_))
     weights = _weights(cands, groups, n_win, win, tol)
-    beats, frac, k = _vote(cands, weights, win, gap)
+    place, ref_lead = _placing(weights, groups, min_quality)
+    beats, frac, k = _vote(cands, weights, win, gap, place)
     pulse_delay = None
     if use_pressure and pressure:
         p = sig.data[:, pressure[0]]
@@ -399,24 +406,21 @@ def detect_beats(
                 voters.append(f"{sig.names[pressure[0]]}:pulses")
                 groups.append(-1)
                 weights = _weights(cands, groups, n_win, win, tol)
-                beats, frac, k = _vote(cands, weights, win, gap)
+                place, ref_lead = _placing(weights, groups, min_quality)
+                beats, frac, k = _vote(cands, weights, win, gap, place)
     quality = weights.max(axis=0)
     noisy_win = quality < min_quality
     usable = ~noisy_win[k]
     accept = (frac >= 0.5) & usable
-    spare = (frac >= SEARCH_BACK_VOTE) & ~accept & usable
     beats, frac = _refractory(beats[accept], frac[accept], int(round(REFRACTORY_S * fs_)))
     beats, frac = _drop_extra(beats, frac)
-    spare_b, spare_f = _vote_rest(cands, weights, win, gap, spare)
+    spare_b, spare_f = _vote_rest(cands, weights, win, gap, place, ~accept & usable, groups, tol)
     for _ in range(SEARCH_BACK_PASSES):  # one beat per long interval and pass
         n_before = beats.size
         beats, frac = _search_back(beats, frac, spare_b, spare_f)
         if beats.size == n_before:
             break
     noise = _segments(noisy_win, win, n, fs_)
-    best = max(
-        leads, key=lambda i: float(np.mean(weights[voters.index(f"{sig.names[i]}:{detectors[0]}")]))
-    )
     classes, reasons = _ectopic.classify(beats, fs_, [cleaned[i] for i in leads], noise=noise)
     pbeats = None
     if use_pressure and pressure:
@@ -431,7 +435,7 @@ def detect_beats(
         "mean_voter_weight": {
             v: round(float(w), 4) for v, w in zip(voters, weights.mean(1), strict=True)
         },
-        "reference_lead": sig.names[best],
+        "reference_lead": sig.names[ref_lead],
         "pressure_channel": sig.names[pressure[0]] if pressure else None,
         "pulse_delay_s": pulse_delay,
         "settings": {
@@ -440,7 +444,8 @@ def detect_beats(
             "cluster_s": CLUSTER_S,
             "match_s": MATCH_S,
             "min_quality": min_quality,
-            "vote": "weighted half, weights = bSQI^2",
+            "vote": f"weighted half, weights = bSQI^{VOTE_POWER:g}",
+            "placement": "the reference lead's candidate (a window's best lead where it is noise)",
         },
         "versions": {p: version(p) for p in ("wfdb", "neurokit2")},
         "timings_s": {**timings, "total": round(time.perf_counter() - t_start, 3)},
