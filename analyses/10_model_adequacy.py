@@ -11,7 +11,9 @@ model, with ``_common.FIT_SETTINGS["cohort"]``:
 - the parameters ``Fit.prior_edges()`` names and the identification label of every tone
   (``checks.identification``: posterior contraction, prior edges);
 - posterior-predictive p-values (200 draws, simulated from the observed history) of SDNN,
-  RMSSD, R/S Hurst, DFA alpha_1 and alpha_2 (``checks.ppc``).
+  RMSSD, R/S Hurst, DFA alpha_1 and alpha_2 (``checks.ppc``); where a draw's simulated RR
+  go <= 0 (a filter near its unit root under Gaussian jitter) the PPC is recorded as not
+  computable (counted as not reproduced) and the fit's other checks stand.
 
 External reference: pointprocess 0.1.1's ``compute_full_regression`` (IG, AR order 9, 60 s
 local windows, delta 5 ms, right censoring, alpha 0.02) on the same window; its KS is computed
@@ -118,7 +120,15 @@ def check_fit(fit, seed: int, quick: bool) -> dict:
         warnings.simplefilter("ignore", UserWarning)
         loo = fit.loo(intervals=iv)
     ident = identification(fit, rng=seed)
-    ppc = ppc_statistics(fit, PPC_STATS, draws=20 if quick else 200, rng=seed)
+    from cardiotone.errors import BadInput
+
+    try:
+        ppc = ppc_statistics(fit, PPC_STATS, draws=20 if quick else 200, rng=seed)
+        ppc_error = None
+    except BadInput as exc:  # a draw's simulated RR went <= 0: no PPC, the fit's checks stand
+        nan = [np.nan] * len(PPC_STATS)
+        ppc = pd.DataFrame({"p_value": nan, "observed": nan, "predictive_mean": nan}, PPC_STATS)
+        ppc_error = str(exc)
     table = fit.summary()
     out = {
         "converged": bool(fit.convergence.converged),
@@ -141,6 +151,7 @@ def check_fit(fit, seed: int, quick: bool) -> dict:
         "ppc_p": {s: float(ppc.loc[s, "p_value"]) for s in PPC_STATS},
         "ppc_observed": {s: float(ppc.loc[s, "observed"]) for s in PPC_STATS},
         "ppc_predicted": {s: float(ppc.loc[s, "predictive_mean"]) for s in PPC_STATS},
+        "ppc_error": ppc_error,
     }
     out["ks_inside"] = out["ks_median"] <= out["ks_band"]
     out["acf_inside"] = abs(out["acf1_median"]) <= out["acf_band"]
@@ -290,7 +301,9 @@ def model_table(records: list[dict], models) -> pd.DataFrame:
             )
             continue
         tone_edges = [any(t in r["prior_edges"] for t in TONES) for r in res]
-        ppc_ok = [all(r["ppc_p"][s] > 0.05 for s in ("dfa_alpha1", "rmssd", "sdnn")) for r in res]
+        ppc_ok = [
+            all((r["ppc_p"][s] or 0.0) > 0.05 for s in ("dfa_alpha1", "rmssd", "sdnn")) for r in res
+        ]
         rows.append(
             {
                 "model": m,
@@ -303,7 +316,11 @@ def model_table(records: list[dict], models) -> pd.DataFrame:
                 "acf1_median": np.median([r["acf1_median"] for r in res]),
                 "tone_at_prior_edge": np.mean(tone_edges),
                 "ppc_alpha1_rmssd_sdnn_ok": np.mean(ppc_ok),
-                **{f"ppc_{s}_ok": np.mean([r["ppc_p"][s] > 0.05 for r in res]) for s in PPC_STATS},
+                **{
+                    f"ppc_{s}_ok": np.mean([(r["ppc_p"][s] or 0.0) > 0.05 for r in res])
+                    for s in PPC_STATS
+                },
+                "ppc_not_computable": np.mean([bool(r.get("ppc_error")) for r in res]),
             }
         )
     return pd.DataFrame(rows)
