@@ -9,7 +9,7 @@ from scipy import integrate, stats
 from cardiotone.checks.goodness import autocorrelation, ks_test
 from cardiotone.errors import BadInput
 from cardiotone.models import ConstantRates, HistoryRates
-from cardiotone.models.history import stationary
+from cardiotone.models.conditioning import stationary
 from cardiotone.models.thresholds import ig_logpdf
 from cardiotone.records import RRSeries
 

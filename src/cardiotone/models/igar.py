@@ -31,7 +31,8 @@ from ..errors import BadInput
 from . import thresholds as _thresholds
 from ._igar_kernel import igar_terms
 from .base import Model
-from .history import HistoryRates, assemble, check_history_data, prepare_history, stationary
+from .conditioning import assemble, check_history_data, prepare_history, stationary
+from .history import HistoryRates
 
 __all__ = ["InverseGaussianAR"]
 
@@ -84,7 +85,7 @@ class InverseGaussianAR(Model):
     modelled = HistoryRates.modelled
 
     def _prepare(self, data):
-        """The modelled intervals and their histories (:func:`.history.prepare_history`)."""
+        """The modelled intervals and their histories (:func:`.conditioning.prepare_history`)."""
         if self._cache is not None and self._cache[0] is data:
             return self._cache[1]
         self.check_data(data)

@@ -1,0 +1,125 @@
+"""Compiled per-interval likelihood kernel of the race with history and Gaussian (jittered)
+thresholds (``HistoryRates(thresholds="gaussian")``).
+
+Every channel's threshold time is N(T_i + s_k, sigma^2), so with y = RR_k - s_k,
+z_i = (y - T_i) / sigma and c = Lam sigma the channel terms are closed forms, G_i = Phi(z_i)
+and I_i = exp(-Lam (y - T_i) + c^2 / 2 + log Phi(z_i - c)), summed as
+:func:`.thresholds._cdf_sf` sums them (F and 1 - F at both edges, the difference taken on the
+side where it does not cancel). The shift and the normal-CDF helpers are those of
+:mod:`._kernels`. Equal to the numpy route (the ``thresholds`` closed forms on the shifted
+edges) to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ._kernels import _phi_pair, _shift, log_ndtr
+
+__all__ = ["history_gauss"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _gauss_sums(y, p, T, sigma, Lam):
+    """F(y) (before clipping) and 1 - F(y) of the race with Gaussian thresholds, as
+    :func:`.thresholds._cdf_sf` forms them for kind "gaussian" (in linear space: both terms
+    of 1 - F are positive; Phi(z) and Phi(-z) from one erfc; I_i as exp(e0) Phi(z - c)
+    unless Phi(z - c) is far in its left tail, where the log form avoids overflow)."""
+    c = Lam * sigma
+    f = 0.0
+    s = 0.0
+    for i in range(3):
+        if p[i] == 0.0:
+            continue
+        z = (y - T[i]) / sigma
+        e0 = -Lam * (y - T[i]) + 0.5 * c * c
+        if z - c >= -5.0:  # e0 <= 5 c - c^2 / 2 <= 12.5: no overflow in linear space
+            big_i = math.exp(e0) * _phi_pair(z - c)[0]
+        else:
+            big_i = math.exp(e0 + log_ndtr(z - c))
+        g, g_sf = _phi_pair(z)
+        f += p[i] * (g - big_i)
+        s += p[i] * (g_sf + big_i)
+    return f, s
+
+
+@numba.njit(cache=True, nogil=True)
+def _gauss_logpdf(y, log_lam, T, sigma, Lam):
+    """log p(y) = log sum_i lam_i I_i(y) (thresholds.logpdf, kind "gaussian")."""
+    c = Lam * sigma
+    terms = np.empty(3)
+    m = -math.inf
+    for i in range(3):
+        terms[i] = -math.inf
+        if log_lam[i] > -math.inf:
+            z = (y - T[i]) / sigma
+            terms[i] = log_lam[i] - Lam * (y - T[i]) + 0.5 * c * c + log_ndtr(z - c)
+        m = max(m, terms[i])
+    if not math.isfinite(m):
+        return -math.inf
+    tot = 0.0
+    for i in range(3):
+        tot += math.exp(terms[i] - m)
+    return math.log(tot) + m
+
+
+@numba.njit(cache=True, nogil=True)
+def _gauss_kernel(r, X, a, lam, T, sigma, half):
+    B, M = a.shape[0], r.shape[0]
+    out = np.empty((B, M))
+    p, log_lam = np.empty(3), np.empty(3)
+    for b in range(B):
+        Lam = lam[b, 0] + lam[b, 1] + lam[b, 2]
+        for i in range(3):
+            log_lam[i] = math.log(lam[b, i]) if lam[b, i] > 0.0 else -math.inf
+            p[i] = math.exp(log_lam[i] - math.log(Lam))
+        Tb, sb = T[b], sigma[b]
+        for m in range(M):
+            s = _shift(a, X, b, m)
+            if half == 0.0:
+                out[b, m] = _gauss_logpdf(r[m] - s, log_lam, Tb, sb, Lam)
+                continue
+            f_hi, s_hi = _gauss_sums(r[m] + half - s, p, Tb, sb, Lam)
+            f_lo, s_lo = _gauss_sums(max(r[m] - half, 0.0) - s, p, Tb, sb, Lam)
+            f_hi, f_lo = min(max(f_hi, 0.0), 1.0), min(max(f_lo, 0.0), 1.0)
+            diff = s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo
+            out[b, m] = math.log(diff) if diff > 0.0 else -math.inf
+    return out
+
+
+def history_gauss(r, X, a, lam, T, sigma, half: float) -> np.ndarray:
+    """log p or log bin probability of every interval under HistoryRates with Gaussian
+    (jittered) thresholds, for every row.
+
+    Parameters
+    ----------
+    r : ndarray (M,)
+        The modelled intervals (s).
+    X : ndarray (M, p)
+        Their centred histories x_kj = RR_{k-j} - c.
+    a : ndarray (B, p)
+        Shift filters of the rows.
+    lam, T : ndarray (B, 3)
+        Rates (>= 0, positive sum) and threshold means of the rows.
+    sigma : ndarray (B,)
+        The threshold jitter (sd, s) of the rows, common to the three channels.
+    half : float
+        Half the bin width (censored); 0 for the density.
+
+    Returns
+    -------
+    ndarray (B, M); -inf where the probability is 0.
+    """
+    f64 = np.float64
+    return _gauss_kernel(
+        np.ascontiguousarray(r, dtype=f64),
+        np.ascontiguousarray(X, dtype=f64),
+        np.ascontiguousarray(a, dtype=f64),
+        np.ascontiguousarray(lam, dtype=f64),
+        np.ascontiguousarray(T, dtype=f64),
+        np.ascontiguousarray(sigma, dtype=f64),
+        float(half),
+    )
