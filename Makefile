@@ -43,11 +43,14 @@ demo: $(STAMP)
 # tests (fit recovery, feedback recovery, kill-and-resume equality, nsr001 regressions, whole
 # records, SBC power; over an hour on one core). make test-all: both, i.e. the full suite
 # (CI, .ci/run, runs make test and make docs; the slow suite is not in CI yet).
+# Both run on every core (pytest-xdist, one worker per core; a test file's tests stay on one
+# worker so module fixtures are built once); JOBS=0 runs them in this process.
+JOBS ?= auto
 test: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow" -n $(JOBS) --dist loadfile
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow --durations=15
+	$(PY) -m pytest -q -m slow --durations=15 -n $(JOBS) --dist loadfile
 
 test-all: test test-slow
 

@@ -22,7 +22,8 @@ here with the standard statistic from its ``taus`` (u = 1 - exp(-tau)), not its 
 
 Without any race fit, on every planned window: the shape of the least-squares AR(2) residual
 (Gaussian against exponentially modified Gaussian, :func:`residual_shape`), the evidence for
-the jittered-threshold race (``HistoryRates(thresholds="gaussian")``).
+the jittered-threshold race (``HistoryRates(thresholds="gaussian")``); and the history order
+the window needs (least-squares AR(p) residual autocorrelation and AIC, :func:`order_screen`).
 
 Per-record results are cached as ``records/<record>.json`` (each model written as it
 completes), so an interrupted run resumes; records alternate healthy and CHF so that a partial
@@ -79,6 +80,7 @@ def make_models() -> dict:
         "history1_gauss": HistoryRates(order=1, thresholds="gaussian"),
         "history2_gauss": HistoryRates(order=2, thresholds="gaussian"),
         "history4_gauss": HistoryRates(order=4, thresholds="gaussian"),
+        "history8_gauss": HistoryRates(order=8, thresholds="gaussian"),
         "igar2": InverseGaussianAR(order=2),
         "igar9": InverseGaussianAR(order=9),
     }
@@ -274,6 +276,43 @@ def residual_shape(name: str) -> dict:
         "ks_exgauss": float(ks_test(pit(exg)).distance),
         "ks_band": float(ks_test(pit(exg)).band),
     }
+
+
+SCREEN_ORDERS = (1, 2, 4, 8, 16)
+
+
+def order_screen(name: str) -> dict:
+    """Which history order the window needs, read off it without the race: least-squares
+    AR(p) fits of RR_k on RR_{k-1..k-p} (with intercept) for p in ``SCREEN_ORDERS``, on the
+    same intervals (those with 16 contiguous predecessors), with their AIC (Gaussian
+    residuals) and the lag-1 autocorrelation of the residuals against +-1.96/sqrt(M).
+
+    Beside it the lag-1 autocorrelation of the successive differences RR_k - RR_{k-1} (-0.5
+    for white RR; below that, neighbouring intervals anti-correlate) and the share of their
+    variance that rounding the beat times to 1/128 s alone would give (6 d^2 / 12: each
+    difference holds three rounding errors), to tell quantisation from physiology.
+    """
+    import cardiotone
+    from cardiotone.models.conditioning import prepare_history
+
+    win, _ = daytime_window(cardiotone.load_record(name, download=False))
+    top = max(SCREEN_ORDERS)
+    prep = prepare_history(win, top, "density", "order screen")
+    y, m = prep.r, prep.r.size
+    out = {"record": name, "group": "healthy" if name.startswith("nsr") else "CHF", "n": m}
+    aic = {}
+    for p in SCREEN_ORDERS:
+        design = np.column_stack([np.ones(m), prep.X[:, :p]])
+        e = y - design @ np.linalg.lstsq(design, y, rcond=None)[0]
+        aic[p] = m * np.log(np.mean(e**2)) + 2 * (p + 1)
+        out[f"acf1_ar{p}"] = float(np.corrcoef(e[:-1], e[1:])[0, 1])
+    out["acf_band"] = 1.96 / np.sqrt(m)
+    out["aic_order"] = int(min(aic, key=aic.get))
+    d = np.diff(win.rr)[win.contiguous[1:]]
+    out["rmssd_ms"] = 1e3 * float(np.sqrt(np.mean(d**2)))
+    out["diff_acf1"] = float(np.corrcoef(d[:-1], d[1:])[0, 1])
+    out["rounding_share"] = float(6 * win.resolution**2 / 12 / np.var(d))
+    return out
 
 
 # ------------------------------------------------------------------------------ summary
@@ -478,6 +517,26 @@ def main(argv=None):
         "wait) and the log-likelihood it gains over a Gaussian, and the KS distances of both "
         "(randomised PIT over the 1/128 s bins) against the 95% band.",
     )
+    screen = pd.DataFrame([order_screen(n) for n in names])
+    write_table(
+        screen,
+        args.out,
+        "order_screen",
+        "Per window (all planned, no race fit): lag-1 autocorrelation of the least-squares "
+        f"AR(p) residuals for p in {SCREEN_ORDERS} (same intervals: those with 16 contiguous "
+        "predecessors) against the band +-1.96/sqrt(M), the order of least AIC, RMSSD, the lag-1 "
+        "autocorrelation of the successive differences, and the share of their variance that "
+        "rounding the beat times to 1/128 s would give.",
+    )
+    inside = {p: screen[f"acf1_ar{p}"].abs() <= screen.acf_band for p in SCREEN_ORDERS}
+    screen_summary = {
+        "windows": len(screen),
+        "acf1_inside_by_order": {p: float(inside[p].mean()) for p in SCREEN_ORDERS},
+        "aic_order_counts": {int(k): int(v) for k, v in screen.aic_order.value_counts().items()},
+        "diff_acf1_below_minus_half": float(np.mean(screen.diff_acf1 < -0.5)),
+        "rounding_share_median": float(screen.rounding_share.median()),
+        "rounding_share_max": float(screen.rounding_share.max()),
+    }
     shape_summary = {
         "windows": len(shape),
         "ks_gauss_inside": float(np.mean(shape.ks_gauss <= shape.ks_band)),
@@ -493,6 +552,7 @@ def main(argv=None):
             "records": len(records),
             "records_planned": len(names),
             "residual_shape": shape_summary,
+            "order_screen": screen_summary,
             "models": table.to_dict(orient="records"),
             "loo_winners": loo["winners"],
             "history_ahead_of_igar": {
