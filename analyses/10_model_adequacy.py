@@ -50,6 +50,8 @@ from _common import (
     modelled_intervals,
     parse,
     read_json,
+    rescaling,
+    run_fit,
     write_json,
     write_table,
 )
@@ -92,27 +94,12 @@ def window_of(rec, quick: bool):
     return (win.window(0, beats=QUICK_WINDOW) if quick else win), k
 
 
-def run_fit(model, data, *, seed: int, quick: bool):
-    """:func:`cardiotone.fit` with the cohort (or quick) settings, walkers raised to 2 ndim + 2
-    where a model has more parameters than the quick budget allows; warnings are caught (the
-    fit's convergence record keeps them)."""
-    from cardiotone.inference import fit
-
-    options = fit_settings(quick)
-    options["nwalkers"] = max(options["nwalkers"], 2 * model.ndim + 2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        return fit(model, data, rng=seed, progress=False, **options)
-
-
 def check_fit(fit, seed: int, quick: bool) -> dict:
     """Time rescaling, LOO, prior edges, identification and PPC figures of one fit."""
-    from cardiotone.checks.goodness import autocorrelation, goodness
+    from cardiotone.checks.goodness import autocorrelation
     from cardiotone.checks.identification import identification
     from cardiotone.checks.ppc import ppc_statistics
 
-    draws = 10 if quick else 50
-    g = goodness(fit, draws=draws, rng=seed)
     u = fit.model.pit(np.median(fit.draws(), axis=0), fit.data, rng=seed)
     acf = autocorrelation(u, lags=range(1, 21))
     iv = modelled_intervals(fit)
@@ -133,12 +120,7 @@ def check_fit(fit, seed: int, quick: bool) -> dict:
     out = {
         "converged": bool(fit.convergence.converged),
         "failed": list(fit.convergence.failed),
-        "n_modelled": int(g.n),
-        "ks_median": float(np.median(g.distance)),
-        "ks_band": float(g.band),
-        "ks_fraction_inside": float(np.mean(g.distance <= g.band)),
-        "acf1_median": float(np.median(g.acf1)),
-        "acf_band": float(g.acf_band),
+        **rescaling(fit, draws=10 if quick else 50, seed=seed),
         "acf_lags_outside_at_median": int(np.sum(np.abs(acf.acf) > acf.band)),
         "elpd_loo": float(loo.elpd),
         "elpd_loo_se": float(loo.se),
@@ -153,8 +135,6 @@ def check_fit(fit, seed: int, quick: bool) -> dict:
         "ppc_predicted": {s: float(ppc.loc[s, "predictive_mean"]) for s in PPC_STATS},
         "ppc_error": ppc_error,
     }
-    out["ks_inside"] = out["ks_median"] <= out["ks_band"]
-    out["acf_inside"] = abs(out["acf1_median"]) <= out["acf_band"]
     return out
 
 

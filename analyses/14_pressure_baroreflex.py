@@ -1,22 +1,33 @@
 """Pressure-driven baroreflex on challenge2014/1003: beats detected from the ECG (with the ART
 pulses voting), per-beat systolic pressure, then FeedbackRates driven by the pressure
-(Ottesen's sigmoids in mmHg) against the RR-driven form with the same delays and against
-ConstantRates, by PSIS-LOO and time rescaling (KS distance of the PIT).
+(Ottesen's sigmoids in mmHg) against the RR-driven form with the same delays, ConstantRates
+and the race with history (HistoryRates of order 2, fixed and jittered thresholds), by
+PSIS-LOO on the intervals every model models and by time rescaling (median KS distance of the
+PIT and lag-1 ACF of Phi^-1(u) over 50 posterior draws, each against its 95% band).
 
-Full run: three fits of ~870 intervals, a few minutes each on a loaded 2-core machine.
+Full run: five fits of ~940 intervals with ``_common.FIT_SETTINGS["cohort"]``, the jittered
+race ~10 min of them, ~30 min in all on a loaded 2-core machine.
 """
 
 from __future__ import annotations
 
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import figure, parse, save_figure, write_json, write_table
+from _common import (
+    describe_fit,
+    figure,
+    parse,
+    rescaling,
+    run_fit,
+    save_figure,
+    write_json,
+    write_table,
+)
 
 STEM = "14_pressure_baroreflex"
 RECORD = "challenge2014/1003"
@@ -24,9 +35,8 @@ DELAYS = {"tau_sym": 2, "tau_vag": 1}
 
 
 def main(argv=None) -> int:
-    from cardiotone import compare, detect_beats, fit
-    from cardiotone.checks.goodness import goodness
-    from cardiotone.models import ConstantRates, FeedbackRates
+    from cardiotone import compare, detect_beats
+    from cardiotone.models import ConstantRates, FeedbackRates, HistoryRates
     from cardiotone.models.pressure_feedback import sensed_pressure
 
     args = parse(STEM, __doc__.splitlines()[0], argv)
@@ -34,29 +44,24 @@ def main(argv=None) -> int:
     data = det.rr()
     if args.quick:
         data = data.window(0, beats=80)
-    steps = 100 if args.quick else 4000
     models = {
         "constant": ConstantRates(),
         "feedback (RR)": FeedbackRates(fixed=DELAYS),
         "feedback (pressure)": FeedbackRates(drive="pressure", fixed=DELAYS),
+        "history2": HistoryRates(order=2),
+        "history2_gauss": HistoryRates(order=2, thresholds="gaussian"),
     }
     fits, rows = {}, []
     for i, (name, model) in enumerate(models.items()):
         print(f"{STEM}: fitting {name}", file=sys.stderr, flush=True)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            f = fit(model, data, rng=1000 + i, max_steps=steps, chains=2, progress=False)
+        f = run_fit(model, data, seed=1000 + i, quick=args.quick)
         fits[name] = f
-        g = goodness(f, draws=50, rng=i)
         med = dict(zip(model.param_names, np.median(f.draws(), axis=0).tolist(), strict=True))
         rows.append(
             {
                 "model": name,
                 "converged": bool(f.convergence.converged),
-                "warnings": len(caught),
-                "KS distance (median)": float(np.median(g.distance)),
-                "KS band": g.band,
-                "acf1 (median)": float(np.median(g.acf1)),
+                **rescaling(f, draws=10 if args.quick else 50, seed=i),
                 **{f"{k} median": v for k, v in med.items()},
             }
         )
@@ -66,13 +71,20 @@ def main(argv=None) -> int:
         table,
         args.out,
         "fits",
-        f"Fits of {RECORD} ({len(data)} detected NN intervals; delays {DELAYS} beats).",
+        f"Fits of {RECORD} ({len(data)} detected NN intervals; feedback delays {DELAYS} "
+        f"beats; {describe_fit(args.quick)}): convergence, time rescaling over the modelled "
+        "intervals (median over posterior draws of the KS distance of the randomised PIT and "
+        "of the lag-1 ACF of Phi^-1(u), each with its 95% band and whether it lies inside) and "
+        "posterior medians.",
     )
     write_table(
-        loo[["model", "elpd", "elpd_diff", "dse", "weight", "n_intervals"]],
+        loo[["model", "elpd", "elpd_diff", "dse", "weight", "n_intervals", "k_bad", "k_very_bad"]],
         args.out,
         "loo",
-        "PSIS-LOO comparison on the intervals every model has.",
+        "PSIS-LOO comparison on the intervals every model models (the history and feedback "
+        "models condition on their first intervals and on those after a gap the cleaning "
+        "left); dse: standard error of the difference to the best; k_bad, k_very_bad: "
+        "intervals with Pareto k in (0.7, 1] and > 1.",
     )
     # the pressure and the fitted sigmoids
     p = sensed_pressure(data)
@@ -95,6 +107,7 @@ def main(argv=None) -> int:
         "record": RECORD,
         "n": len(data),
         "best_by_loo": best,
+        "settings": describe_fit(args.quick),
         "loo": loo[["model", "elpd", "elpd_diff", "dse"]].to_dict(orient="records"),
         "fits": rows,
     })  # fmt: skip

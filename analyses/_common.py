@@ -203,12 +203,16 @@ def fit_settings(mode) -> dict:
 
 
 def run_fit(model, data, *, seed: int, quick, max_loglik_bytes: int = 2**30):
-    """:func:`cardiotone.fit` with :func:`fit_settings`, silent; convergence and PSIS warnings
-    are caught (the fit's own ``convergence`` and the Pareto-k counts record them)."""
+    """:func:`cardiotone.fit` with :func:`fit_settings`, walkers raised to 2 ndim + 2 where a
+    model has more parameters than the budget allows (the quick one), silent; convergence and
+    PSIS warnings are caught (the fit's own ``convergence`` and the Pareto-k counts record
+    them)."""
     import warnings
 
     from cardiotone.inference import fit
 
+    options = fit_settings(quick)
+    options["nwalkers"] = max(options["nwalkers"], 2 * model.ndim + 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         return fit(
@@ -217,8 +221,29 @@ def run_fit(model, data, *, seed: int, quick, max_loglik_bytes: int = 2**30):
             rng=seed,
             progress=False,
             max_loglik_bytes=max_loglik_bytes,
-            **fit_settings(quick),
+            **options,
         )
+
+
+def rescaling(fit, *, draws: int, seed: int) -> dict:
+    """Time rescaling of one fit over ``draws`` posterior draws
+    (:func:`cardiotone.checks.goodness.goodness`): the median KS distance of the randomised
+    PIT against its 95% band 1.36/sqrt(M), the median lag-1 autocorrelation of Phi^-1(u)
+    against 1.96/sqrt(M) (M = modelled intervals), and whether each lies inside its band."""
+    from cardiotone.checks.goodness import goodness
+
+    g = goodness(fit, draws=draws, rng=seed)
+    out = {
+        "n_modelled": int(g.n),
+        "ks_median": float(np.median(g.distance)),
+        "ks_band": float(g.band),
+        "ks_fraction_inside": float(np.mean(g.distance <= g.band)),
+        "acf1_median": float(np.median(g.acf1)),
+        "acf_band": float(g.acf_band),
+    }
+    out["ks_inside"] = out["ks_median"] <= out["ks_band"]
+    out["acf_inside"] = abs(out["acf1_median"]) <= out["acf_band"]
+    return out
 
 
 def describe_fit(quick) -> str:
