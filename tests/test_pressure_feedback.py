@@ -96,3 +96,34 @@ def test_sensed_pressure_errors(rng):
     m = FeedbackRates(drive="pressure", fixed={"tau_sym": 2, "tau_vag": 1})
     with pytest.raises(BadInput, match="pass history="):
         m.simulate(m.as_theta(THETA), 5)
+
+
+def test_replicate_keeps_the_record_and_its_pressures(rng):
+    """Replicates have the record's length, its conditioning intervals and its pressures at
+    their own beat times, and are uniform under the model's own PIT."""
+    data, p = _data(rng, n=3000)
+    m = FeedbackRates(drive="pressure", likelihood="density", fixed={"tau_sym": 2, "tau_vag": 1})
+    theta = m.as_theta(THETA)
+    reps = m.replicate(np.stack([theta, theta]), data, rng=rng)
+    assert len(reps) == 2 and not np.array_equal(reps[0].rr, reps[1].rr)
+    n0 = m.n_conditioning
+    for r in reps:
+        assert len(r) == len(data)
+        np.testing.assert_array_equal(r.rr[:n0], data.rr[:n0])
+        np.testing.assert_array_equal(sensed_pressure(r), p)
+        np.testing.assert_array_equal(sensed_pressure(r, "mean"), p - 20)
+    assert stats.kstest(m.pit(theta, reps[0]), "uniform").pvalue > 1e-3
+
+
+def test_tones_are_ottesens_sigmoids():
+    m = FeedbackRates(
+        drive="pressure", free=[*THETA, "pref_vag"], fixed={"tau_sym": 2, "tau_vag": 1}
+    )
+    rows = np.stack([m.as_theta({**THETA, "pref_vag": v}) for v in (80.0, 100.0)])
+    x = np.array([70.0, 93.0, 120.0])
+    t = m.tones(rows, x)
+    assert t.shape == (2, 3, 2)
+    np.testing.assert_allclose(t[..., 0], np.broadcast_to(1 / (1 + (x / 93) ** 7), (2, 3)))
+    np.testing.assert_allclose(t[0, :, 1], 1 / (1 + (x / 80) ** -7))
+    np.testing.assert_allclose(t[1, :, 1], 1 / (1 + (x / 100) ** -7))
+    assert m.tones(rows[0], x).shape == (3, 2)

@@ -272,6 +272,8 @@ def _replicates(fit, theta: np.ndarray, rng) -> list:
     opts = {}
     if data.resolution is not None and "resolution" in inspect.signature(model.simulate).parameters:
         opts["resolution"] = data.resolution
+    if hasattr(model, "replicate"):  # driven by a recorded signal: the record's own replicate
+        return model.replicate(theta, data, rng=rng, **opts)
     sims = model.simulate(theta, len(data) - n0, rng=rng, history=head if n0 else None, **opts)
     sims = sims if isinstance(sims, (list, tuple)) else [sims]
     rows = [np.asarray(getattr(x, "rr", x), dtype=float) for x in sims]

@@ -118,6 +118,14 @@ def posterior_predictive(fit, *, draws: int = 200, n: int | None = None, rng=Non
         ``fit.posterior``, replacing any earlier one. Series are rounded to the record's
         resolution when the model's ``simulate`` accepts ``resolution`` (annotated beat times
         are sample indices), so that statistics of quantised data are compared like with like.
+        Each series continues the observed record; for a model driven by a recorded signal (one
+        with a ``replicate`` method, the pressure-driven feedback) it replicates the record's
+        first ``n`` intervals on that signal instead.
+
+    Raises
+    ------
+    BadInput
+        ``n`` is larger than the record for a model driven by a recorded signal.
     """
     import xarray as xr
 
@@ -132,7 +140,13 @@ def posterior_predictive(fit, *, draws: int = 200, n: int | None = None, rng=Non
         and "resolution" in inspect.signature(fit.model.simulate).parameters
     ):
         options["resolution"] = data.resolution
-    sims = fit.model.simulate(theta, n, rng=gen, history=data, **options)
+    replicate = getattr(fit.model, "replicate", None)
+    if replicate is not None:  # driven by a recorded signal, which ends with the record
+        if n > len(data):
+            raise BadInput(f"n={n}: {fit.model.name} replicates at most the {len(data)} intervals")
+        sims = replicate(theta, data.window(0, beats=n), rng=gen, **options)
+    else:
+        sims = fit.model.simulate(theta, n, rng=gen, history=data, **options)
     if not isinstance(sims, (list, tuple)):
         sims = [sims]
     rr = np.stack([np.asarray(getattr(s, "rr", s), dtype=float) for s in sims])
@@ -144,7 +158,13 @@ def posterior_predictive(fit, *, draws: int = 200, n: int | None = None, rng=Non
             "model": fit.model.name,
             "draws": rr.shape[0],
             "n": n,
-            "history": "observed record" if fit.model.n_conditioning else "none (iid model)",
+            "history": (
+                "replicate of the observed record on its recorded drive"
+                if replicate is not None
+                else "observed record"
+                if fit.model.n_conditioning
+                else "none (iid model)"
+            ),
             "resolution": options.get("resolution", "none"),
             "created_by": "cardiotone.checks.ppc.posterior_predictive",
         },
