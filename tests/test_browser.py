@@ -2,7 +2,8 @@
 
 The page must load from file:// with no console error and no request leaving the file, every
 <img> must decode (naturalWidth > 0) and not be blank (pixel variance > 0, read back through a
-canvas), and the tone table must be there. A full-page screenshot is kept in the test's
+canvas), and the tone table must be there (and, for a pressure-driven fit, the pressure
+section with its figure). A full-page screenshot is kept in the test's
 temporary folder. Without a browser the test is skipped, or fails when
 CARDIOTONE_REQUIRE_BROWSER=1 (CI sets it).
 """
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from _reportfit import TRUTH, small_fit
+from _reportfit import TRUTH, small_fit, small_pressure_fit
 
 CHROMIUM = os.environ.get("CARDIOTONE_CHROMIUM", "/usr/bin/chromium")
 ARGS = [
@@ -73,6 +74,15 @@ def report(tmp_path_factory):
     return write_report(small_fit(), out, truth=TRUTH, command="test", ppc_draws=40, rng=1)
 
 
+@pytest.fixture(scope="module")
+def pressure_report(tmp_path_factory):
+    from cardiotone.report import write_report
+
+    _browser_or_skip()  # before the fit
+    out = tmp_path_factory.mktemp("browser-pressure")
+    return write_report(small_pressure_fit(out / "fit.nc"), out, ppc_draws=40, rng=1)
+
+
 def _inspect(html: Path, shot: Path) -> dict:
     """Load ``html`` in chromium; return its console problems, requests, image stats, the
     tone table's header and row count, and save a full-page screenshot to ``shot``."""
@@ -98,6 +108,7 @@ def _inspect(html: Path, shot: Path) -> dict:
                 "images": page.evaluate(_IMAGE_STATS),
                 "tone_rows": page.locator("table#tones tbody tr").count(),
                 "tone_head": page.locator("table#tones thead th").all_inner_texts(),
+                "pressure_rows": page.locator("table#pressure-sigmoids tbody tr").count(),
             }
             page.screenshot(path=str(shot), full_page=True)
         finally:
@@ -122,6 +133,18 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
 
     img = mpimg.imread(shot)
     assert img.shape[0] > 3000 and img.shape[1] == 1200 and img.std() > 0.05
+
+
+def test_pressure_report_renders_in_headless_chromium(pressure_report, tmp_path):
+    got = _inspect(pressure_report.html, tmp_path / "pressure.png")
+    assert not got["problems"], got["problems"]
+    assert not got["external"], f"the report fetched {got['external']}"
+    assert len(got["images"]) == len(pressure_report.figures)
+    assert "pressure" in [s["alt"] for s in got["images"]]
+    for s in got["images"]:
+        assert s["complete"] and s["width"] > 0, f"image {s['alt']} did not decode"
+        assert s["variance"] > 1.0, f"image {s['alt']} is blank"
+    assert got["pressure_rows"] == len(pressure_report.content["pressure"]["rows"]) == 12
 
 
 def test_the_checks_catch_a_broken_page(tmp_path):

@@ -47,6 +47,13 @@ FIGURE_CAPTIONS = {
     "pair": "Pair plot of the posterior: how rates and thresholds trade off against each other.",
     "origin": "Per-beat origin probabilities over time: the posterior mean probability that "
     "each beat was triggered by the sympathetic, intrinsic or vagal channel, given its RR.",
+    "pressure": "The pressure drive. Left: the per-beat arterial pressures of the fitted "
+    "intervals (mmHg), the one the model senses drawn bold. Middle: the fitted sigmoids T_S(P) "
+    "and T_P(P) (Ottesen 1997) against the sensed pressure; right: the rates they set, "
+    "SYM T_S(P) and PARASYM T_P(P). Lines: posterior median; shaded: pointwise 90% band over "
+    "posterior draws (a line where the sigmoid parameters are fixed, as by default: then only "
+    "the rates carry posterior uncertainty); ticks at the bottom: the observed pressures. The "
+    "curves span the observed range only.",
     "ks": "Time-rescaling goodness of fit: the rescaled intervals u_k = F(RR_k | history) are "
     "Uniform(0, 1) under the model (randomised PIT for quantized RR). Left: ECDF(u) - u at one "
     "posterior draw with the 95% Kolmogorov-Smirnov band; right: KS distances over draws.",
@@ -268,6 +275,35 @@ def _figures(images: Mapping[str, str]) -> str:
     return "\n".join(out)
 
 
+def _pressure(pr: Mapping[str, Any]) -> str:
+    series = [
+        (k, v["n"], v["min"], v["median"], v["max"], v["sensed"]) for k, v in pr["series"].items()
+    ]
+    curves = [
+        (r["curve"], f"{r['pressure_quantile']:.0%}", r["pressure_mmHg"], r["median"],
+         r["lower"], r["upper"])
+        for r in pr["rows"]
+    ]  # fmt: skip
+    fixed = ", ".join(f"{k} = {v}" for k, v in pr["sigmoid_parameters"].items())
+    return (
+        f"<p>Sigmoid parameters: {_e(fixed)} (mmHg for pref_*); delays "
+        f"{_e(pr['delays_beats'])} beats.</p>\n"
+        + _table(
+            "pressure-series",
+            ("pressure", "intervals", "min (mmHg)", "median (mmHg)", "max (mmHg)", "sensed"),
+            series,
+            "per-beat pressures of the fitted intervals",
+        )
+        + "\n"
+        + _table(
+            "pressure-sigmoids",
+            ("curve", "quantile of P", "P (mmHg)", "median", "90% low", "90% high"),
+            curves,
+            pr["note"],
+        )
+    )
+
+
 def _identification(ident: Mapping[str, Any] | None) -> str:
     if not ident:
         return "<p>Not computed for this report.</p>"
@@ -293,6 +329,11 @@ def page(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
             "posterior",
             "Posterior: tones, thresholds, origin fractions, mean HR",
             _posterior(content["posterior"], content.get("origin")),
+        ),
+        *(
+            [("pressure", "Pressure drive and fitted sigmoids", _pressure(content["pressure"]))]
+            if "pressure" in content
+            else []
         ),
         (
             "checks",

@@ -22,6 +22,7 @@ __all__ = [
     "pair_plot",
     "png_bytes",
     "ppc_plot",
+    "pressure_plot",
     "rank_plot",
     "rr_histogram",
     "segment_ks_plot",
@@ -338,6 +339,70 @@ def acf_plot(lags, acf, band: float, *, title: str = "Autocorrelation of Phi^-1(
     ax.set_ylabel("autocorrelation")
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8, frameon=False)
+    return fig
+
+
+def pressure_plot(
+    times,
+    series: Mapping[str, np.ndarray],
+    sensed: str,
+    grid,
+    curves: Mapping[str, np.ndarray],
+    *,
+    band_label: str = "90% band",
+):
+    """The per-beat pressures of a record and the sigmoids fitted to them.
+
+    Parameters
+    ----------
+    times : array (N,)
+        Beat times (s) of the intervals.
+    series : mapping of str to array (N,)
+        Per-beat pressures (mmHg) by kind ("systolic", "mean").
+    sensed : str
+        The kind the model senses: drawn bold, and marked as a rug under the curves.
+    grid : array (G,)
+        Pressures (mmHg) at which the curves are given.
+    curves : mapping of str to array (3, G)
+        Lower band edge, median and upper band edge of ``T_S``, ``T_P`` (tones, 0-1),
+        ``lam_sym`` and ``lam_vag`` (rates, 1/s) over ``grid``.
+    band_label : str
+        What the bands are, for the legends.
+    """
+    t = np.asarray(times, dtype=float) / 60.0
+    grid = np.asarray(grid, dtype=float)
+    fig = _figure(14.0, 3.8)
+    axes = fig.subplots(1, 3)
+    ax = axes[0]
+    for kind, p in series.items():
+        bold = kind == sensed
+        label = f"{kind}" + (" (sensed by the model)" if bold else "")
+        ax.plot(t, p, lw=0.9 if bold else 0.6, alpha=1.0 if bold else 0.6, label=label)
+    ax.set_xlabel("time (min)")
+    ax.set_ylabel("pressure (mmHg)")
+    ax.set_title("Per-beat arterial pressure the fit used", fontsize=10)
+    ax.legend(fontsize=8, frameon=False)
+    panels = (
+        (axes[1], (("T_S", "T_S(P)", "sym"), ("T_P", "T_P(P)", "vag")), "tone (0-1)"),
+        (
+            axes[2],
+            (("lam_sym", "SYM T_S(P)", "sym"), ("lam_vag", "PARASYM T_P(P)", "vag")),
+            "rate (spikes/s)",
+        ),
+    )
+    rug = np.asarray(series[sensed], dtype=float)
+    for ax, keys, ylabel in panels:
+        for key, label, channel in keys:
+            lo, med, hi = np.asarray(curves[key], dtype=float)
+            color = CHANNEL_COLORS[channel]
+            ax.fill_between(grid, lo, hi, color=color, alpha=0.25, lw=0)
+            ax.plot(grid, med, color=color, lw=1.5, label=f"{label}, median ({band_label})")
+        ax.plot(rug, np.zeros_like(rug), "|", color="k", ms=8, alpha=0.3, label="observed P")
+        ax.set_xlabel(f"sensed {sensed} pressure P (mmHg)")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7, frameon=False)
+    axes[1].set_title("Fitted sigmoids", fontsize=10)
+    axes[2].set_title("Fitted rates", fontsize=10)
     return fig
 
 

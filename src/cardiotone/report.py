@@ -21,18 +21,12 @@ from typing import Any
 import numpy as np
 
 from ._io import atomic_write
+from ._report_pressure import pressure_section
 from ._validate import as_rng
 from .checks.identification import identification_section
 from .units import display_unit
 
-__all__ = [
-    "Report",
-    "atomic_write",
-    "ppc_verdict",
-    "render_html",
-    "report_content",
-    "write_report",
-]
+__all__ = ["Report", "atomic_write", "ppc_verdict", "render_html", "report_content", "write_report"]
 
 HDI_PROB = 0.94
 #: Statistics of the posterior-predictive checks (names of cardiotone.checks.ppc.STATISTICS).
@@ -478,7 +472,7 @@ def _per_ensemble(var) -> np.ndarray:
     return np.stack([x[ens == e].T.ravel() for e in k])
 
 
-def _figures(fit, probs, ppc, good, truth, rng) -> dict[str, Any]:
+def _figures(fit, probs, ppc, good, pressure, truth, rng) -> dict[str, Any]:
     """All report figures as matplotlib Figures, keyed by file stem."""
     from . import plotting
 
@@ -500,6 +494,8 @@ def _figures(fit, probs, ppc, good, truth, rng) -> dict[str, Any]:
     }
     if probs is not None:
         figs["origin"] = plotting.origin_plot(data.times, data.rr, probs)
+    if pressure is not None:
+        figs["pressure"] = plotting.pressure_plot(**pressure)
     figs["ks"] = plotting.ks_plot(good["u"], distances=good["distances"])
     figs["acf"] = plotting.acf_plot(good["lags"], good["acf"], good["acf_band"])
     figs["ppc"] = plotting.ppc_plot(ppc["predicted"], ppc["observed"])
@@ -565,8 +561,11 @@ def report_content(
     if origin is not None:
         probs = origin.pop("probs")
         content["origin"] = origin
+    pressure = None
+    if hasattr(fit.model, "tones"):  # driven by the recorded pressure
+        content["pressure"], pressure = pressure_section(fit, _theta_draws(fit, ppc_draws, rng))
     content["reproducibility"] = _reproducibility(fit, command)
-    figs = _figures(fit, probs, ppc, good, truth, rng)
+    figs = _figures(fit, probs, ppc, good, pressure, truth, rng)
     return content, {name: plotting.png_bytes(fig) for name, fig in figs.items()}
 
 
