@@ -18,16 +18,7 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import (
-    describe_fit,
-    figure,
-    parse,
-    rescaling,
-    run_fit,
-    save_figure,
-    write_json,
-    write_table,
-)
+from _common import DPI, describe_fit, parse, rescaling, run_fit, write_json, write_table
 
 STEM = "14_pressure_baroreflex"
 RECORD = "challenge2014/1003"
@@ -35,9 +26,9 @@ DELAYS = {"tau_sym": 2, "tau_vag": 1}
 
 
 def main(argv=None) -> int:
-    from cardiotone import compare, detect_beats
+    from cardiotone import compare, detect_beats, plotting
+    from cardiotone._report_pressure import pressure_section
     from cardiotone.models import ConstantRates, FeedbackRates, HistoryRates
-    from cardiotone.models.pressure_feedback import sensed_pressure
 
     args = parse(STEM, __doc__.splitlines()[0], argv)
     det = detect_beats(RECORD)
@@ -86,27 +77,27 @@ def main(argv=None) -> int:
         "left); dse: standard error of the difference to the best; k_bad, k_very_bad: "
         "intervals with Pareto k in (0.7, 1] and > 1.",
     )
-    # the pressure and the fitted sigmoids
-    p = sensed_pressure(data)
+    # the pressure and the fitted sigmoids, as the fit's report shows them
     fp = fits["feedback (pressure)"]
-    fig, ax = figure(1, 2, size=(10, 3.5))
-    ax[0, 0].plot(data.times / 60, p, lw=0.6)
-    ax[0, 0].set(xlabel="min", ylabel="systolic pressure (mmHg)", title=RECORD)
-    grid = np.linspace(p.min() - 5, p.max() + 5, 200)
-    med = dict(zip(fp.model.param_names, np.median(fp.draws(), axis=0), strict=True))
-    sym, par = float(med["sym"]), float(med["parasym"])
-    ax[0, 1].plot(grid, sym / (1 + (grid / 93) ** 7), label="lambda_sym = SYM T_S(P)")
-    ax[0, 1].plot(grid, par / (1 + (grid / 93) ** -7), label="lambda_vag = PARASYM T_P(P)")
-    ax[0, 1].axvspan(np.quantile(p, 0.05), np.quantile(p, 0.95), color="0.9")
-    ax[0, 1].set(xlabel="sensed pressure (mmHg)", ylabel="rate (1/s)", title="fitted sigmoids")
-    ax[0, 1].legend(fontsize=7)
-    save_figure(fig, args.out, "pressure_sigmoids")
+    sigmoids, drawn = pressure_section(fp, fp.draws()[:: max(1, len(fp.draws()) // 400)])
+    write_table(
+        pd.DataFrame(sigmoids["rows"]),
+        args.out,
+        "sigmoids",
+        f"The pressure-driven fit's sigmoids and rates at quantiles of the sensed pressure: "
+        f"{sigmoids['note']}",
+    )
+    png = plotting.png_bytes(plotting.pressure_plot(**drawn), dpi=DPI)
+    (args.out / "pressure_sigmoids.png").write_bytes(png)
+    elpd = dict(zip(loo["model"], loo["elpd"], strict=True))
+    added = {m: elpd["feedback (pressure)"] - v for m, v in elpd.items() if "pressure" not in m}
     best = loo.iloc[0]["model"]
     write_json(args.out / "summary.json", {
         "quick": args.quick,
         "record": RECORD,
         "n": len(data),
         "best_by_loo": best,
+        "elpd_pressure_minus": added,
         "settings": describe_fit(args.quick),
         "loo": loo[["model", "elpd", "elpd_diff", "dse"]].to_dict(orient="records"),
         "fits": rows,
