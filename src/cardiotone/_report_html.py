@@ -285,9 +285,9 @@ def _pressure(pr: Mapping[str, Any]) -> str:
         for r in pr["rows"]
     ]  # fmt: skip
     fixed = ", ".join(f"{k} = {v}" for k, v in pr["sigmoid_parameters"].items())
+    delays = ", ".join(f"{k} = {v}" for k, v in pr["delays_beats"].items())
     return (
-        f"<p>Sigmoid parameters: {_e(fixed)} (mmHg for pref_*); delays "
-        f"{_e(pr['delays_beats'])} beats.</p>\n"
+        f"<p>Sigmoid parameters: {_e(fixed)} (mmHg for pref_*); delays {_e(delays)} beats.</p>\n"
         + _table(
             "pressure-series",
             ("pressure", "intervals", "min (mmHg)", "median (mmHg)", "max (mmHg)", "sensed"),
