@@ -52,6 +52,7 @@ def main(argv=None) -> int:
             {
                 "model": name,
                 "converged": bool(f.convergence.converged),
+                "failed": "; ".join(f.convergence.failed) or "-",
                 **rescaling(f, draws=10 if args.quick else 50, seed=i),
                 **{f"{k} median": v for k, v in med.items()},
             }
@@ -63,10 +64,10 @@ def main(argv=None) -> int:
         args.out,
         "fits",
         f"Fits of {RECORD} ({len(data)} detected NN intervals; feedback delays {DELAYS} "
-        f"beats; {describe_fit(args.quick)}): convergence, time rescaling over the modelled "
-        "intervals (median over posterior draws of the KS distance of the randomised PIT and "
-        "of the lag-1 ACF of Phi^-1(u), each with its 95% band and whether it lies inside) and "
-        "posterior medians.",
+        f"beats; {describe_fit(args.quick)}): convergence (and the criteria a fit failed), "
+        "time rescaling over the modelled intervals (median over posterior draws of the KS "
+        "distance of the randomised PIT and of the lag-1 ACF of Phi^-1(u), each with its 95% "
+        "band and whether it lies inside) and posterior medians.",
     )
     write_table(
         loo[["model", "elpd", "elpd_diff", "dse", "weight", "n_intervals", "k_bad", "k_very_bad"]],
