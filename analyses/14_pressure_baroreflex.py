@@ -12,6 +12,7 @@ race ~10 min of them, ~30 min in all on a loaded 2-core machine.
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ DELAYS = {"tau_sym": 2, "tau_vag": 1}
 def main(argv=None) -> int:
     from cardiotone import compare, detect_beats, plotting
     from cardiotone._report_pressure import pressure_section
+    from cardiotone.fitresult import LooWarning
     from cardiotone.models import ConstantRates, FeedbackRates, HistoryRates
 
     args = parse(STEM, __doc__.splitlines()[0], argv)
@@ -57,7 +59,9 @@ def main(argv=None) -> int:
                 **{f"{k} median": v for k, v in med.items()},
             }
         )
-    loo = compare(fits).reset_index(names="model")
+    with warnings.catch_warnings():  # the Pareto-k counts are in the table
+        warnings.simplefilter("ignore", LooWarning)
+        loo = compare(fits).reset_index(names="model")
     table = pd.DataFrame(rows)
     write_table(
         table,
