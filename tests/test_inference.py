@@ -83,10 +83,7 @@ def test_prior_edges_flag_a_truncating_prior(small):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("thresholds", "n"),
-    [("fixed", 20_000), ("inverse_gaussian", 1000), ("inverse_gaussian", 20_000)],
-)
+@pytest.mark.parametrize(("thresholds", "n"), [("fixed", 20_000), ("inverse_gaussian", 20_000)])
 def test_recovers_truth_slow(thresholds, n):
     """Every truth within 3 posterior SD; the 94% HDIs miss 6% of truths by design (over these
     3 x 6-9 truths at least one miss is likely), so their coverage is checked in aggregate
@@ -102,6 +99,25 @@ def test_recovers_truth_slow(thresholds, n):
     z = {p: float((v - post[p].mean()) / post[p].std()) for p, v in truth.items()}
     assert all(abs(v) < 3 for v in z.values()), z
     assert max(f.convergence.rhat.values()) < 1.01
+
+
+@pytest.mark.slow
+def test_ig_thresholds_at_n1000_are_reported_unidentified():
+    """At N = 1000 the IG-threshold posterior has separate modes of near-equal density (the
+    channels trade roles: with broad thresholds which one fires first is not determined).
+    Measured with 3000 steps: the 4 ensembles' lam_vag medians 0.30, 0.64, 4.6, 4.6, log
+    densities within 0.5, tau ~190. The fit must say so (ensembles disagree), not report
+    convergence, and still hold every truth within 3 sd of the pooled draws."""
+    model = ConstantRates(thresholds="inverse_gaussian")
+    truth = dict(TRUTH) | {"kappa_sym": 200.0, "kappa_int": 300.0, "kappa_vag": 400.0}
+    data = _simulate(model, truth, 1000, 202)
+    with pytest.warns(ConvergenceWarning):
+        f = fit(model, data, rng=8, nwalkers=24, chains=4, max_steps=1500, progress=False)
+    assert not f.convergence.converged
+    assert any(m.startswith("ensembles disagree") for m in f.convergence.failed), f.convergence
+    post = f.posterior["posterior"]
+    z = {p: float((v - post[p].mean()) / post[p].std()) for p, v in truth.items()}
+    assert all(abs(v) < 3 for v in z.values()), z
 
 
 # ------------------------------------------------------------------ DataTree
