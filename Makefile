@@ -42,7 +42,7 @@ demo: $(STAMP)
 # make test: the fast suite (minutes). make test-slow: only the slow end-to-end correctness
 # tests (fit recovery, feedback recovery, kill-and-resume equality, nsr001 regressions, whole
 # records, SBC power; over an hour on one core). make test-all: both, i.e. the full suite
-# (CI, .ci/run, runs make test and make docs; the slow suite is not in CI yet).
+# (CI, .ci/run, runs make test, make docs and make test-slow).
 # Both run on every core (pytest-xdist, one worker per core; a test file's tests stay on one
 # worker so module fixtures are built once); JOBS=0 runs them in this process.
 JOBS ?= auto

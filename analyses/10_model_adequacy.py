@@ -88,7 +88,15 @@ def make_models() -> dict:
     }
 
 
-DEFAULT_MODELS = ("constant", "history1", "history2", "history4", "history2_gauss", "igar9")
+DEFAULT_MODELS = (
+    "constant",
+    "history1",
+    "history2",
+    "history4",
+    "history2_gauss",
+    "history4_gauss",
+    "igar9",
+)
 
 
 def window_of(rec, quick: bool):
