@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import _phi_pair, _shift, log_ndtr
+from ._kernels import _phi_pair, _shift, as_f64, log_ndtr
 
 __all__ = ["history_gauss"]
 
@@ -113,13 +113,4 @@ def history_gauss(r, X, a, lam, T, sigma, half: float) -> np.ndarray:
     -------
     ndarray (B, M); -inf where the probability is 0.
     """
-    f64 = np.float64
-    return _gauss_kernel(
-        np.ascontiguousarray(r, dtype=f64),
-        np.ascontiguousarray(X, dtype=f64),
-        np.ascontiguousarray(a, dtype=f64),
-        np.ascontiguousarray(lam, dtype=f64),
-        np.ascontiguousarray(T, dtype=f64),
-        np.ascontiguousarray(sigma, dtype=f64),
-        float(half),
-    )
+    return _gauss_kernel(*as_f64(r, X, a, lam, T, sigma), float(half))

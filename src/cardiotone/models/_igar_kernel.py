@@ -20,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels import _HALF_LOG_2PI, _MILLS, _mills, _phi_pair, log_ndtr
+from ._kernels import _HALF_LOG_2PI, _MILLS, _mills, _phi_pair, as_f64, log_ndtr
 
 __all__ = ["igar_terms"]
 
@@ -83,12 +83,7 @@ def igar_terms(r, X, theta0, theta, kappa, half: float) -> np.ndarray:
     -------
     ndarray (B, M); -inf where mu <= 0 or the probability is 0.
     """
-    f64 = np.float64
     return _kernel(
-        np.ascontiguousarray(r, dtype=f64),
-        np.ascontiguousarray(X, dtype=f64),
-        np.ascontiguousarray(theta0, dtype=f64),
-        np.ascontiguousarray(theta, dtype=f64),
-        np.ascontiguousarray(kappa, dtype=f64),
+        *as_f64(r, X, theta0, theta, kappa),
         float(half),
     )

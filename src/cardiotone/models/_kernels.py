@@ -63,6 +63,11 @@ def _count(y, t0, t1, t2):  # the region: number of thresholds <= y
     return (1 if y >= t0 else 0) + (1 if y >= t1 else 0) + (1 if y >= t2 else 0)
 
 
+def as_f64(*arrays) -> tuple[np.ndarray, ...]:
+    """The kernels' array arguments as C-contiguous float64 (numba compiles one signature)."""
+    return tuple(np.ascontiguousarray(v, dtype=np.float64) for v in arrays)
+
+
 @numba.njit(cache=True, nogil=True)
 def _shift(a, X, b, m):  # s = sum_j a_bj x_mj, the threshold shift of interval m under row b
     s = 0.0
@@ -140,13 +145,8 @@ def history_eq16(r, X, a, lam, T, half: float) -> np.ndarray:
     -------
     ndarray (B, M); -inf where the probability is 0.
     """
-    f64 = np.float64
     return _kernel(
-        np.ascontiguousarray(r, dtype=f64),
-        np.ascontiguousarray(X, dtype=f64),
-        np.ascontiguousarray(a, dtype=f64),
-        np.ascontiguousarray(lam, dtype=f64),
-        np.ascontiguousarray(T, dtype=f64),
+        *as_f64(r, X, a, lam, T),
         _log_c(lam, T),
         float(half),
         half == 0,
@@ -175,9 +175,8 @@ def history_eq16_cdf(y, X, a, lam, T) -> np.ndarray:
     Eq. 16's CDF sum_i (lam_i / Lam) (1 - exp(-Lam (y_k - s_k - T_i)_+)) at the shifted
     argument, for every row; arguments as :func:`history_eq16`, ``y`` (M,) the points.
     Returns ndarray (B, M)."""
-    f64 = np.float64
     return _cdf_kernel(
-        *(np.ascontiguousarray(v, dtype=f64) for v in (y, X, a, lam, T)),
+        *as_f64(y, X, a, lam, T),
     )
 
 
@@ -561,17 +560,11 @@ def history_ig(r, X, a, lam, T, kappa, half: float) -> np.ndarray:
     -------
     ndarray (B, M); -inf where the probability is 0.
     """
-    f64 = np.float64
-    lam = np.asarray(lam, dtype=f64)
+    lam = np.asarray(lam, dtype=np.float64)
     if lam.ndim == 2:
         lam = lam[:, None, :]
     return _ig_kernel(
-        np.ascontiguousarray(r, dtype=f64),
-        np.ascontiguousarray(X, dtype=f64),
-        np.ascontiguousarray(a, dtype=f64),
-        np.ascontiguousarray(lam),
-        np.ascontiguousarray(T, dtype=f64),
-        np.ascontiguousarray(kappa, dtype=f64),
+        *as_f64(r, X, a, lam, T, kappa),
         float(half),
         _thresholds._X,
         _thresholds._LOG_W,
