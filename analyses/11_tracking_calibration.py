@@ -1,8 +1,8 @@
 """Tracking calibration: do the 90% bands of :func:`cardiotone.track` cover known moving tones?
 
-Series of N intervals are simulated from HistoryRates(order=2) (a race whose three channels all
-win a share of beats, history filter a = (0.3, 0.1)) with lam_vag moving in time in one of three
-shapes, every other parameter fixed:
+Series of N intervals are simulated from HistoryRates(order=2, thresholds="fixed") (a race whose
+three channels all win a share of beats, history filter a = (0.3, 0.1)) with lam_vag moving in
+time in one of three shapes, every other parameter fixed:
 
 - ``sine``: lam_vag = 3 exp(0.6 sin(2 pi t / 30 min)) (1.6 to 5.5 /s);
 - ``step``: 2 /s in the first half, 5 /s in the second;
@@ -56,7 +56,7 @@ def truth_path(n: int, shape: str, rr_mean: float = 0.8) -> np.ndarray:
         lv = 2.0 * np.exp(t / t[-1])
     else:
         raise ValueError(shape)
-    names = HistoryRates(2, center=CENTER).param_names
+    names = HistoryRates(2, thresholds="fixed", center=CENTER).param_names
     theta = np.tile([TRUTH[k] for k in names], (n, 1))
     theta[:, names.index("lam_vag")] = lv
     return theta
@@ -69,7 +69,7 @@ def one_run(shape: str, rep: int, n: int, settings: dict) -> dict:
     from cardiotone.tracking import simulate_path
 
     theta = truth_path(n, shape)
-    model = HistoryRates(2, center=CENTER)
+    model = HistoryRates(2, thresholds="fixed", center=CENTER)
     data = simulate_path(model, theta, rng=np.random.default_rng([SEED, rep, SHAPES.index(shape)]),
                          resolution=RESOLUTION)  # fmt: skip
     t0 = time.perf_counter()
@@ -152,7 +152,9 @@ def plot_example(n: int, settings: dict, out: Path) -> None:
 
     theta = truth_path(n, "sine")
     rng = np.random.default_rng([SEED, 0, 0])
-    data = simulate_path(HistoryRates(2, center=CENTER), theta, rng=rng, resolution=RESOLUTION)
+    data = simulate_path(
+        HistoryRates(2, thresholds="fixed", center=CENTER), theta, rng=rng, resolution=RESOLUTION
+    )
     tr = cardiotone.track(data, rng=SEED, progress=False, **settings)
     q = tr.quantiles[tr.parameters.index("lam_vag")]
     fig, axes = figure(size=(7.0, 3.0))

@@ -41,7 +41,7 @@ def main(argv=None) -> int:
         "constant": ConstantRates(),
         "feedback (RR)": FeedbackRates(fixed=DELAYS),
         "feedback (pressure)": FeedbackRates(drive="pressure", fixed=DELAYS),
-        "history2": HistoryRates(order=2),
+        "history2": HistoryRates(order=2, thresholds="fixed"),
         "history2_gauss": HistoryRates(order=2, thresholds="gaussian"),
     }
     fits, rows = {}, []

@@ -1,6 +1,6 @@
 """The race with history and the IG-AR standard: per-interval likelihoods and fits.
 
-- HistoryRates(order=2), fixed thresholds, censored: one log-likelihood call for 1e5 intervals
+- HistoryRates(order=2, thresholds="fixed"), censored: one log-likelihood call for 1e5 intervals
   x 64 theta rows through the compiled kernel, against the direct numpy route (the ``_eq16``
   kernels on the shifted bin edges) in the same run, both best of 3 after a warm-up. Target
   <= 150 ms.
@@ -14,7 +14,8 @@
 - HistoryRates(order=2, thresholds="gaussian"), 1000 x 64: the compiled kernel
   (``history_gauss``) against the numpy route, censored and density (no target).
 - Converged fits of nsr001's first 1000 intervals: HistoryRates(order=2) with fixed and with
-  Gaussian thresholds (target <= 30 s) and IG-AR(9), package defaults; and HistoryRates(order=2)
+  Gaussian thresholds and the default HistoryRates() (order 4, Gaussian; targets <= 30 s) and
+  IG-AR(9), package defaults; and HistoryRates(order=2)
   on the whole record (target <= 10 min).
 
 ``quick``: 1e4 intervals, fits of 300 intervals with 2 ensembles (a smoke run; no targets).
@@ -140,7 +141,7 @@ def figures(quick: bool) -> list[Figure]:
     rec = cardiotone.load_record("nsr001", download=False)
     n_big = 10_000 if quick else 100_000
     big = rec.window(0, beats=n_big)
-    model = HistoryRates(order=2).bind(big)
+    model = HistoryRates(order=2, thresholds="fixed").bind(big)
     rows = _rows(model, big, 64, rng)
     assert np.isfinite(model.log_likelihood(rows, big)).all()
     ours = best_time(lambda: model.log_likelihood(rows, big), repeat=3)
@@ -176,8 +177,9 @@ def figures(quick: bool) -> list[Figure]:
     )
     data = win.window(0, beats=300) if quick else win
     for label, m, target in (
-        ("HistoryRates(2)", HistoryRates(order=2), 30.0),
+        ("HistoryRates(2)", HistoryRates(order=2, thresholds="fixed"), 30.0),
         ("HistoryRates(2, gaussian)", HistoryRates(order=2, thresholds="gaussian"), 30.0),
+        ("HistoryRates() (order 4, gaussian)", HistoryRates(), 30.0),
         ("InverseGaussianAR(9)", InverseGaussianAR(order=9), None),
     ):
         wall, ok, note = _fit(m, data, quick)
@@ -193,7 +195,7 @@ def figures(quick: bool) -> list[Figure]:
             )
         )
     if not quick:
-        wall, ok, note = _fit(HistoryRates(order=2), rec, quick)
+        wall, ok, note = _fit(HistoryRates(order=2, thresholds="fixed"), rec, quick)
         figs.append(
             Figure(
                 name="fit HistoryRates(2) on the whole nsr001 to convergence",

@@ -60,9 +60,11 @@ def test_names_config_bind_and_bad_input():
         with pytest.raises(BadInput):
             HistoryRates(**bad)
     with pytest.raises(BadInput, match="at least 13 intervals"):
-        HistoryRates(order=3).log_likelihood(TH[:9].tolist() + [0.0], data.window(0, 12))
+        HistoryRates(order=3, thresholds="fixed").log_likelihood(
+            TH[:9].tolist() + [0.0], data.window(0, 12)
+        )
     with pytest.raises(BadInput, match="no center"):
-        HistoryRates().simulate(TH, 10)
+        HistoryRates(order=2, thresholds="fixed").simulate(TH, 10)
 
 
 def test_stationarity_rule():
@@ -72,7 +74,7 @@ def test_stationarity_rule():
     tri = (np.abs(a[:, 1]) < 1) & (a[:, 1] < 1 - a[:, 0]) & (a[:, 1] < 1 + a[:, 0])
     assert np.array_equal(stationary(a), tri)
     assert np.array_equal(stationary(a[:, :1]), np.abs(a[:, 0]) < 1)
-    m = HistoryRates(order=2, center=0.7)
+    m = HistoryRates(order=2, thresholds="fixed", center=0.7)
     bad = TH.copy()
     bad[6:8] = [1.2, 0.1]  # a unit-circle violation: sum > 1
     assert not m.support(bad)
@@ -180,7 +182,7 @@ def test_gaussian_thresholds_tend_to_fixed_and_keep_their_support(rng):
     a jitter of T_sym / 6 or more is outside the support (a threshold below 0 would not be
     negligible)."""
     data = _data(rng)
-    fixed = HistoryRates(order=2, center=0.65)
+    fixed = HistoryRates(order=2, thresholds="fixed", center=0.65)
     jit = HistoryRates(order=2, center=0.65, thresholds="gaussian")
     rows = _rows(rng, fixed, 5)
     rows[:, 3] = np.minimum(rows[:, 3], data.rr.min() - 0.05)  # no bin near T_sym's shift
@@ -202,7 +204,7 @@ def test_gap_conditions_on_the_cut_history(rng):
         times=data.times[keep], rr=data.rr[keep], symbols=data.symbols[keep], resolution=D, fs=128
     )
     assert not gapped.contiguous[150]
-    m = HistoryRates(order=3, center=0.65)
+    m = HistoryRates(order=3, thresholds="fixed", center=0.65)
     row = _rows(rng, m, 1)[0]
     pw = m.log_likelihood(row, gapped, pointwise=True)
     mask = m.modelled(gapped)
@@ -268,7 +270,7 @@ def test_fit_recovers_the_truth():
     parameter would miss at least one truth ~40% of the time)."""
     import cardiotone
 
-    m = HistoryRates(order=2, center=0.63)
+    m = HistoryRates(order=2, thresholds="fixed", center=0.63)
     data = _sim_observed(m, TH, 1500, seed=21)
     f = cardiotone.fit(m, data, rng=3, progress=False)
     assert f.convergence.converged
@@ -288,7 +290,7 @@ def test_gaussian_thresholds_widen_the_rate_priors():
     wide = priors.resolve(HistoryRates(thresholds="gaussian"))
     assert [priors.describe(d) for d in wide.dists[:3]] == ["loguniform(0.01, 1000)"] * 3
     assert priors.describe(wide.dists[-1]) == "loguniform(0.0001, 0.2)"  # jitter
-    plain = priors.resolve(HistoryRates())
+    plain = priors.resolve(HistoryRates(thresholds="fixed"))
     assert [priors.describe(d) for d in plain.dists[:3]] == ["loguniform(0.01, 50)"] * 3
     mine = priors.resolve(
         HistoryRates(thresholds="gaussian"), {"lam_vag": scipy.stats.loguniform(0.1, 20)}
@@ -299,6 +301,8 @@ def test_gaussian_thresholds_widen_the_rate_priors():
 def test_command_line_names():
     from cardiotone.workflow import make_model
 
-    assert make_model("history").thresholds == "fixed"
-    g = make_model("history-gauss", likelihood="density")
-    assert g.thresholds == "gaussian" and g.likelihood == "density"
+    default = make_model("history", likelihood="density")
+    assert (default.order, default.thresholds, default.likelihood) == (4, "gaussian", "density")
+    assert default.config() == HistoryRates(likelihood="density").config()
+    fixed = make_model("history-fixed")
+    assert (fixed.order, fixed.thresholds, fixed.rate_feedback) == (2, "fixed", False)

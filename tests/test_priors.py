@@ -132,7 +132,7 @@ def test_box_logpdf_of_uniform_priors_reaching_below_zero():
     box route and agree with scipy's logpdf there (a log of x must not enter)."""
     from cardiotone.models import HistoryRates
 
-    pri = priors.resolve(HistoryRates(order=2))
+    pri = priors.resolve(HistoryRates(order=2, thresholds="fixed"))
     assert pri._others == ()  # every prior on the vectorised route
     x = np.array([[1, 2, 3, 0.3, 0.4, 0.5, -1.5, 0.5], [1, 2, 3, 0.3, 0.4, 0.5, -3.5, 0.5]])
     ref = sum(d.logpdf(x[:, j]) for j, d in enumerate(pri.dists))

@@ -28,7 +28,9 @@ def _path(n, shape="sine", period_s=1800.0, rr_mean=0.9):
         lv = np.where(t < t[-1] / 2, 2.0, 5.0)
     else:
         lv = 2.0 * np.exp(1.0 * t / t[-1])
-    theta = np.tile([TRUTH[k] for k in HistoryRates(2, center=rr_mean).param_names], (n, 1))
+    theta = np.tile(
+        [TRUTH[k] for k in HistoryRates(2, thresholds="fixed", center=rr_mean).param_names], (n, 1)
+    )
     theta[:, 2] = lv
     return theta
 
@@ -74,10 +76,12 @@ def test_grid_quantiles_of_a_known_law():
 
 @pytest.fixture(scope="module")
 def sine_track():
-    model = HistoryRates(2, center=0.9)
+    model = HistoryRates(2, thresholds="fixed", center=0.9)
     theta = _path(3000)
     data = tracking.simulate_path(model, theta, rng=11, resolution=1 / 128)
-    tr = ct.track(data, HistoryRates(2), grid=24, fit_beats=1500, rng=5, progress=False)
+    tr = ct.track(
+        data, HistoryRates(2, thresholds="fixed"), grid=24, fit_beats=1500, rng=5, progress=False
+    )
     return theta, data, tr
 
 
@@ -115,10 +119,10 @@ def test_track_contract_and_roundtrip(sine_track, tmp_path):
 
 
 def test_a_killed_run_resumes_to_the_same_track(tmp_path, monkeypatch):
-    model = HistoryRates(2, center=0.9)
+    model = HistoryRates(2, thresholds="fixed", center=0.9)
     data = tracking.simulate_path(model, _path(2500, "step"), rng=2, resolution=1 / 128)
     kw = {"grid": 12, "fit_beats": 1000, "rng": 9, "progress": False}
-    whole = ct.track(data, HistoryRates(2), **kw)
+    whole = ct.track(data, HistoryRates(2, thresholds="fixed"), **kw)
     ckpt = tmp_path / "track.ckpt.npz"
     calls = {"n": 0}
     real = tracking._block_terms
@@ -137,14 +141,14 @@ def test_a_killed_run_resumes_to_the_same_track(tmp_path, monkeypatch):
     monkeypatch.setattr(tracking, "CHECKPOINT_EVERY", 0.0)
     monkeypatch.setattr(tracking, "_block_terms", counting)
     with pytest.raises(KeyboardInterrupt):
-        ct.track(data, HistoryRates(2), checkpoint=ckpt, **kw)
+        ct.track(data, HistoryRates(2, thresholds="fixed"), checkpoint=ckpt, **kw)
     monkeypatch.setattr(tracking, "_block_terms", real)
-    again = ct.track(data, HistoryRates(2), checkpoint=ckpt, **kw)
+    again = ct.track(data, HistoryRates(2, thresholds="fixed"), checkpoint=ckpt, **kw)
     np.testing.assert_array_equal(again.quantiles, whole.quantiles)
     np.testing.assert_array_equal(again.u, whole.u)
     other = tracking.simulate_path(model, _path(2500, "step"), rng=3, resolution=1 / 128)
     with pytest.raises(BadInput, match="another run"):
-        ct.track(other, HistoryRates(2), checkpoint=ckpt, **kw)
+        ct.track(other, HistoryRates(2, thresholds="fixed"), checkpoint=ckpt, **kw)
 
 
 def test_long_gaps_split_the_trajectory():
@@ -160,7 +164,7 @@ def test_long_gaps_split_the_trajectory():
 
 
 def test_bad_input():
-    model = HistoryRates(2, center=0.9)
+    model = HistoryRates(2, thresholds="fixed", center=0.9)
     data = tracking.simulate_path(model, _path(400), rng=1, resolution=1 / 128)
     with pytest.raises(TooFewIntervals, match="no run of >= 500"):
         ct.track(data, min_segment=500, progress=False)

@@ -90,10 +90,10 @@ CHECKPOINT_EVERY = 20.0  # s between checkpoint writes
 
 
 def default_model():
-    """The default tracking model: HistoryRates(order=2), fixed thresholds, censored."""
+    """The default tracking model: HistoryRates(order=2, thresholds="fixed"), censored."""
     from .models import HistoryRates
 
-    return HistoryRates(order=2)
+    return HistoryRates(order=2, thresholds="fixed")
 
 
 def simulate_path(model, theta, *, rng=None, resolution=None) -> RRSeries:
@@ -213,7 +213,7 @@ def track(
         A whole record (e.g. ``load_record("nsr001", db="nsr2db")``), cleaned.
     model : cardiotone.models.Model, optional
         A model with constant parameters and ``pit_parts`` (HistoryRates, ConstantRates).
-        None: :func:`default_model`, HistoryRates(order=2).
+        None: :func:`default_model`, HistoryRates(order=2, thresholds="fixed").
     tracked : sequence of str, optional
         One or two positive parameters to track (walked in log). Default
         ``("lam_sym", "lam_vag")``; the others are static.

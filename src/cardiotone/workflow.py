@@ -51,7 +51,7 @@ MODEL_NAMES = (
     "feedback",
     "modulated",
     "history",
-    "history-gauss",
+    "history-fixed",
     "igar",
 )
 
@@ -96,10 +96,10 @@ def make_model(name: str, *, likelihood: str = "censored"):
         return models.FeedbackRates(likelihood=likelihood)
     if name == "modulated":
         return models.ModulatedRates(likelihood=likelihood)
-    if name == "history":
+    if name == "history":  # the study's configuration: order 4, Gaussian thresholds
         return models.HistoryRates(likelihood=likelihood)
-    if name == "history-gauss":
-        return models.HistoryRates(thresholds="gaussian", likelihood=likelihood)
+    if name == "history-fixed":  # order 2, fixed thresholds: the tracking default, fast
+        return models.HistoryRates(order=2, thresholds="fixed", likelihood=likelihood)
     if name == "igar":
         return models.InverseGaussianAR(likelihood=likelihood)
     raise BadInput(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}")
