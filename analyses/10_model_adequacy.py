@@ -353,6 +353,35 @@ def model_table(records: list[dict], models) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def common_elpd(r: dict, models) -> dict:
+    """Summed pointwise PSIS-LOO elpd of each fitted model of record ``r`` over the intervals
+    every one of them models (history-dependent models condition on different numbers)."""
+    have = [m for m in models if m in r and "error" not in r[m]]
+    if not have:
+        return {}
+    common = sorted(set.intersection(*(set(r[m]["interval"]) for m in have)))
+    return {
+        m: float(np.asarray(r[m]["elpd_i"])[np.isin(r[m]["interval"], common)].sum()) for m in have
+    }
+
+
+def with_loo_order(records: list[dict]) -> list[dict]:
+    """Each record with ``history_loo``: the jittered race (``history<p>_gauss``) at the order
+    PSIS-LOO prefers among the orders fitted to that window (item 4 of the study: the order is
+    chosen by LOO), its choice and the orders compared recorded with it; only on windows where
+    the default order (``HistoryRates()``, history4_gauss) was fitted."""
+    orders = [m for m in make_models() if m.startswith("history") and m.endswith("_gauss")]
+    out = []
+    for r in records:
+        tot = common_elpd(r, orders)
+        r = dict(r)
+        if "history4_gauss" in tot:
+            best = max(tot, key=tot.get)
+            r["history_loo"] = {**r[best], "chosen": best, "compared": sorted(tot)}
+        out.append(r)
+    return out
+
+
 def loo_winners(records: list[dict], models) -> tuple[pd.DataFrame, dict]:
     """Per record, the model with the highest elpd summed over the intervals every fitted model
     models; and, per record, HistoryRates' best order against IG-AR on those intervals."""
@@ -360,18 +389,22 @@ def loo_winners(records: list[dict], models) -> tuple[pd.DataFrame, dict]:
     wins = {m: 0 for m in fitted}
     rows, hist_vs_igar = [], []
     for r in records:
-        have = [m for m in fitted if m in r and "error" not in r[m]]
+        tot = common_elpd(r, fitted)
+        have = list(tot)
         if len(have) < 2:
             continue
-        common = set.intersection(*(set(r[m]["interval"]) for m in have))
-        tot = {}
-        for m in have:
-            iv = np.asarray(r[m]["interval"])
-            e = np.asarray(r[m]["elpd_i"])
-            tot[m] = float(e[np.isin(iv, sorted(common))].sum())
         best = max(tot, key=tot.get)
         wins[best] += 1
-        rows.append({"record": r["record"], "group": r["group"], "winner": best, **tot})
+        chosen = r.get("history_loo", {}).get("chosen")
+        rows.append(
+            {
+                "record": r["record"],
+                "group": r["group"],
+                "winner": best,
+                "history_order_by_loo": chosen,
+                **tot,
+            }
+        )
         hist = [m for m in have if m.startswith("history")]
         igar = [m for m in have if m.startswith("igar")]
         if hist and igar:
@@ -462,8 +495,9 @@ def main(argv=None):
         for r in records
         if any(m in r and "error" in r[m] for m in models)
     }
+    records = with_loo_order(records)
     all_models = [m for m in [*make_models(), "pointprocess"] if any(m in r for r in records)]
-    table = model_table(records, all_models)
+    table = model_table(records, [*all_models, "history_loo"])
     write_table(
         table,
         args.out,
@@ -472,7 +506,9 @@ def main(argv=None):
         "its 95% band, with |lag-1 ACF of Phi^-1(u)| inside +-1.96/sqrt(M), both, medians, share "
         "with a tone at a prior edge, and shares with PPC p > 0.05 (200 draws) for each "
         f"statistic. Fits: {describe_fit(args.quick)}. pointprocess: full regression, IG, AR 9, "
-        "60 s windows; KS from its taus by the standard statistic.",
+        "60 s windows; KS from its taus by the standard statistic. history_loo: per window, "
+        "the history<p>_gauss whose order PSIS-LOO prefers among those fitted to it, on the "
+        "windows where the default order 4 was fitted (loo.md names the choice).",
     )
     winners, loo = loo_winners(records, all_models)
     write_table(
@@ -480,10 +516,11 @@ def main(argv=None):
         args.out,
         "loo",
         "Per record: summed PSIS-LOO elpd of each model over the intervals every fitted model "
-        "models, and the winner.",
+        "models, the winner, and the order of the jittered race (history<p>_gauss) that "
+        "LOO prefers among those fitted to the window (history_order_by_loo).",
     )
     tones = []
-    for m in all_models:
+    for m in [*all_models, "history_loo"]:
         if m != "pointprocess":
             tones += group_tones(records, m)
     tones = pd.DataFrame(tones)
@@ -543,6 +580,10 @@ def main(argv=None):
             "order_screen": screen_summary,
             "models": table.to_dict(orient="records"),
             "loo_winners": loo["winners"],
+            "history_order_by_loo": {
+                m: sum(r.get("history_loo", {}).get("chosen") == m for r in records)
+                for m in sorted({r["history_loo"]["chosen"] for r in records if "history_loo" in r})
+            },
             "history_ahead_of_igar": {
                 "n": len(loo["history_ahead_of_igar"]),
                 "ahead": int(np.sum(loo["history_ahead_of_igar"])),
