@@ -15,6 +15,10 @@ model, with ``_common.FIT_SETTINGS["cohort"]``:
   go <= 0 (a filter near its unit root under Gaussian jitter) the PPC is recorded as not
   computable (counted as not reproduced) and the fit's other checks stand.
 
+HistoryRates' order is chosen by PSIS-LOO (on the intervals all the orders model) among the
+orders of the jittered race fitted to a window (``history2_gauss``, ``history4_gauss``, the
+default ``HistoryRates()``, and ``history8_gauss``): the row ``history_loo`` of the tables.
+
 External reference: pointprocess 0.1.1's ``compute_full_regression`` (IG, AR order 9, 60 s
 local windows, delta 5 ms, right censoring, alpha 0.02) on the same window; its KS is computed
 here with the standard statistic from its ``taus`` (u = 1 - exp(-tau)), not its reported
