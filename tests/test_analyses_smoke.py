@@ -40,9 +40,9 @@ def test_scripts_found():
     assert {"01", "02", "03", "05"} <= stems
 
 
-#: Scripts whose quick run alone takes minutes on 2 cores (several fits, or ECG detection):
-#: their smoke runs are in the slow suite (`make test-slow`).
-SLOW = {"10_model_adequacy", "14_pressure_baroreflex", "15_rounded_coverage"}
+#: Scripts whose quick run alone takes more than half a minute on 2 cores (several fits, or
+#: ECG detection): their smoke runs are in the slow suite (`make test-slow`).
+SLOW = {"05_cohort", "10_model_adequacy", "14_pressure_baroreflex", "15_rounded_coverage"}
 
 
 @pytest.mark.parametrize(

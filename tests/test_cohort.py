@@ -173,6 +173,7 @@ def test_process_pool_gives_the_sequential_numbers(sequential, pooled):
     np.testing.assert_allclose(one, _by_record(sequential[1].table)["nsr001"][cols].astype(float))
 
 
+@pytest.mark.slow  # ~100 s: worker processes start and import the stack (the pool test is fast)
 def test_dask_local_cluster(tmp_path, sequential, pooled):
     pytest.importorskip("distributed", reason="dask.distributed not installed (cardiotone[dask])")
     res = fit_cohort(["nsr001", "nsr002", "chf201"], out=tmp_path, executor="dask", jobs=2, **TINY)

@@ -425,28 +425,22 @@ def _kill_and_resume(tmp_path):
     return killed_at, done.stdout.split(), h5
 
 
-def test_resume_after_sigkill(tmp_path):
+@pytest.mark.slow
+def test_resumed_run_equals_uninterrupted_pool_run(tmp_path):
+    """A run SIGKILLed once its backend holds a checkpoint resumes from there, converges, and
+    draws exactly the numbers of an uninterrupted one (here with the ensembles in a process
+    pool); a backend holding another run is refused. (The fast suite resumes through the
+    CLI: test_cli_fit.py.)"""
+    import multiprocessing
+
     killed_at, (resumed_at, converged), h5 = _kill_and_resume(tmp_path)
     assert killed_at > 0
     assert int(resumed_at) == killed_at and converged == "True"
     assert _iterations(h5) > killed_at
-    draws = np.load(tmp_path / "a.npy")
-    assert draws.shape[1] == 6 and np.all(np.isfinite(draws))
-    # a backend holding another run is refused
-    model = ConstantRates()
-    with pytest.raises(BadInput, match="holds a different run"):
-        fit(model, _simulate(model, TRUTH, 400, 5), rng=11, nwalkers=14, backend=h5)
-
-
-@pytest.mark.slow
-def test_resumed_run_equals_uninterrupted_pool_run(tmp_path):
-    """A killed and resumed run draws exactly the numbers of an uninterrupted one, here with
-    the ensembles in a process pool."""
-    import multiprocessing
-
-    _kill_and_resume(tmp_path)
     model = ConstantRates()
     data = _simulate(model, TRUTH, 400, 5)
+    with pytest.raises(BadInput, match="holds a different run"):
+        fit(model, data, rng=11, nwalkers=14, backend=h5)
     with multiprocessing.get_context("spawn").Pool(2) as pool:
         ref = fit(model, data, rng=11, nwalkers=12, chains=2, progress=False, pool=pool)
     np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), ref.draws())
