@@ -16,8 +16,8 @@ model, with ``_common.FIT_SETTINGS["cohort"]``:
   computable (counted as not reproduced) and the fit's other checks stand.
 
 HistoryRates' order is chosen by PSIS-LOO (on the intervals all the orders model) among the
-orders of the jittered race fitted to a window (``history2_gauss``, ``history4_gauss``, the
-default ``HistoryRates()``, and ``history8_gauss``): the row ``history_loo`` of the tables.
+orders of the jittered race fitted to a window (``history2_gauss``, ``history4_gauss`` and
+``history8_gauss``, the default ``HistoryRates()``): the row ``history_loo`` of the tables.
 
 External reference: pointprocess 0.1.1's ``compute_full_regression`` (IG, AR order 9, 60 s
 local windows, delta 5 ms, right censoring, alpha 0.02) on the same window; its KS is computed
@@ -99,6 +99,7 @@ DEFAULT_MODELS = (
     "history4",
     "history2_gauss",
     "history4_gauss",
+    "history8_gauss",
     "igar9",
 )
 
@@ -373,13 +374,13 @@ def with_loo_order(records: list[dict]) -> list[dict]:
     """Each record with ``history_loo``: the jittered race (``history<p>_gauss``) at the order
     PSIS-LOO prefers among the orders fitted to that window (item 4 of the study: the order is
     chosen by LOO), its choice and the orders compared recorded with it; only on windows where
-    the default order (``HistoryRates()``, history4_gauss) was fitted."""
+    the default order (``HistoryRates()``, history8_gauss) was fitted."""
     orders = [m for m in make_models() if m.startswith("history") and m.endswith("_gauss")]
     out = []
     for r in records:
         tot = common_elpd(r, orders)
         r = dict(r)
-        if "history4_gauss" in tot:
+        if "history8_gauss" in tot:
             best = max(tot, key=tot.get)
             r["history_loo"] = {**r[best], "chosen": best, "compared": sorted(tot)}
         out.append(r)
@@ -512,7 +513,7 @@ def main(argv=None):
         f"statistic. Fits: {describe_fit(args.quick)}. pointprocess: full regression, IG, AR 9, "
         "60 s windows; KS from its taus by the standard statistic. history_loo: per window, "
         "the history<p>_gauss whose order PSIS-LOO prefers among those fitted to it, on the "
-        "windows where the default order 4 was fitted (loo.md names the choice).",
+        "windows where the default order 8 was fitted (loo.md names the choice).",
     )
     winners, loo = loo_winners(records, all_models)
     write_table(

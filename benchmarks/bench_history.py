@@ -14,7 +14,7 @@
 - HistoryRates(order=2, thresholds="gaussian"), 1000 x 64: the compiled kernel
   (``history_gauss``) against the numpy route, censored and density (no target).
 - Converged fits of nsr001's first 1000 intervals: HistoryRates(order=2) with fixed and with
-  Gaussian thresholds and the default HistoryRates() (order 4, Gaussian; targets <= 30 s) and
+  Gaussian thresholds and the default HistoryRates() (order 8, Gaussian; targets <= 30 s) and
   IG-AR(9), package defaults; and HistoryRates(order=2)
   on the whole record (target <= 10 min).
 
@@ -179,7 +179,7 @@ def figures(quick: bool) -> list[Figure]:
     for label, m, target in (
         ("HistoryRates(2)", HistoryRates(order=2, thresholds="fixed"), 30.0),
         ("HistoryRates(2, gaussian)", HistoryRates(order=2, thresholds="gaussian"), 30.0),
-        ("HistoryRates() (order 4, gaussian)", HistoryRates(), 30.0),
+        ("HistoryRates() (order 8, gaussian)", HistoryRates(), 30.0),
         ("InverseGaussianAR(9)", InverseGaussianAR(order=9), None),
     ):
         wall, ok, note = _fit(m, data, quick)

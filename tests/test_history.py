@@ -302,7 +302,7 @@ def test_command_line_names():
     from cardiotone.workflow import make_model
 
     default = make_model("history", likelihood="density")
-    assert (default.order, default.thresholds, default.likelihood) == (4, "gaussian", "density")
+    assert (default.order, default.thresholds, default.likelihood) == (8, "gaussian", "density")
     assert default.config() == HistoryRates(likelihood="density").config()
     fixed = make_model("history-fixed")
     assert (fixed.order, fixed.thresholds, fixed.rate_feedback) == (2, "fixed", False)

@@ -96,7 +96,7 @@ def make_model(name: str, *, likelihood: str = "censored"):
         return models.FeedbackRates(likelihood=likelihood)
     if name == "modulated":
         return models.ModulatedRates(likelihood=likelihood)
-    if name == "history":  # the study's configuration: order 4, Gaussian thresholds
+    if name == "history":  # the study's configuration: order 8, Gaussian thresholds
         return models.HistoryRates(likelihood=likelihood)
     if name == "history-fixed":  # order 2, fixed thresholds: the tracking default, fast
         return models.HistoryRates(order=2, thresholds="fixed", likelihood=likelihood)

@@ -76,13 +76,12 @@ class HistoryRates(Model):
     ----------
     order : int
         p, the number of past intervals the thresholds (and rates) depend on; 1..30.
-        The defaults (order 4, Gaussian thresholds) are the configuration the cohort study
-        (``analyses/10_model_adequacy.py``) finds best: PSIS-LOO ranks it above order 2 (fixed
-        or Gaussian thresholds) on 10 of the 11 windows where both were fitted, and its
-        rescaled intervals are inside the KS band on all it was fitted to (order 2 with fixed
-        thresholds: 2 of 7). The least-squares
-        order screen of all 83 windows leaves white residuals at order 4 on 80 of 83 and at
-        order 2 on 53 (see RESULTS.md).
+        The defaults (order 8, Gaussian thresholds) are the configuration the cohort study
+        (``analyses/10_model_adequacy.py``) finds best: Gaussian thresholds lead fixed ones by
+        PSIS-LOO wherever both were fitted and are inside the KS band on every window (fixed:
+        2 of 7); order 8 leads order 4 by LOO on every window where both were fitted, and
+        order 4 leads order 2 on 10 of 11. Order 8 is the least order whose least-squares
+        residuals are white on all 83 windows (order 4: 80, order 2: 53; RESULTS.md).
     center : float, optional
         c (s), subtracted from the past intervals. None: the mean RR of the data the model is
         fitted to (``cardiotone.fit`` binds it through :meth:`bind`, so it is recorded in the
@@ -111,7 +110,7 @@ class HistoryRates(Model):
 
     def __init__(
         self,
-        order: int = 4,
+        order: int = 8,
         center: float | None = None,
         thresholds: str = "gaussian",
         likelihood: str = "censored",
