@@ -94,6 +94,7 @@ def make_models() -> dict:
 
 DEFAULT_MODELS = (
     "constant",
+    "feedback",
     "history1",
     "history2",
     "history4",
