@@ -74,6 +74,28 @@ def test_grid_quantiles_of_a_known_law():
     np.testing.assert_allclose(np.log(q), np.log(exact), atol=0.02)
 
 
+def test_grid_stays_inside_the_model_support():
+    """A tracked jitter is cut where it would reach T_sym / 6 (HistoryRates' support with
+    Gaussian thresholds), the rates' axes are not cut, and two tracked parameters that
+    constrain each other are refused."""
+    from cardiotone import priors
+
+    model = HistoryRates(2, thresholds="gaussian", center=0.8)
+    pri = priors.resolve(model)
+    static = np.array([1.0, 50.0, 0.5, 0.3, 0.6, 0.7, 0.3, 0.1, 0.02])
+    names = list(model.param_names)
+    cols = [names.index("lam_int"), names.index("jitter")]
+    g = _gridfilter.make_grid(model, pri, static, cols, ("lam_int", "jitter"), 15, 2.5)
+    jit = np.exp(g.axes[1])
+    assert jit.max() < 0.3 / 6 < 0.02 * np.exp(2.5) and jit.max() > 0.049
+    assert jit.min() == pytest.approx(0.02 * np.exp(-2.5))
+    np.testing.assert_allclose(np.exp(g.axes[0][[0, -1]]), 50.0 * np.exp([-2.5, 2.5]))
+    assert np.all(model.support(g.rows))
+    both = [names.index("T_sym"), names.index("jitter")]
+    with pytest.raises(BadInput, match="leaves the model's support"):
+        _gridfilter.make_grid(model, pri, static, both, ("T_sym", "jitter"), 15, 2.5)
+
+
 @pytest.fixture(scope="module")
 def sine_track():
     model = HistoryRates(2, thresholds="fixed", center=0.9)

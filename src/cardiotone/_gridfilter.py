@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .errors import BadInput
 from .trackresult import QUANTILES
 
 __all__ = ["Grid", "backward", "edge_mass", "forward", "initial_law", "make_grid", "quantiles",
@@ -168,18 +169,50 @@ def quantiles(gamma, grid: Grid, names):
     return out
 
 
+#: Points per tracked axis on which the model's support is searched (see make_grid).
+SUPPORT_PROBES = 2001
+
+
+def _support_cut(model, static, c, a, b):
+    """[a, b] (log values of parameter column c) cut to the run around the static value where
+    theta, the other parameters static, is in the model's support (e.g. HistoryRates'
+    jitter < T_sym / 6)."""
+    z = np.linspace(a, b, SUPPORT_PROBES)
+    rows = np.tile(static, (z.size, 1))
+    rows[:, c] = np.exp(z)
+    ok = np.asarray(model.support(rows), dtype=bool)
+    i = int(np.argmin(np.abs(z - np.log(static[c]))))
+    if not ok[i]:
+        raise BadInput(f"the static estimate of {model.param_names[c]} is outside the support")
+    lo, hi = i, i
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < z.size - 1 and ok[hi + 1]:
+        hi += 1
+    return z[lo], z[hi]
+
+
 def make_grid(model, pri, static, cols, tracked, n, span) -> Grid:
+    """The grid: per tracked parameter, ``n`` log-spaced points over +-``span`` around its
+    static value, cut to its prior's support and to the model's support along that axis
+    (the other parameters static). A grid point the cut axes still leave outside the support
+    (two tracked parameters constraining each other) is refused."""
     axes = []
     for c, name in zip(cols, tracked, strict=True):
         lo, hi = (float(v) for v in pri[name].support())
         centre = np.log(static[c])
         a = max(centre - span, np.log(max(lo, 1e-12)))
         b = min(centre + span, np.log(hi) if np.isfinite(hi) else np.inf)
-        axes.append(np.linspace(a, b, n))
+        axes.append(np.linspace(*_support_cut(model, static, c, a, b), n))
     mesh = np.meshgrid(*axes, indexing="ij")
     rows = np.tile(static, (mesh[0].size, 1))
     for c, m in zip(cols, mesh, strict=True):
         rows[:, c] = np.exp(m.ravel())
+    if not np.all(model.support(rows)):
+        raise BadInput(
+            f"the grid of {' x '.join(tracked)} leaves the model's support where both move; "
+            "track one of them, or a narrower span"
+        )
     der = {}
     for name, val in model.derived(rows).items():
         val = np.asarray(val, dtype=np.float64)
