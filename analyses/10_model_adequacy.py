@@ -40,6 +40,7 @@ import os
 import sys
 import time
 import warnings
+from collections import Counter
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -374,8 +375,8 @@ def common_elpd(r: dict, models) -> dict:
 def with_loo_order(records: list[dict]) -> list[dict]:
     """Each record with ``history_loo``: the jittered race (``history<p>_gauss``) at the order
     PSIS-LOO prefers among the orders fitted to that window (item 4 of the study: the order is
-    chosen by LOO), its choice and the orders compared recorded with it; only on windows where
-    the default order (``HistoryRates()``, history8_gauss) was fitted."""
+    chosen by LOO), with its choice; only on windows where the default order
+    (``HistoryRates()``, history8_gauss) was fitted."""
     orders = [m for m in make_models() if m.startswith("history") and m.endswith("_gauss")]
     out = []
     for r in records:
@@ -383,7 +384,7 @@ def with_loo_order(records: list[dict]) -> list[dict]:
         r = dict(r)
         if "history8_gauss" in tot:
             best = max(tot, key=tot.get)
-            r["history_loo"] = {**r[best], "chosen": best, "compared": sorted(tot)}
+            r["history_loo"] = {**r[best], "chosen": best}
         out.append(r)
     return out
 
@@ -586,10 +587,13 @@ def main(argv=None):
             "order_screen": screen_summary,
             "models": table.to_dict(orient="records"),
             "loo_winners": loo["winners"],
-            "history_order_by_loo": {
-                m: sum(r.get("history_loo", {}).get("chosen") == m for r in records)
-                for m in sorted({r["history_loo"]["chosen"] for r in records if "history_loo" in r})
-            },
+            "history_order_by_loo": dict(
+                sorted(
+                    Counter(
+                        r["history_loo"]["chosen"] for r in records if "history_loo" in r
+                    ).items()
+                )
+            ),
             "history_ahead_of_igar": {
                 "n": len(loo["history_ahead_of_igar"]),
                 "ahead": int(np.sum(loo["history_ahead_of_igar"])),

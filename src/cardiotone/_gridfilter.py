@@ -184,12 +184,9 @@ def _support_cut(model, static, c, a, b):
     i = int(np.argmin(np.abs(z - np.log(static[c]))))
     if not ok[i]:
         raise BadInput(f"the static estimate of {model.param_names[c]} is outside the support")
-    lo, hi = i, i
-    while lo > 0 and ok[lo - 1]:
-        lo -= 1
-    while hi < z.size - 1 and ok[hi + 1]:
-        hi += 1
-    return z[lo], z[hi]
+    bad = np.flatnonzero(~ok)
+    below, above = bad[bad < i], bad[bad > i]
+    return z[below[-1] + 1 if below.size else 0], z[above[0] - 1 if above.size else -1]
 
 
 def make_grid(model, pri, static, cols, tracked, n, span) -> Grid:
