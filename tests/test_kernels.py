@@ -181,3 +181,36 @@ def test_history_gauss_equals_direct_route(likelihood, rng):
     assert fin.mean() > 0.5 and (direct[fin] < -300).any()
     rtol = np.where(direct[fin] > -300, 1e-12, 1e-10)
     assert np.all(np.abs(fast[fin] - direct[fin]) <= rtol * np.abs(direct[fin]) + 1e-12)
+
+
+@pytest.mark.parametrize("likelihood", ["censored", "density"])
+def test_history_gauss_pit_parts_equal_the_closed_forms(likelihood, rng):
+    """The compiled PIT parts of Gaussian thresholds (tracking's one-step PIT) against the
+    ``thresholds`` closed forms on the shifted edges: F at the bin's lower edge and the bin's
+    mass (0 for the density) to 1e-12, over the rows of the kernel test above."""
+    data = _data(rng)
+    model = HistoryRates(order=2, center=0.1, thresholds="gaussian", likelihood=likelihood)
+    theta = np.array(
+        [
+            [*(Lam * SHARES), *T, *a, jitter]
+            for jitter, Lam, a in itertools.product(
+                (1e-4, 0.003, 0.02, 0.05), (0.5, 5.0, 40.0, 300.0), ((0.6, 0.25), (-0.3, 0.1))
+            )
+        ]
+    )
+    lower, mass = model.pit_parts(theta, data)
+    rr = data.rr
+    X = np.stack([rr[1:-1] - 0.1, rr[:-2] - 0.1], axis=1)
+    r, s = rr[2:], theta[:, 6:8] @ X.T
+    half = data.resolution / 2 if likelihood == "censored" else 0.0
+    args = (theta[:, None, 0:3], theta[:, None, 3:6], np.repeat(theta[:, None, 8:9], 3, -1))
+    lo = np.maximum(r - half, 0.0) - s
+    want_lower = th.cdf(lo, *args, kind="gaussian")
+    np.testing.assert_allclose(lower, want_lower, rtol=1e-12, atol=1e-14)
+    if likelihood == "censored":
+        want_mass = np.exp(th.log_bin_prob(lo, r + half - s, *args, kind="gaussian"))
+        np.testing.assert_allclose(mass, want_mass, rtol=1e-10, atol=1e-14)
+        assert (mass > 1e-3).mean() > 0.2
+    else:
+        assert not mass.any()
+    assert np.mean((lower > 0.01) & (lower < 0.99)) > 0.1

@@ -19,7 +19,7 @@ import numpy as np
 
 from ._kernels import _phi_pair, _shift, as_f64, log_ndtr
 
-__all__ = ["history_gauss"]
+__all__ = ["history_gauss", "history_gauss_parts"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -67,27 +67,59 @@ def _gauss_logpdf(y, log_lam, T, sigma, Lam):
 
 
 @numba.njit(cache=True, nogil=True)
+def _gauss_row(lam_b):
+    """Total rate, channel shares and log rates of one row."""
+    Lam = lam_b[0] + lam_b[1] + lam_b[2]
+    p, log_lam = np.empty(3), np.empty(3)
+    for i in range(3):
+        log_lam[i] = math.log(lam_b[i]) if lam_b[i] > 0.0 else -math.inf
+        p[i] = math.exp(log_lam[i] - math.log(Lam))
+    return Lam, p, log_lam
+
+
+@numba.njit(cache=True, nogil=True)
+def _gauss_bin(lo, hi, p, T, sigma, Lam):
+    """F(lo) and F(hi) - F(lo) (clipped to [0, 1]; the difference from the survival
+    functions where F(hi) > 1/2, where 1 - F does not cancel)."""
+    f_hi, s_hi = _gauss_sums(hi, p, T, sigma, Lam)
+    f_lo, s_lo = _gauss_sums(lo, p, T, sigma, Lam)
+    f_hi, f_lo = min(max(f_hi, 0.0), 1.0), min(max(f_lo, 0.0), 1.0)
+    return f_lo, (s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo)
+
+
+@numba.njit(cache=True, nogil=True)
 def _gauss_kernel(r, X, a, lam, T, sigma, half):
     B, M = a.shape[0], r.shape[0]
     out = np.empty((B, M))
-    p, log_lam = np.empty(3), np.empty(3)
     for b in range(B):
-        Lam = lam[b, 0] + lam[b, 1] + lam[b, 2]
-        for i in range(3):
-            log_lam[i] = math.log(lam[b, i]) if lam[b, i] > 0.0 else -math.inf
-            p[i] = math.exp(log_lam[i] - math.log(Lam))
+        Lam, p, log_lam = _gauss_row(lam[b])
         Tb, sb = T[b], sigma[b]
         for m in range(M):
             s = _shift(a, X, b, m)
             if half == 0.0:
                 out[b, m] = _gauss_logpdf(r[m] - s, log_lam, Tb, sb, Lam)
                 continue
-            f_hi, s_hi = _gauss_sums(r[m] + half - s, p, Tb, sb, Lam)
-            f_lo, s_lo = _gauss_sums(max(r[m] - half, 0.0) - s, p, Tb, sb, Lam)
-            f_hi, f_lo = min(max(f_hi, 0.0), 1.0), min(max(f_lo, 0.0), 1.0)
-            diff = s_lo - s_hi if f_hi > 0.5 else f_hi - f_lo
+            diff = _gauss_bin(max(r[m] - half, 0.0) - s, r[m] + half - s, p, Tb, sb, Lam)[1]
             out[b, m] = math.log(diff) if diff > 0.0 else -math.inf
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _gauss_parts_kernel(r, X, a, lam, T, sigma, half):
+    B, M = a.shape[0], r.shape[0]
+    lower, mass = np.empty((B, M)), np.zeros((B, M))
+    for b in range(B):
+        Lam, p, _ = _gauss_row(lam[b])
+        Tb, sb = T[b], sigma[b]
+        for m in range(M):
+            s = _shift(a, X, b, m)
+            lo = max(r[m] - half, 0.0) - s
+            if half == 0.0:
+                lower[b, m] = min(max(_gauss_sums(lo, p, Tb, sb, Lam)[0], 0.0), 1.0)
+                continue
+            f_lo, diff = _gauss_bin(lo, r[m] + half - s, p, Tb, sb, Lam)
+            lower[b, m], mass[b, m] = f_lo, max(diff, 0.0)
+    return lower, mass
 
 
 def history_gauss(r, X, a, lam, T, sigma, half: float) -> np.ndarray:
@@ -114,3 +146,16 @@ def history_gauss(r, X, a, lam, T, sigma, half: float) -> np.ndarray:
     ndarray (B, M); -inf where the probability is 0.
     """
     return _gauss_kernel(*as_f64(r, X, a, lam, T, sigma), float(half))
+
+
+def history_gauss_parts(r, X, a, lam, T, sigma, half: float) -> tuple[np.ndarray, np.ndarray]:
+    """The PIT parts of every interval under HistoryRates with Gaussian thresholds, for
+    every row: F_k at the bin's lower edge max(r - half, 0) and the bin's mass (0 for the
+    density, ``half`` = 0, where the lower edge is r itself). Arguments as
+    :func:`history_gauss`.
+
+    Returns
+    -------
+    lower, mass : ndarray (B, M)
+    """
+    return _gauss_parts_kernel(*as_f64(r, X, a, lam, T, sigma), float(half))

@@ -376,6 +376,11 @@ class HistoryRates(Model):
             lam, T, a = flat[:, 0:3], flat[:, 3:6], flat[:, 6 : 6 + self.order]
             lower = _kernels.history_eq16_cdf(lo_r, prep.X, a, lam, T)
             mass = np.exp(self._terms(flat, prep, "auto")) if h else np.zeros_like(lower)
+        elif not self.rate_feedback and self.thresholds == "gaussian":
+            lam, T, a, _, _, shape = self._split(flat)
+            lower, mass = _gauss_kernel.history_gauss_parts(
+                prep.r, prep.X, a, lam, T, shape[:, 0], h
+            )
         else:
             s, lam, T, kappa = self._per_interval(flat, prep.X)
             lam_b = lam if lam.ndim == 3 else lam[:, None, :]
