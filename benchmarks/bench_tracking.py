@@ -1,8 +1,8 @@
 """Tone trajectories (:func:`cardiotone.track`) through the whole of nsr001.
 
-- ``track`` with the defaults (HistoryRates(2), tracked lam_sym and lam_vag on a 40 x 40 grid,
-  phi and sigma by empirical Bayes on 4000 intervals) over the whole cleaned record (~1.06e5
-  intervals): target <= 10 min on 2 cores. Peak memory (RSS growth of this process) and the
+- ``track`` with the defaults (``HistoryRates()``, order 8 with jittered thresholds, tracked
+  lam_int and jitter on a 40 x 40 grid, phi and sigma by empirical Bayes on 4000 intervals)
+  over the whole cleaned record (~1.06e5 intervals): target <= 10 min on 2 cores. Peak memory (RSS growth of this process) and the
   segment-KS share go in the note.
 - Baseline in the same run: one ConstantRates fit of the same record (package defaults).
 
@@ -38,7 +38,8 @@ def figures(quick: bool) -> list[Figure]:
     base = time.perf_counter() - t0
     return [
         Figure(
-            name=f"track() nsr001, {len(data)} intervals (HistoryRates(2), lam_sym x lam_vag)",
+            name=f"track() nsr001, {len(data)} intervals ({tr.meta['model_description']}, "
+            f"{' x '.join(tr.meta['tracked'])})",
             ours_s=wall,
             baseline="one ConstantRates fit of the same data",
             baseline_s=base,

@@ -16,7 +16,7 @@ from cardiotone.cli import main
 from cardiotone.track_report import tracking_night_band
 from cardiotone.trackresult import Track, load_track
 
-FAST = ["--beats", "1500", "--grid", "12", "--no-progress"]
+FAST = ["--model", "history-fixed", "--beats", "1500", "--grid", "12", "--no-progress"]
 
 
 def _run(capsys, *argv):
@@ -91,7 +91,7 @@ def test_a_checkpoint_of_another_run_is_refused(tracked, tmp_path, capsys):
     "argv, needle",
     [
         (["track", "nsr999", "--no-download", "--out", "o"], "nsr999"),
-        (["track", "nsr001", "--no-download", "--grid", "5", "--out", "o", *FAST[:2]], "grid"),
+        (["track", "nsr001", "--no-download", "--grid", "5", "--out", "o", *FAST[2:4]], "grid"),
         (["track", "nsr001", "--no-download", "--out", "/proc/no/such", *FAST], "/proc"),
     ],
 )
@@ -144,6 +144,7 @@ def test_night_band_falls_back_to_lowest_heart_rate():
 def test_cohort_track_writes_track_folders_and_the_table(tmp_path, capsys):
     out = tmp_path / "cohort"
     argv = ["cohort", "nsr2db", "--records", "nsr001", "nsr002", "--track", "--grid", "10",
+            "--model", "history-fixed",
             "--beats", "1200", "--quiet", "--out", str(out)]  # fmt: skip
     code, stdout, err = _run(capsys, *argv)
     assert code == 0, err

@@ -200,3 +200,22 @@ def test_bad_input():
         ct.track(data, grid=3, progress=False)
     with pytest.raises(BadInput, match="RRSeries"):
         ct.track(data.rr, progress=False)
+
+
+def test_default_tracking_model_and_parameters():
+    # the adequacy study's race (order 8, jittered thresholds) and what it identifies
+    model = tracking.default_model()
+    assert model.config() == HistoryRates().config()
+    assert (model.order, model.thresholds) == (8, "gaussian")
+    assert tracking.default_tracked(model) == ("lam_int", "jitter")
+    assert tracking.default_tracked(HistoryRates(2, thresholds="fixed")) == ("lam_sym", "lam_vag")
+    from cardiotone.workflow import TRACK_MODEL_NAMES, make_track_model
+
+    assert TRACK_MODEL_NAMES == ("history", "history-fixed")
+    assert make_track_model("history").config() == model.config()
+    fixed = make_track_model("history-fixed")
+    assert (fixed.order, fixed.thresholds) == (2, "fixed")
+    with pytest.raises(BadInput, match="unknown tracking model 'igar'"):
+        make_track_model("igar")
+    with pytest.raises(BadInput, match="cohort --track follows one of history, history-fixed"):
+        ct.fit_cohort(["nsr001"], out="unused", model="constant", track=True, progress=False)

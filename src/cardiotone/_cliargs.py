@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 from .cohort import EXECUTORS
-from .workflow import MODEL_NAMES
+from .workflow import MODEL_NAMES, TRACK_MODEL_NAMES
 
 __all__ = [
     "BEATS",
@@ -142,6 +142,15 @@ WINDOW = (
 )
 
 MODEL = option("--model", replay="always", choices=MODEL_NAMES, default="constant", help="model")
+TRACK_MODEL = option(
+    "--model",
+    replay="always",
+    choices=TRACK_MODEL_NAMES,
+    default="history",
+    help="tracking model: history (HistoryRates(), order 8 with jittered thresholds, tracking "
+    "lam_int and the jitter; default) or history-fixed (order 2, fixed thresholds, tracking "
+    "lam_sym and lam_vag; faster, fails time rescaling on real records)",
+)
 LIKELIHOOD = option(
     "--likelihood",
     replay="always",

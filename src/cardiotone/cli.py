@@ -42,6 +42,7 @@ from ._cliargs import (
     SAMPLER,
     SEED,
     START,
+    TRACK_MODEL,
     WINDOW,
     Option,
     add_options,
@@ -257,6 +258,7 @@ def _fit(args: argparse.Namespace) -> int:
     options=(
         *RECORD,
         *WINDOW,
+        TRACK_MODEL,
         GRID,
         SEED.but(default=0, help="seed of the static mode search and the PIT (default 0)"),
         FORCE.but(help="overwrite a non-empty --out folder (a checkpoint in it is dropped)"),
@@ -274,6 +276,7 @@ def _track(args: argparse.Namespace) -> int:
             args.out,
             seed=args.seed,
             grid=args.grid,
+            model=args.model,
             force=args.force,
             progress=not args.quiet,
             command=replay(args),
@@ -486,7 +489,11 @@ def _demo(args: argparse.Namespace) -> int:
     options=(
         option("db", nargs="+", metavar="DB", help="databases to fit (nsr2db chf2db ...)"),
         option("--records", nargs="+", metavar="R", help="only these records of the DBs"),
-        MODEL.but(help="model to fit"),
+        MODEL.but(
+            default=None,
+            help="model to fit (default constant); with --track, the tracking model: history "
+            "(default) or history-fixed",
+        ),
         LIKELIHOOD,
         START.but(help="first interval of each window"),
         BEATS.but(help="intervals per record (default: all)"),

@@ -228,11 +228,12 @@ def _write_track(task: _Task, folder: Path) -> None:
 
     s = task.settings
     seed = _record_seed(s["seed"], task.source)
-    command = f"cardiotone track {task.source} --grid {s['grid']} --seed {seed}" + "".join(
-        f" --{k} {s[k]}" for k in ("start", "beats") if s[k]
+    command = (
+        f"cardiotone track {task.source} --model {s['model']} --grid {s['grid']} --seed {seed}"
+        + "".join(f" --{k} {s[k]}" for k in ("start", "beats") if s[k])
     )
-    run_track(_load(task), folder, seed=seed, grid=s["grid"], force=True, progress=False,
-              command=command)  # fmt: skip
+    run_track(_load(task), folder, seed=seed, grid=s["grid"], model=s["model"], force=True,
+              progress=False, command=command)  # fmt: skip
 
 
 def _track_row(summary: Mapping[str, Any]) -> dict[str, Any]:
@@ -445,7 +446,7 @@ def fit_cohort(
     records: Iterable[str],
     *,
     out: str | os.PathLike,
-    model: str = "constant",
+    model: str | None = None,
     likelihood: str = "censored",
     start: int = 0,
     beats: int | None = None,
@@ -469,8 +470,11 @@ def fit_cohort(
         of RR text files.
     out : path
         Output folder (created); see the module docstring for its layout.
-    model, likelihood, start, beats, walkers, chains, max_steps
-        As for ``cardiotone fit``: the model name and likelihood, the window (first interval
+    model : str, optional
+        The model name as for ``cardiotone fit`` (default ``constant``); with ``track``, the
+        tracking model (:data:`~cardiotone.workflow.TRACK_MODEL_NAMES`, default ``history``).
+    likelihood, start, beats, walkers, chains, max_steps
+        As for ``cardiotone fit``: the likelihood, the window (first interval
         and number of intervals; ``beats=None`` fits the whole record) and the sampler
         settings (walkers and max_steps None: the defaults of :func:`cardiotone.fit`).
     seed : int
@@ -485,8 +489,7 @@ def fit_cohort(
         A progress bar over records (stderr).
     track : bool
         Track every record (:func:`cardiotone.track` on the window, as ``cardiotone track``
-        does) instead of fitting it; ``model``, ``likelihood`` and the sampler settings are
-        then unused.
+        does) instead of fitting it; ``likelihood`` and the sampler settings are then unused.
     grid : int
         Tracking grid points per tracked parameter (``track`` only).
 
@@ -509,6 +512,12 @@ def fit_cohort(
         raise BadInput(f"jobs={jobs!r} must be a positive integer")
     if scheduler is not None and executor != "dask":
         raise BadInput("--scheduler needs --executor dask")
+    from .workflow import TRACK_MODEL_NAMES
+
+    if track and (model or "history") not in TRACK_MODEL_NAMES:
+        raise BadInput(
+            f"cohort --track follows one of {', '.join(TRACK_MODEL_NAMES)}, not {model!r}"
+        )
     records = list(records)
     if not records:
         raise BadInput("the cohort has no records")
@@ -517,7 +526,7 @@ def fit_cohort(
     out.mkdir(parents=True, exist_ok=True)
     shutil.rmtree(out / PARTIAL, ignore_errors=True)  # leftovers of a killed run
     settings = {
-        "model": model,
+        "model": model or ("history" if track else "constant"),
         "likelihood": likelihood,
         "start": int(start),
         "beats": None if beats is None else int(beats),
@@ -527,7 +536,7 @@ def fit_cohort(
         "max_steps": max_steps,
     }
     if track:  # the settings a track depends on (a fit cohort's marker stays as it was)
-        settings = {k: settings[k] for k in ("start", "beats", "seed")}
+        settings = {k: settings[k] for k in ("model", "start", "beats", "seed")}
         settings |= {"mode": "track", "grid": int(grid)}
     rows: dict[str, dict[str, Any]] = {}  # by source, in the order given
     tasks = []

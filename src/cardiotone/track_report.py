@@ -210,6 +210,16 @@ def _identified(track) -> dict[str, Any]:
                 f"{name}: the walk sd sits at the upper end of its search range "
                 f"({SIGMA_RANGE[1]:g} per beat): the trajectory follows beat-to-beat noise."
             )
+    nerves = [n for n in ("lam_sym", "lam_vag") if n in track.static]
+    if nerves:
+        held = ", ".join(f"{n} = {track.static[n]:.4g} /s" for n in nerves)
+        lines.append(
+            f"{' and '.join(nerves)} are not tracked: they are held at their static estimates "
+            f"({held}) through the whole record, because window fits of this model do not "
+            "identify them (analyses/10). The page says nothing about how the sympathetic or "
+            "vagal tone moves; P_vag moves only through the tracked "
+            f"{' and '.join(meta['tracked'])}."
+        )
     gaps = meta.get("long_gaps", [])
     lines.append(
         f"{meta.get('impossible_intervals', 0)} intervals no grid point could produce "

@@ -2,9 +2,10 @@
 
 Method: a point-mass (grid) state-space filter and smoother
 -------------------------------------------------------------
-The tracked parameters (by default the sympathetic and vagal rates of the race with history,
-:class:`~cardiotone.models.HistoryRates`) are the state z_k = log(theta_k) of interval k; every
-other parameter phi (thresholds, the history filter, the intrinsic rate) is static::
+The tracked parameters (by default the total intrinsic rate and the threshold jitter of the
+race with history, :class:`~cardiotone.models.HistoryRates`, see :func:`default_tracked`) are
+the state z_k = log(theta_k) of interval k; every other parameter phi (thresholds, the history
+filter, the other rates) is static::
 
     z_k = z_{k-1} + sigma * eps_k,  eps_k ~ N(0, I)          (independent walks, per beat)
     RR_k | past, z_k ~ the model's conditional law at (z_k, phi)
@@ -79,9 +80,8 @@ from .records import RRSeries
 from .simulate import round_to_samples
 from .trackresult import QUANTILES, Track
 
-__all__ = ["DEFAULT_TRACKED", "default_model", "simulate_path", "track"]
+__all__ = ["default_model", "default_tracked", "simulate_path", "track"]
 
-DEFAULT_TRACKED = ("lam_sym", "lam_vag")
 SIGMA_RANGE = (1e-4, 0.5)  # per-beat walk sd in log units searched by the marginal likelihood
 BLOCK = 1000  # intervals per likelihood block
 EB_GRID = 20  # grid points per tracked parameter while phi and sigma are estimated
@@ -90,10 +90,34 @@ CHECKPOINT_EVERY = 20.0  # s between checkpoint writes
 
 
 def default_model():
-    """The default tracking model: HistoryRates(order=2, thresholds="fixed"), censored."""
+    """The default tracking model: ``HistoryRates()``, the race with history of the
+    model-adequacy study (order 8, Gaussian thresholds, censored).
+
+    Why: it is the race configuration that passes time rescaling on the cohort windows
+    (analyses/10: KS and lag-1 ACF inside their bands on every window fitted), where order 2
+    with fixed thresholds (``cardiotone track --model history-fixed``, 4-5x cheaper per grid
+    point)
+    left 0 of 105 segments of nsr001 inside the KS band.
+    """
     from .models import HistoryRates
 
-    return HistoryRates(order=2, thresholds="fixed")
+    return HistoryRates()
+
+
+def default_tracked(model) -> tuple[str, str]:
+    """The parameters tracked when ``track(tracked=None)``: ``("lam_int", "jitter")`` for a
+    model with jittered thresholds, else ``("lam_sym", "lam_vag")``.
+
+    Why: on the cohort windows the jittered race identifies its jitter (18 of 18 windows) and
+    lam_int (13 of 18), which carries nearly all of the total rate, but not lam_sym (1) or
+    lam_vag (0) (analyses/10, tones.md); tracking unidentified rates follows the prior's
+    drift, not the data (on nsr001's first 3000 intervals the segment KS was 0.073 and 0.045
+    tracking lam_sym and lam_vag, 0.044 and 0.029 tracking lam_int and jitter, band 0.043).
+    Models without a jitter track the two nerve rates, as the paper's tones are.
+    """
+    if "jitter" in model.param_names:
+        return ("lam_int", "jitter")
+    return ("lam_sym", "lam_vag")
 
 
 def simulate_path(model, theta, *, rng=None, resolution=None) -> RRSeries:
@@ -213,9 +237,10 @@ def track(
         A whole record (e.g. ``load_record("nsr001", db="nsr2db")``), cleaned.
     model : cardiotone.models.Model, optional
         A model with constant parameters and ``pit_parts`` (HistoryRates, ConstantRates).
-        None: :func:`default_model`, HistoryRates(order=2, thresholds="fixed").
+        None: :func:`default_model`, ``HistoryRates()`` (order 8, Gaussian thresholds).
     tracked : sequence of str, optional
         One or two positive parameters to track (walked in log). Default
+        :func:`default_tracked`: ``("lam_int", "jitter")`` with jittered thresholds, else
         ``("lam_sym", "lam_vag")``; the others are static.
     priors : mapping, optional
         Prior overrides (as :func:`cardiotone.fit`): the static mode search uses them, and the
@@ -267,7 +292,7 @@ def track(
     model.check_data(data)
     model = model.bind(data)
     pri = resolve(model, priors)
-    tracked = tuple(DEFAULT_TRACKED if tracked is None else tracked)
+    tracked = tuple(default_tracked(model) if tracked is None else tracked)
     if not 1 <= len(tracked) <= 2 or len(set(tracked)) != len(tracked):
         raise BadInput(f"tracked={tracked!r}: give one or two distinct parameter names")
     for name in tracked:
@@ -303,14 +328,19 @@ def track(
     if state.static is None:
         sub = _subsample(data, segments, fit_beats)
         post = _mcmc.LogPosterior(model, sub, pri)
+        eb_bar = _bar(progress, None, f"static parameters and walk sd of {data!r}", "pass")
         z_ends, _ = _mcmc.find_mode(post, np.random.default_rng([entropy, 0]), restarts=MODES)
         screened = []  # every distinct end of the searches, scored with sigma alone fitted
         for z in np.unique(np.round(z_ends, 6), axis=0):
             start = pri.from_unconstrained(z[None])[0][0]
             g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
-            screened.append((_empirical_bayes(model, pri, sub, start, cols, g, joint=False), g))
+            eb = _empirical_bayes(model, pri, sub, start, cols, g, joint=False, tick=eb_bar.update)
+            screened.append((eb, g))
         (start, _, _), g = max(screened, key=lambda x: x[0][2])
-        state.static, state.sigma, _ = _empirical_bayes(model, pri, sub, start, cols, g)
+        state.static, state.sigma, _ = _empirical_bayes(
+            model, pri, sub, start, cols, g, tick=eb_bar.update
+        )
+        eb_bar.close()
         state.save(checkpoint)
     g = make_grid(model, pri, state.static, cols, tracked, grid, span)
     K1, K2 = walk_kernels(g.axes, state.sigma)
@@ -402,13 +432,16 @@ def track(
     )
 
 
-def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: Grid, joint: bool = True):
+def _empirical_bayes(
+    model, pri, sub: RRSeries, start, cols, g: Grid, joint: bool = True, tick=lambda: None
+):
     """phi, sigma and the objective at them: the filter's marginal likelihood on the subsample
     plus phi's log prior density (type-II maximum a posteriori), first sigma alone at ``start``
     (the terms computed once), then phi and sigma together by Nelder-Mead in the priors'
     unconstrained coordinates (``joint=False``: sigma alone, phi = ``start``, the screening of
     the starts). The grid ``g`` (placed around ``start``) stays fixed. Any
-    interval that phi makes impossible for every grid point makes the objective -inf."""
+    interval that phi makes impossible for every grid point makes the objective -inf.
+    ``tick()`` is called after every filter pass over the subsample (a progress bar)."""
     c = model.n_conditioning
     pieces = _segments(sub, 1e-3, c + 10, c)[0]
     free = np.array([j for j in range(model.ndim) if j not in cols])
@@ -425,6 +458,7 @@ def _empirical_bayes(model, pri, sub: RRSeries, start, cols, g: Grid, joint: boo
             if impossible.any():
                 return -np.inf
             tot += forward(init, L, K1, K2)[2]
+        tick()
         return tot
 
     fixed = [_block_terms(model, g.rows, sub, a, a, b, pit=False) for a, b in pieces]
@@ -532,7 +566,7 @@ def _maybe_save(state: _State, path, last: float) -> float:
     return last
 
 
-def _bar(progress: bool, total: int, desc: str):
+def _bar(progress: bool, total: int | None, desc: str, unit: str = "block"):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=desc, disable=not progress, unit="block", delay=1.0)
+    return tqdm(total=total, desc=desc, disable=not progress, unit=unit, delay=1.0)

@@ -32,10 +32,12 @@ from .report import Report, atomic_write, write_report
 __all__ = [
     "DEMO_TRUTH",
     "MODEL_NAMES",
+    "TRACK_MODEL_NAMES",
     "RunResult",
     "compare_runs",
     "demo",
     "make_model",
+    "make_track_model",
     "prepare_output",
     "rebuild_report",
     "run_fit",
@@ -54,6 +56,9 @@ MODEL_NAMES = (
     "history-fixed",
     "igar",
 )
+
+#: The models ``cardiotone track`` (and ``cohort --track``) can follow (:func:`make_track_model`).
+TRACK_MODEL_NAMES = ("history", "history-fixed")
 
 #: Known tones of ``cardiotone demo`` (rates 1/s, thresholds s): mean RR 0.842 s (71 beats/min).
 DEMO_TRUTH = {
@@ -103,6 +108,18 @@ def make_model(name: str, *, likelihood: str = "censored"):
     if name == "igar":
         return models.InverseGaussianAR(likelihood=likelihood)
     raise BadInput(f"unknown model {name!r}; choose one of {', '.join(MODEL_NAMES)}")
+
+
+def make_track_model(name: str):
+    """The tracking model a command-line name stands for (see :data:`TRACK_MODEL_NAMES`):
+    ``history``, :func:`cardiotone.tracking.default_model`, or ``history-fixed``."""
+    if name == "history":
+        from .tracking import default_model
+
+        return default_model()
+    if name == "history-fixed":
+        return make_model(name)
+    raise BadInput(f"unknown tracking model {name!r}; choose one of {', '.join(TRACK_MODEL_NAMES)}")
 
 
 def prepare_output(
@@ -292,13 +309,15 @@ def run_track(
     *,
     seed=0,
     grid: int = 40,
+    model: str = "history",
     force: bool = False,
     progress: bool = True,
     command: str | None = None,
 ):
-    """Track the tones of ``data`` (:func:`cardiotone.track`, default model and settings but
-    ``grid``) and write the track folder ``out`` (see the module docstring for the files and
-    the resume rule).
+    """Track the tones of ``data`` (:func:`cardiotone.track`, default settings but ``grid``)
+    with the tracking model named ``model`` (:func:`make_track_model`:
+    ``history``, the default, or ``history-fixed``) and write the track folder ``out`` (see
+    the module docstring for the files and the resume rule).
 
     Returns
     -------
@@ -309,12 +328,13 @@ def run_track(
     from .track_report import write_track_report
     from .tracking import track
 
+    tracking_model = make_track_model(model)
     out = Path(out)
     ckpt = out / TRACK_CHECKPOINT
     resume = ckpt.is_file() and not force
     prepare_output(out, force=force, resume=resume, outputs=_TRACK_OUTPUTS, resume_hint="")
     t0 = time.perf_counter()
-    result = track(data, grid=grid, rng=seed, progress=progress, checkpoint=ckpt)
+    result = track(data, tracking_model, grid=grid, rng=seed, progress=progress, checkpoint=ckpt)
     seconds = time.perf_counter() - t0
     result.save(out / "track.nc")
     report = write_track_report(result, out, command=command, timings={"track_s": seconds})
