@@ -1,17 +1,22 @@
-"""Night and day: does the "vagal" channel of the tracked race behave as vagal physiology does?
+"""Night and day: do the tracked functions of the race behave as vagal physiology does?
 
 Vagal tone dominates in sleep. Per record of nsr2db, nsrdb (healthy) and chf2db (heart
 failure), the whole cleaned record is tracked with :func:`cardiotone.track` (package defaults:
-HistoryRates(2), lam_sym and lam_vag tracked on a 40 x 40 grid, phi and sigma by empirical
-Bayes) and the night band is taken as the tracking report takes it
+``HistoryRates()``, order 8 with jittered thresholds, lam_int and the jitter tracked on a
+40 x 40 grid, phi and sigma by empirical Bayes; lam_sym and lam_vag are static, since the
+window fits do not identify them) and the night band is taken as the tracking report takes it
 (:func:`cardiotone.track_report.tracking_night_band`: 00:00-06:00 by the header's clock where
 it gives a start time (nsrdb), else the 4-h window of lowest mean HR). Per record and per
-quantity (lam_vag, P_vag, lam_sym and the mean RR as the sanity check), the night value is the
-median over the night band's intervals of the posterior median, the day value the same over
-the rest of the record. Reported per database: the share of records with night > day, an
-exact two-sided sign test, the median log ratio night / day, and per record whether the
-tracked channel was identified (its band off the grid edge for >= 95% of the record) and the
-segment-KS share of the one-step PIT.
+quantity (the tracked lam_int and jitter, P_vag, which moves only through lam_int, and the
+mean RR as the sanity check), the night value is the median over the night band's intervals
+of the posterior median, the day value the same over the rest of the record. Reported per
+database: the share of records with night > day, an exact two-sided sign test, the median log
+ratio night / day, and per record whether each tracked parameter was identified (its band off
+the grid edge for >= 95% of the record) and the segment-KS share of the one-step PIT.
+
+Vagal dominance in sleep predicts a longer RR, a larger beat-to-beat variability (here the
+jitter: the threshold noise left after the history filter) and, were lam_vag identified, a
+larger P_vag at night. A cached track made with another model or tracked pair is redone.
 
 Tracks are cached per record in ``tracks/`` (the run resumes after a kill: finished records
 are read back, the record in flight resumes from its checkpoint). Writes ``records.csv``,
@@ -34,7 +39,8 @@ from _common import figure, parse, save_figure, write_json, write_table
 STEM = "12_night_day"
 SEED = 20261216
 DATABASES = ("nsrdb", "chf2db", "nsr2db")
-QUANTITIES = ("lam_vag", "P_vag", "lam_sym", "RR")
+TRACKED = ("lam_int", "jitter")  # cardiotone.tracking.default_tracked(default_model())
+QUANTITIES = (*TRACKED, "P_vag", "RR")
 
 
 def _extra(p):
@@ -59,13 +65,19 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     """Track one record (or read its cached track) and compare night with day."""
     import cardiotone
     from cardiotone.track_report import tracking_night_band
+    from cardiotone.tracking import default_model, default_tracked
 
     path = out / "tracks" / f"{db}_{rec}.nc"
     path.parent.mkdir(exist_ok=True)
     t0 = time.perf_counter()
-    if path.is_file() and not quick:
-        tr = cardiotone.load_track(path)
-    else:
+    model = default_model()
+    assert default_tracked(model) == TRACKED
+    tr = cardiotone.load_track(path) if path.is_file() and not quick else None
+    if tr is not None and (
+        tr.meta["model"]["name"] != model.config()["name"] or tuple(tr.meta["tracked"]) != TRACKED
+    ):
+        tr = None  # a track of an earlier default
+    if tr is None:
         data = cardiotone.load_record(rec, db=db, download=False)
         settings = {"grid": 10, "fit_beats": 800} if quick else {}
         if quick:
@@ -84,13 +96,12 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
         x = tr.rr if q == "RR" else tr.quantiles[tr.parameters.index(q), :, 1]
         row[f"{q}_night"] = float(np.median(x[ok & in_night]))
         row[f"{q}_day"] = float(np.median(x[ok & ~in_night]))
-    edge = tr.meta.get("edge_mass", {})
-    for name in ("lam_vag", "lam_sym"):
-        e = edge.get(name, {"low": np.nan, "high": np.nan})
-        row[f"{name}_identified"] = bool(e["low"] + e["high"] <= 0.05)
+    edge = tr.meta["edge_mass"]
+    for name in TRACKED:
+        row[f"{name}_identified"] = bool(edge[name]["low"] + edge[name]["high"] <= 0.05)
+        row[f"sigma_{name}"] = tr.sigma[name]
     ks = tr.segment_ks(1000)
     row["segments_inside"] = float(ks.inside.mean()) if len(ks) else np.nan
-    row["sigma_vag"] = tr.sigma.get("lam_vag", np.nan)
     return row
 
 
@@ -109,7 +120,7 @@ def night_day_table(records: pd.DataFrame) -> pd.DataFrame:
                 "sign_test_p": binomtest(k, n).pvalue if n else np.nan,
                 "median_log_ratio": float(np.median(np.log(g.loc[both, f"{q}_night"]
                                                            / g.loc[both, f"{q}_day"]))),
-                "identified_records": int(g["lam_vag_identified"].sum()) if q == "lam_vag"
+                "identified_records": int(g[f"{q}_identified"].sum()) if q in TRACKED
                 else np.nan,
                 "segments_inside_mean": float(g["segments_inside"].mean()),
             })  # fmt: skip
@@ -117,8 +128,8 @@ def night_day_table(records: pd.DataFrame) -> pd.DataFrame:
 
 
 def plot(records: pd.DataFrame, out: Path) -> None:
-    fig, axes = figure(1, 2, size=(8.0, 3.4))
-    for ax, q in zip(axes[0], ("lam_vag", "P_vag"), strict=True):
+    fig, axes = figure(1, 3, size=(10.0, 3.4))
+    for ax, q in zip(axes[0], ("jitter", "lam_int", "P_vag"), strict=True):
         for j, (_, g) in enumerate(records.groupby("db", sort=False)):
             r = np.log(g[f"{q}_night"] / g[f"{q}_day"])
             ax.plot(np.full(r.size, j) + np.linspace(-0.15, 0.15, r.size), r, "o", ms=3)
@@ -139,6 +150,8 @@ def main(argv=None):
     # record names as text: nsrdb's are digits, which pandas would read back as integers
     keep = path.is_file() and not args.quick
     done = pd.read_csv(path, dtype={"record": str}) if keep else pd.DataFrame()
+    if keep and not {f"{q}_night" for q in QUANTITIES} <= set(done.columns):
+        done = pd.DataFrame()  # rows of an earlier default's tracks
     rows = done.to_dict(orient="records")
     have = {(r["db"], r["record"]) for r in rows}
     t_start = time.perf_counter()
@@ -150,7 +163,7 @@ def main(argv=None):
         row = one_record(db, rec, args.out, args.quick)
         rows.append(row)
         pd.DataFrame(rows).to_csv(path, index=False)
-        print(f"{db}/{rec}: lam_vag night/day {row['lam_vag_night']:.3g}/{row['lam_vag_day']:.3g}"
+        print(f"{db}/{rec}: jitter night/day {row['jitter_night']:.3g}/{row['jitter_day']:.3g}"
               f", {row['wall_s']:.0f} s", file=sys.stderr, flush=True)  # fmt: skip
     records = pd.DataFrame(rows)
     table = night_day_table(records)
@@ -161,10 +174,11 @@ def main(argv=None):
     write_json(args.out / "summary.json", {
         "quick": bool(args.quick), "records_done": len(records), "records_total": total,
         "complete": len(records) == total and not args.quick,
-        "share_lam_vag_night_higher": {
-            r.db: r.share for r in table[table.quantity == "lam_vag"].itertuples()},
-        "sign_test_p_lam_vag": {
-            r.db: r.sign_test_p for r in table[table.quantity == "lam_vag"].itertuples()},
+        "tracked": list(TRACKED),
+        "share_night_higher": {q: {r.db: r.share for r in table[table.quantity == q].itertuples()}
+                               for q in QUANTITIES},
+        "sign_test_p": {q: {r.db: r.sign_test_p for r in table[table.quantity == q].itertuples()}
+                        for q in QUANTITIES},
     })  # fmt: skip
 
 

@@ -42,7 +42,13 @@ def test_scripts_found():
 
 #: Scripts whose quick run alone takes more than half a minute on 2 cores (several fits, or
 #: ECG detection): their smoke runs are in the slow suite (`make test-slow`).
-SLOW = {"05_cohort", "10_model_adequacy", "14_pressure_baroreflex", "15_rounded_coverage"}
+SLOW = {
+    "05_cohort",
+    "10_model_adequacy",
+    "12_night_day",
+    "14_pressure_baroreflex",
+    "15_rounded_coverage",
+}
 
 
 @pytest.mark.parametrize(
