@@ -9,9 +9,12 @@ time in one of three shapes, every other parameter fixed:
 - ``drift``: 2 exp(t / t_end) (2 to 5.4 /s), a slow drift.
 
 Beat times are rounded to 1/128 s as sample-index annotations are. Each series is tracked with
-the package defaults (tracked lam_sym, lam_vag; phi and sigma by empirical Bayes on a
-subsample), and per run the share of intervals whose true lam_vag, lam_sym (constant) and
-P_vag lie inside their 90% bands is recorded, with the segment-KS share of the one-step PIT.
+the simulating configuration (:func:`tracking_model`: ``cardiotone track --model
+history-fixed``, tracked lam_sym and lam_vag; the package default follows lam_int and the
+jitter of the jittered race instead) and the package's default settings (phi and sigma by
+empirical Bayes on a subsample), and per run the share of intervals whose true lam_vag,
+lam_sym (constant) and P_vag lie inside their 90% bands is recorded, with the segment-KS share
+of the one-step PIT.
 Runs are appended to ``runs.csv`` as they finish, so an interrupted run resumes (not with
 --quick). Writes ``runs.csv``, ``coverage.csv/.md``, ``coverage.png``, ``example.png`` and
 ``summary.json``.
@@ -62,6 +65,14 @@ def truth_path(n: int, shape: str, rr_mean: float = 0.8) -> np.ndarray:
     return theta
 
 
+def tracking_model():
+    """The model the series are tracked with: the simulating configuration, its center taken
+    from the data (``cardiotone track --model history-fixed``)."""
+    from cardiotone.workflow import make_track_model
+
+    return make_track_model("history-fixed")
+
+
 def one_run(shape: str, rep: int, n: int, settings: dict) -> dict:
     """Simulate, track, and score the bands of one replicate."""
     import cardiotone
@@ -73,7 +84,7 @@ def one_run(shape: str, rep: int, n: int, settings: dict) -> dict:
     data = simulate_path(model, theta, rng=np.random.default_rng([SEED, rep, SHAPES.index(shape)]),
                          resolution=RESOLUTION)  # fmt: skip
     t0 = time.perf_counter()
-    tr = cardiotone.track(data, rng=SEED + rep, progress=False, **settings)
+    tr = cardiotone.track(data, tracking_model(), rng=SEED + rep, progress=False, **settings)
     wall = time.perf_counter() - t0
     lam = theta[:, :3]
     truth = {"lam_vag": lam[:, 2], "lam_sym": lam[:, 0], "P_vag": lam[:, 2] / lam.sum(axis=1)}
@@ -155,7 +166,7 @@ def plot_example(n: int, settings: dict, out: Path) -> None:
     data = simulate_path(
         HistoryRates(2, thresholds="fixed", center=CENTER), theta, rng=rng, resolution=RESOLUTION
     )
-    tr = cardiotone.track(data, rng=SEED, progress=False, **settings)
+    tr = cardiotone.track(data, tracking_model(), rng=SEED, progress=False, **settings)
     q = tr.quantiles[tr.parameters.index("lam_vag")]
     fig, axes = figure(size=(7.0, 3.0))
     ax = axes[0, 0]
