@@ -165,3 +165,37 @@ def test_cohort_track_writes_track_folders_and_the_table(tmp_path, capsys):
     # rerun: both complete, skipped
     code, stdout, _ = _run(capsys, *argv)
     assert code == 0 and "0 tracked, 2 skipped" in stdout
+
+
+def test_identification_names_the_nerve_rates_held_static():
+    # the default tracks lam_int and the jitter: the page must say lam_sym and lam_vag stayed
+    # at their static values and that P_vag moves only through the tracked pair
+    from cardiotone.track_report import _identified
+
+    n = 50
+    meta = {
+        "tracked": ["lam_int", "jitter"],
+        "grid": {"lam_int": [1.0, 100.0, 40], "jitter": [0.001, 0.1, 40]},
+        "edge_mass": {"lam_int": {"low": 0.67, "high": 0.0}, "jitter": {"low": 0.0, "high": 0.0}},
+        "settings": {"max_gap": 30.0},
+        "impossible_intervals": 0,
+        "long_gaps": [],
+    }
+    tr = Track(np.arange(1.0, n + 1), np.ones(n), ("lam_int", "jitter", "P_vag"),
+               np.full((3, n, 3), np.nan), np.full(n, np.nan), np.array([[0, n]]),
+               {"lam_sym": 978.7, "lam_vag": 1.585, "T_sym": 0.757},
+               {"lam_int": 7e-4, "jitter": 0.043}, meta)  # fmt: skip
+    lines = _identified(tr)["lines"]
+    held = [x for x in lines if "are not tracked" in x]
+    assert len(held) == 1
+    assert "lam_sym and lam_vag" in held[0] and "lam_sym = 978.7 /s, lam_vag = 1.585 /s" in held[0]
+    assert "P_vag moves only through the tracked lam_int and jitter" in held[0]
+    assert any(x.startswith("lam_int: for 67% of the tracked intervals") for x in lines)
+    # a track of the nerve rates themselves has no such line
+    meta2 = dict(meta, tracked=["lam_sym", "lam_vag"])
+    meta2["edge_mass"] = {k: {"low": 0.0, "high": 0.0} for k in ("lam_sym", "lam_vag")}
+    meta2["grid"] = {k: [0.1, 10.0, 40] for k in ("lam_sym", "lam_vag")}
+    sigma2 = {"lam_sym": 0.01, "lam_vag": 0.01}
+    tr2 = Track(tr.time_s, tr.rr, ("lam_sym", "lam_vag", "P_vag"), tr.quantiles, tr.u,
+                tr.segments, {"lam_int": 2.0}, sigma2, meta2)  # fmt: skip
+    assert not any("are not tracked" in x for x in _identified(tr2)["lines"])
