@@ -94,10 +94,9 @@ def default_model():
     model-adequacy study (order 8, Gaussian thresholds, censored).
 
     Why: it is the race configuration that passes time rescaling on the cohort windows
-    (analyses/10: KS and lag-1 ACF inside their bands on every window fitted), where order 2
-    with fixed thresholds (``cardiotone track --model history-fixed``, 4-5x cheaper per grid
-    point)
-    left 0 of 105 segments of nsr001 inside the KS band.
+    (analyses/10: KS and lag-1 ACF inside their bands on 35 of the 36 windows fitted). Order
+    2 with fixed thresholds (``cardiotone track --model history-fixed``, 4-5x cheaper per
+    grid point) left 0 of 105 segments of nsr001 inside the KS band; this model, 52 of 102.
     """
     from .models import HistoryRates
 
@@ -108,8 +107,8 @@ def default_tracked(model) -> tuple[str, str]:
     """The parameters tracked when ``track(tracked=None)``: ``("lam_int", "jitter")`` for a
     model with jittered thresholds, else ``("lam_sym", "lam_vag")``.
 
-    Why: on the cohort windows the jittered race identifies its jitter (18 of 18 windows) and
-    lam_int (13 of 18), which carries nearly all of the total rate, but not lam_sym (1) or
+    Why: on the cohort windows the jittered race identifies its jitter (36 of 36 windows) and
+    lam_int (18 of 36), which carries nearly all of the total rate, but not lam_sym (2) or
     lam_vag (0) (analyses/10, tones.md); tracking unidentified rates follows the prior's
     drift, not the data (on nsr001's first 3000 intervals the segment KS was 0.073 and 0.045
     tracking lam_sym and lam_vag, 0.044 and 0.029 tracking lam_int and jitter, band 0.043).
