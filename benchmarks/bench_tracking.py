@@ -2,8 +2,8 @@
 
 - ``track`` with the defaults (``HistoryRates()``, order 8 with jittered thresholds, tracked
   lam_int and jitter on a 40 x 40 grid, phi and sigma by empirical Bayes on 4000 intervals)
-  over the whole cleaned record (~1.06e5 intervals): target <= 10 min on 2 cores. Peak memory (RSS growth of this process) and the
-  segment-KS share go in the note.
+  over the whole cleaned record (~1.06e5 intervals): target <= 10 min on 2 cores. Peak memory
+  (RSS growth of this process) and the segment-KS share go in the note.
 - Baseline in the same run: one ConstantRates fit of the same record (package defaults).
 
 ``quick``: the first 5000 intervals, grid 16, against a constant fit of the same.

@@ -32,7 +32,6 @@ numpy's threads do not compete with the other workers.
 from __future__ import annotations
 
 import contextlib
-import html
 import json
 import logging
 import os
@@ -55,7 +54,6 @@ from .errors import BadInput, CardiotoneError, OutputExists
 __all__ = ["EXECUTORS", "TRACK_COLUMNS", "CohortResult", "cohort_records", "fit_cohort"]
 
 EXECUTORS = ("process", "dask")
-HDI_PROB = 0.94  # as Fit.summary()
 MARKER = "cohort.json"
 PARTIAL = ".partial"
 SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -81,9 +79,6 @@ TABLE_COLUMNS = (
 
 #: Leading columns of a tracking cohort's table (``track=True``); ``sigma_<p>`` follow.
 TRACK_COLUMNS = (*TABLE_COLUMNS[:5], "segment_ks_inside", "track_s", "wall_s", "folder")
-_TRACK_NOTE = ("segment_ks_inside: share of 1000-interval segments with the KS distance of the "
-               "one-step PIT inside its 95% band; sigma_*: walk sd per beat (log units, "
-               "empirical Bayes); track_s: tracking wall time.")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -512,9 +507,11 @@ def fit_cohort(
         raise BadInput(f"jobs={jobs!r} must be a positive integer")
     if scheduler is not None and executor != "dask":
         raise BadInput("--scheduler needs --executor dask")
+    from ._cohort_page import cohort_page
     from .workflow import TRACK_MODEL_NAMES
 
-    if track and (model or "history") not in TRACK_MODEL_NAMES:
+    model = model or ("history" if track else "constant")
+    if track and model not in TRACK_MODEL_NAMES:
         raise BadInput(
             f"cohort --track follows one of {', '.join(TRACK_MODEL_NAMES)}, not {model!r}"
         )
@@ -526,7 +523,7 @@ def fit_cohort(
     out.mkdir(parents=True, exist_ok=True)
     shutil.rmtree(out / PARTIAL, ignore_errors=True)  # leftovers of a killed run
     settings = {
-        "model": model or ("history" if track else "constant"),
+        "model": model,
         "likelihood": likelihood,
         "start": int(start),
         "beats": None if beats is None else int(beats),
@@ -560,7 +557,7 @@ def fit_cohort(
     table = table.reindex(columns=[*lead, *[c for c in table if c not in lead]])
     csv, page = out / "cohort.csv", out / "cohort.html"
     atomic_write(csv, table.to_csv(index=False))
-    atomic_write(page, _html(table, settings, out, track))
+    atomic_write(page, cohort_page(table, settings, out, track))
     counts = table["status"].value_counts()
     return CohortResult(
         table=table,
@@ -577,32 +574,3 @@ def _progress(total: int, enabled: bool):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc="cohort", unit="record", disable=not enabled)
-
-
-def _html(table, settings: Mapping[str, Any], out: Path, track: bool = False) -> str:
-    """A self-contained HTML page of the cohort table; each record links to its report."""
-    shown = table.copy()
-
-    def link(row) -> str:
-        name = html.escape(str(row["record"]))
-        folder = row["folder"]
-        if row["status"] == "failed" or not isinstance(folder, str):
-            return name
-        href = html.escape(Path(os.path.relpath(folder, out), "report.html").as_posix())
-        return f'<a href="{href}">{name}</a>'
-
-    shown["record"] = [link(r) for _, r in table.iterrows()]
-    shown["error"] = [html.escape(str(e)) if isinstance(e, str) else "" for e in table["error"]]
-    shown = shown.drop(columns="folder")
-    counts = ", ".join(f"{k} {v}" for k, v in table["status"].value_counts().items())
-    body = shown.to_html(index=False, escape=False, na_rep="", float_format=lambda x: f"{x:.4g}")
-    return (
-        "<!doctype html>\n<html><head><meta charset='utf-8'><title>cardiotone cohort</title>"
-        "<style>body{font-family:sans-serif}table{border-collapse:collapse;font-size:12px}"
-        "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}</style></head><body>\n"
-        f"<h1>cardiotone cohort: {len(table)} records</h1>\n"
-        f"<p>{html.escape(counts)}. Settings: {html.escape(json.dumps(dict(settings)))}. "
-        + (_TRACK_NOTE if track else f"Medians and {HDI_PROB:.0%} HDIs; LOO is PSIS-LOO.")
-        + "</p>\n"
-        f"{body}\n</body></html>\n"
-    )
