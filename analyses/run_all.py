@@ -548,6 +548,11 @@ def write_results(root: Path, results: Path, log: list[dict]) -> str:
     return text
 
 
+def read_log(path: Path) -> dict[str, dict]:
+    """The run log (``run_log.json``) by script name; empty when there is none."""
+    return {r["script"]: r for r in (json.loads(path.read_text()) if path.is_file() else [])}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="pass --quick to every script")
@@ -559,14 +564,16 @@ def main(argv=None):
     root = args.out_root
     root.mkdir(parents=True, exist_ok=True)
     log_path = root / "run_log.json"
-    log = {r["script"]: r for r in (json.loads(log_path.read_text()) if log_path.is_file() else [])}
+    log = read_log(log_path)
     if not args.report_only:
         for path in run_order(scripts()):
             if args.only and not any(path.stem.startswith(o) for o in args.only):
                 continue
             print(f"== {path.name}", flush=True)
-            log[path.name] = run(path, root / path.stem, args.quick)
-            print(f"   {log[path.name]['status']} in {log[path.name]['wall_s']} s", flush=True)
+            entry = run(path, root / path.stem, args.quick)
+            print(f"   {entry['status']} in {entry['wall_s']} s", flush=True)
+            # re-read before writing: another run_all (--only other scripts) may share the log
+            log = read_log(log_path) | {path.name: entry}
             write_json(log_path, sorted(log.values(), key=lambda r: r["script"]))
     ordered = sorted(log.values(), key=lambda r: r["script"])
     write_results(root, args.results, ordered)
