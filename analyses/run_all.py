@@ -104,9 +104,16 @@ def recorded_code(root: Path) -> dict[str, dict | None]:
     return out
 
 
-def stale_outputs(root: Path, current: dict) -> dict[str, dict | None]:
-    """The analyses whose outputs were not made by the src/ checked out now."""
-    return {k: v for k, v in recorded_code(root).items() if not provenance.is_fresh(v, current)}
+def stale_outputs(root: Path, current: dict) -> dict[str, tuple[dict | None, str]]:
+    """The analyses whose outputs were made before a change to the src/ files their script
+    uses (:func:`provenance.dependencies`): ``{stem: (recorded state, why)}``."""
+    out, recorded = {}, recorded_code(root)
+    for path in scripts():
+        rec = recorded[path.stem]
+        why = provenance.staleness(rec, current, provenance.dependencies([path]))
+        if why is not None:
+            out[path.stem] = (rec, why)
+    return out
 
 
 # ------------------------------------------------------------------------------ claims

@@ -3,7 +3,8 @@
 Each ``benchmarks/bench_*.py`` defines ``figures(quick: bool) -> list[Figure]``. This script
 imports them in name order, prints one table (figure, ours, baseline, ratio, target, verdict)
 with the machine's facts, and with ``--write`` stores it in ``benchmarks/results.md`` with the
-code it ran (commit and src/ tree, ``tools/provenance.py``; a stale banner once src/ changes).
+code it ran (commit and src/ tree, ``tools/provenance.py``; a stale banner once a src/ file
+the benchmarks use changes).
 
 Usage: ``python benchmarks/run.py [--quick] [--write] [--only NAME ...]``
 """
@@ -63,7 +64,8 @@ def main(argv=None) -> int:
             f"# Benchmark results\n\nCode: {provenance.describe(state)}"
             f"{' (quick sizes)' if args.quick else ''}.\n{provenance.stamp_line(state)}\n\n" + text
         )
-        provenance.mark(out, state)  # made from uncommitted src/ changes: stale from the start
+        # made from uncommitted src/ changes: stale from the start
+        provenance.mark(out, state, provenance.bench_dependencies())
     return 0
 
 

@@ -49,6 +49,54 @@ def test_mark_adds_and_drops_the_banner(tmp_path):
     assert not provenance.mark(f, now) and provenance.STALE_MARK not in f.read_text()
 
 
+def test_dependencies_follow_imports_and_nothing_else(tmp_path):
+    """The static closure holds every src/ module that importing the code loads (checked in a
+    fresh interpreter: the independent route), and leaves out modules it never imports."""
+    import subprocess
+
+    probe = (
+        "import sys, cardiotone.tracking, cardiotone.signals.detect; "
+        "print('\\n'.join(m.__file__ for n, m in sys.modules.items() "
+        "if n.startswith('cardiotone') and getattr(m, '__file__', None)))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    loaded = {Path(f).resolve().relative_to(REPO).as_posix() for f in out.stdout.split()}
+    script = tmp_path / "probe.py"
+    script.write_text("import cardiotone.tracking\nimport cardiotone.signals.detect\n")
+    deps = provenance.dependencies([script])
+    assert loaded <= deps, sorted(loaded - deps)
+    cohort = provenance.dependencies([REPO / "analyses" / "05_cohort.py"])
+    assert "src/cardiotone/inference.py" in cohort and "src/cardiotone/models/feedback.py" in cohort
+    assert not {"src/cardiotone/tracking.py", "src/cardiotone/signals/detect.py"} & cohort
+    # fitresult rebuilds stored models by name: every model counts
+    fr = provenance.dependencies([REPO / "src" / "cardiotone" / "fitresult.py"])
+    assert "src/cardiotone/models/history.py" in fr
+
+
+@in_git
+def test_fresh_unless_a_used_file_changed_since_the_recorded_commit():
+    """An output made at the parent of the last src/ commit is stale for a dependency that
+    commit changed and fresh for a file it did not."""
+    last = provenance._git("log", "-1", "--format=%H", "--", "src")
+    parent = provenance._git("rev-parse", f"{last}^") if last else None
+    changed = provenance.changed_since(parent)
+    if not changed:
+        pytest.skip("no src/ history in this clone")
+    untouched = sorted(
+        f.relative_to(REPO).as_posix()
+        for f in (REPO / "src" / "cardiotone").rglob("*.py")
+        if f.relative_to(REPO).as_posix() not in changed
+    )
+    rec = {"commit": parent, "src_tree": "t-old", "src_dirty": False}
+    hit = sorted(changed)[0]
+    why = provenance.staleness(rec, CURRENT, {hit, *untouched[:3]})
+    assert why is not None and hit.removeprefix("src/cardiotone/") in why
+    assert provenance.is_fresh(rec, CURRENT, set(untouched[:3]))
+    assert not provenance.is_fresh(rec, CURRENT)  # without deps: any src/ change counts
+    assert not provenance.is_fresh(dict(rec, src_dirty=True), CURRENT, set(untouched[:3]))
+    assert not provenance.is_fresh(dict(rec, commit="0" * 40), CURRENT, set(untouched[:3]))
+
+
 @in_git
 def test_results_md_banner_matches_the_recorded_code():
     """Every analysis whose provenance.json does not match the checked-out src/ is named in
@@ -69,7 +117,9 @@ def test_results_md_banner_matches_the_recorded_code():
 @in_git
 def test_benchmark_results_banner_matches_the_recorded_code():
     text = (REPO / "benchmarks" / "results.md").read_text()
-    stale = not provenance.is_fresh(provenance.read_stamp(text), CURRENT)
+    stale = not provenance.is_fresh(
+        provenance.read_stamp(text), CURRENT, provenance.bench_dependencies()
+    )
     has = any(ln.startswith(provenance.STALE_MARK) for ln in text.splitlines())
     hint = "run `make bench`, or `python tools/provenance.py benchmarks/results.md`"
     assert has == stale, ("stale" if stale else "fresh") + f" results.md, banner {has}; {hint}"

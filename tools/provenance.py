@@ -2,11 +2,13 @@
 
 An output (an analysis folder, ``benchmarks/results.md``) records the code state it was made
 with: the commit, the git tree of ``src/`` at that commit, and whether ``src/`` had uncommitted
-changes. It is fresh when the recorded ``src/`` tree is the one checked out now, with no
-uncommitted changes then; any change under ``src/`` since (a commit, a merge, a squash) makes
-it stale, and so does a missing record. A stale output file carries a banner starting with
-:data:`STALE_MARK` that names the code it came from; ``tests/test_provenance.py`` fails when a
-stale output has no banner (or a fresh one has one).
+changes. It is fresh when no file under ``src/`` that its scripts use has changed since that
+commit (committed or not): the scripts' :func:`dependencies`, the closure of their imports
+over the source tree. A change elsewhere in ``src/`` (a tracking module, for an analysis that
+never imports it) leaves it fresh; a missing record, a record made from uncommitted changes,
+or a commit git does not know makes it stale. A stale output file carries a banner starting
+with :data:`STALE_MARK` that names the code it came from and the files changed since;
+``tests/test_provenance.py`` fails when a stale output has no banner (or a fresh one has one).
 
 Usage::
 
@@ -15,15 +17,21 @@ Usage::
 
 from __future__ import annotations
 
+import ast
 import json
 import re
 import subprocess
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+SRC = REPO / "src"
 STALE_MARK = "> **STALE OUTPUTS**"
 _STAMP = re.compile(r"^<!-- code: (\{.*\}) -->$", re.MULTILINE)
+#: modules that import others by a name computed at run time: ``fitresult`` rebuilds a stored
+#: fit's model from its recorded module name (any model).
+DYNAMIC = {"cardiotone.fitresult": ("cardiotone.models",)}
 
 
 def _git(*args: str) -> str | None:
@@ -45,14 +53,143 @@ def code_state() -> dict:
     }
 
 
-def is_fresh(recorded: dict | None, current: dict) -> bool:
-    """True when ``recorded`` was made from exactly the ``src/`` checked out in ``current``."""
-    return bool(
-        recorded
-        and recorded.get("src_tree")
-        and recorded.get("src_dirty") is False
-        and recorded["src_tree"] == current["src_tree"]
-    )
+def _module_file(name: str) -> Path | None:
+    """The source file of module ``name`` under src/ (a package's ``__init__.py``)."""
+    base = SRC.joinpath(*name.split("."))
+    for f in (base.with_suffix(".py"), base / "__init__.py"):
+        if f.is_file():
+            return f
+    return None
+
+
+def _lazy_names() -> dict[str, str]:
+    """``cardiotone``'s lazily imported names (its ``_LAZY`` table) -> their modules, and its
+    lazily imported subpackages."""
+    tree = ast.parse((SRC / "cardiotone" / "__init__.py").read_text())
+    out = {n: n for n in ("models", "analytic", "checks", "priors")}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == "_LAZY" for t in node.targets
+        ):
+            out |= ast.literal_eval(node.value)
+    return {k: f"cardiotone.{v}" for k, v in out.items()}
+
+
+def _imports(path: Path, module: str | None, lazy: dict[str, str]) -> set[str]:
+    """Dotted names ``path`` imports anywhere (function bodies included): absolute and
+    relative imports, submodules named in ``from pkg import name``, and cardiotone's lazy
+    names reached as ``from cardiotone import name`` or ``<alias of cardiotone>.name``."""
+    tree = ast.parse(path.read_text())
+    package = None
+    if module is not None:
+        package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    names, aliases = set(), set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                names.add(a.name)
+                if a.name == "cardiotone":
+                    aliases.add(a.asname or a.name)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                if package is None:
+                    continue
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            else:
+                base = node.module
+            names.add(base)
+            for a in node.names:
+                if base == "cardiotone" and a.name in lazy:
+                    names.add(lazy[a.name])
+                names.add(f"{base}.{a.name}")
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in aliases
+            and node.attr in lazy
+        ):
+            names.add(lazy[node.attr])
+    return names
+
+
+def dependencies(scripts: Iterable[Path]) -> set[str]:
+    """The files under src/ (repo-relative posix paths) that ``scripts`` use: the closure of
+    their imports over the source tree, following the scripts' own helper modules in their
+    folder (``_common``, ``_harness``) and every package ``__init__`` on the way (a file under
+    src/ given as a script counts with its imports). Static, so it over-counts a little (an
+    import in a branch never taken), never under-counts a static import."""
+    lazy = _lazy_names()
+    todo = [(Path(p).resolve(), None) for p in scripts]
+    for i, (path, _) in enumerate(todo):  # a source file given as a script: its own name
+        if path.is_relative_to(SRC):
+            name = ".".join(path.relative_to(SRC).with_suffix("").parts)
+            todo[i] = (path, name.removesuffix(".__init__"))
+    seen_files: set[Path] = set()
+    out: set[str] = set()
+    while todo:
+        path, module = todo.pop()
+        if path in seen_files:
+            continue
+        seen_files.add(path)
+        if path.is_relative_to(SRC):
+            out.add(path.relative_to(REPO).as_posix())
+        found = _imports(path, module, lazy)
+        found |= {d for name in found for d in DYNAMIC.get(name, ())}
+        for name in found:
+            parts = name.split(".")
+            if parts[0] != "cardiotone":
+                local = path.parent / f"{name}.py"
+                if module is None and local.is_file():
+                    todo.append((local, None))
+                continue
+            for i in range(1, len(parts) + 1):
+                sub = ".".join(parts[:i])
+                f = _module_file(sub)
+                if f is not None:
+                    out.add(f.relative_to(REPO).as_posix())
+                    todo.append((f, sub))
+    return out
+
+
+def changed_since(commit: str | None) -> set[str] | None:
+    """Files under src/ that differ between ``commit`` and the working tree (committed or
+    not, untracked included); None when git does not know the commit."""
+    if not commit:
+        return None
+    diff = _git("diff", "--name-only", commit, "--", "src")
+    if diff is None:
+        return None
+    untracked = _git("ls-files", "--others", "--exclude-standard", "--", "src") or ""
+    return {ln for ln in (diff + "\n" + untracked).splitlines() if ln}
+
+
+def staleness(recorded: dict | None, current: dict, deps: set[str] | None = None) -> str | None:
+    """None when ``recorded`` is current, else why not. Current: made from committed code
+    (``src_dirty`` False) and either the same ``src/`` tree as ``current`` (clean) or, given
+    ``deps``, no file of ``deps`` changed since the recorded commit."""
+    if not recorded or not recorded.get("src_tree"):
+        return "no recorded code"
+    if recorded.get("src_dirty") is not False:
+        return "made from uncommitted src/ changes"
+    if recorded["src_tree"] == current.get("src_tree") and current.get("src_dirty") is False:
+        return None
+    if deps is None:
+        return "src/ changed since"
+    changed = changed_since(recorded.get("commit"))
+    if changed is None:
+        return "its commit is unknown to git"
+    hit = sorted(changed & deps)
+    if not hit:
+        return None
+    shown = ", ".join(h.removeprefix("src/cardiotone/") for h in hit[:4])
+    return f"changed since: {shown}" + (f" and {len(hit) - 4} more" if len(hit) > 4 else "")
+
+
+def is_fresh(recorded: dict | None, current: dict, deps: set[str] | None = None) -> bool:
+    """True when ``recorded`` is current (:func:`staleness`)."""
+    return staleness(recorded, current, deps) is None
 
 
 def describe(recorded: dict | None) -> str:
@@ -73,33 +210,45 @@ def read_stamp(text: str) -> dict | None:
     return json.loads(match.group(1)) if match else None
 
 
-def banner(stale: dict[str, dict | None], current: dict) -> str:
-    """The stale banner for outputs ``{name: recorded state}``: which code made each, and
-    that ``src/`` has changed since."""
-    made = "; ".join(f"{name}: {describe(rec)}" for name, rec in stale.items())
+def banner(stale: dict[str, tuple[dict | None, str]], current: dict) -> str:
+    """The stale banner for outputs ``{name: (recorded state, reason)}``: which code made
+    each and why it is stale (:func:`staleness`)."""
+    made = "; ".join(
+        f"{name}: {describe(rec)}" + (f" ({why})" if rec and rec.get("commit") else "")
+        for name, (rec, why) in stale.items()
+    )
     now = describe(current)
     return (
-        f"{STALE_MARK} -- made by code older than the current src/ ({now}): {made}. Their "
-        "numbers may not be what this code gives; rerun to refresh them."
+        f"{STALE_MARK} -- made by code older than the src/ they use (now {now}): {made}. "
+        "Their numbers may not be what this code gives; rerun to refresh them."
     )
 
 
-def mark(path: Path, current: dict | None = None) -> bool:
+def mark(path: Path, current: dict | None = None, deps: set[str] | None = None) -> bool:
     """Add (or drop) the stale banner of a Markdown output with one stamp line, right under
-    its title; returns whether it is stale."""
+    its title; returns whether it is stale. ``deps``: the src/ files its code uses
+    (:func:`dependencies`); None counts every change under src/."""
     current = code_state() if current is None else current
     lines = [ln for ln in path.read_text().splitlines() if not ln.startswith(STALE_MARK)]
     text = "\n".join(lines)
     recorded = read_stamp(text)
-    stale = not is_fresh(recorded, current)
+    why = staleness(recorded, current, deps)
+    stale = why is not None
     if stale:
         lines.insert(1, "")
-        lines.insert(2, banner({path.name: recorded}, current))
+        lines.insert(2, banner({path.name: (recorded, why)}, current))
     text = re.sub(r"\n{3,}", "\n\n", "\n".join(lines)) + "\n"
     path.write_text(text)
     return stale
 
 
+def bench_dependencies() -> set[str]:
+    """The src/ files the benchmarks use (every ``benchmarks/*.py``)."""
+    return dependencies(sorted((REPO / "benchmarks").glob("*.py")))
+
+
 if __name__ == "__main__":
     for arg in sys.argv[1:]:
-        print(f"{arg}: {'stale (banner added)' if mark(Path(arg)) else 'fresh'}")
+        path = Path(arg).resolve()
+        deps = bench_dependencies() if path.parent == REPO / "benchmarks" else None
+        print(f"{arg}: {'stale (banner added)' if mark(path, deps=deps) else 'fresh'}")
