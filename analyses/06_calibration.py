@@ -19,8 +19,10 @@ Bonferroni-corrected over the 6 parameters.
 
 Writes per model (prefix ``feedback_`` for the feedback model) ``ranks.csv`` (truths and ranks
 per simulation), ``chi_square.csv/.md``, ``rank_histograms.png`` (with the 99% band of a
-uniform histogram), and ``summary.json`` for both. ``--quick``: 2 simulations of 80 intervals
-per model with the shortest runs (a smoke run, no verdict).
+uniform histogram), and ``summary.json`` for both. A full run interrupted part-way resumes
+from ``<prefix>sbc.ckpt.npz`` (the fits done so far; removed when the model's SBC completes;
+``wall_time_s`` then counts only the resumed part). ``--quick``: 2 simulations of 80
+intervals per model with the shortest runs (a smoke run, no verdict).
 """
 
 from __future__ import annotations
@@ -111,9 +113,22 @@ def calibrate(name, model, rates, extra, prefix, args) -> dict:
     from cardiotone.checks.sbc import sbc
 
     settings = QUICK if args.quick else FULL
+    # an interrupted full run resumes from here; removed once the model's SBC is complete, so
+    # that a later run recomputes with its own code
+    ckpt = None if args.quick else args.out / f"{prefix}sbc.ckpt.npz"
     t0 = time.perf_counter()
-    res = sbc(model, priors=priors(rates), rng=SEED, progress=not args.quick, **settings, **extra)
+    res = sbc(
+        model,
+        priors=priors(rates),
+        rng=SEED,
+        progress=not args.quick,
+        checkpoint=ckpt,
+        **settings,
+        **extra,
+    )
     wall = time.perf_counter() - t0
+    if ckpt is not None:
+        ckpt.unlink(missing_ok=True)
     frame = pd.DataFrame(res.truths, columns=[f"true_{n}" for n in res.names])
     for j, param in enumerate(res.names):
         frame[f"rank_{param}"] = res.ranks[:, j]

@@ -101,3 +101,24 @@ def test_with_posterior_reranks_and_checks_shape(rng):
     assert (res.with_posterior(post + 100.0).ranks == 0).all()
     with pytest.raises(BadInput, match="shape"):
         res.with_posterior(post[:, :5])
+
+
+def test_checkpoint_resumes_to_the_uninterrupted_result(tmp_path):
+    """A run stopped after some simulations resumes from its checkpoint and ends equal to an
+    uninterrupted run; a checkpoint of other settings is refused."""
+    kw = {"n_sims": 2, "n": 60, "draws": 9, "bins": 5, "nwalkers": 12, "max_steps": 50}
+    whole = sbc(ConstantRates(), rng=7, **kw)
+    ck = tmp_path / "sbc.npz"
+    part = sbc(ConstantRates(), rng=7, checkpoint=ck, **kw)
+    with np.load(ck) as z:
+        assert z["kept"].shape[0] == 2
+    np.testing.assert_array_equal(part.ranks, whole.ranks)
+    # keep only the first simulation in the checkpoint, as a run killed after it leaves it
+    with np.load(ck) as z:
+        key, kept, conv = z["key"], z["kept"][:1], z["converged"][:1]
+    np.savez(ck, key=key, kept=kept, converged=conv)
+    resumed = sbc(ConstantRates(), rng=7, checkpoint=ck, **kw)
+    np.testing.assert_array_equal(resumed.ranks, whole.ranks)
+    np.testing.assert_array_equal(resumed.posterior, whole.posterior)
+    with pytest.raises(BadInput, match="other settings"):
+        sbc(ConstantRates(), rng=8, checkpoint=ck, **kw)

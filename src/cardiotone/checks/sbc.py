@@ -134,6 +134,7 @@ def sbc(
     history=None,
     rng=None,
     progress: bool = False,
+    checkpoint=None,
 ) -> SBCResult:
     """Run simulation-based calibration of ``fit(model, ...)``.
 
@@ -169,6 +170,11 @@ def sbc(
     rng : None, int or Generator
     progress : bool
         A progress bar over the simulations.
+    checkpoint : path, optional
+        A file (npz) rewritten atomically after every simulation with the draws kept so far.
+        A run given an existing checkpoint resumes after its last simulation, and ends with
+        the result an uninterrupted run gives (the truths and seeds come from ``rng`` before
+        the first fit). A checkpoint of other settings, truths or seeds is refused.
 
     Returns
     -------
@@ -195,9 +201,23 @@ def sbc(
     seeds = gen.integers(0, 2**63, size=(n_sims, 2))
     kept = np.empty((n_sims, draws, model.ndim))
     converged = np.zeros(n_sims, dtype=bool)
+    settings = {
+        "model": model.config(),
+        "n_sims": n_sims,
+        "n": n,
+        "draws": draws,
+        "resolution": resolution,
+        "nwalkers": nwalkers,
+        "chains": chains,
+        "max_steps": max_steps,
+        "history": None if history is None else history.tolist(),
+        "priors": pri.describe(),
+    }
+    key = _fingerprint(settings, truths, seeds)
+    done = 0 if checkpoint is None else _resume(checkpoint, key, kept, converged)
     from tqdm.auto import tqdm
 
-    for i in tqdm(range(n_sims), disable=not progress, desc="SBC", unit="fit"):
+    for i in tqdm(range(done, n_sims), disable=not progress, desc="SBC", unit="fit"):
         rr = model.simulate(truths[i], n, rng=int(seeds[i, 0]), history=history).rr
         if resolution is not None:
             rr = np.maximum(np.round(rr / resolution), 1) * resolution
@@ -220,18 +240,8 @@ def sbc(
         converged[i] = result.convergence.converged
         post = result.draws()
         kept[i] = post[np.linspace(0, post.shape[0] - 1, draws).round().astype(int)]
-    settings = {
-        "model": model.config(),
-        "n_sims": n_sims,
-        "n": n,
-        "draws": draws,
-        "resolution": resolution,
-        "nwalkers": nwalkers,
-        "chains": chains,
-        "max_steps": max_steps,
-        "history": None if history is None else history.tolist(),
-        "priors": pri.describe(),
-    }
+        if checkpoint is not None:
+            _save(checkpoint, key, kept[: i + 1], converged[: i + 1])
     return SBCResult(
         names=tuple(model.param_names),
         ranks=np.sum(kept < truths[:, None, :], axis=1),
@@ -242,3 +252,43 @@ def sbc(
         settings=settings,
         posterior=kept,
     )
+
+
+def _fingerprint(settings: dict, truths: np.ndarray, seeds: np.ndarray) -> str:
+    """What a checkpoint must match: the settings, the truths and the fits' seeds."""
+    import hashlib
+    import json
+
+    h = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode())
+    h.update(np.ascontiguousarray(truths).tobytes())
+    h.update(np.ascontiguousarray(seeds).tobytes())
+    return h.hexdigest()
+
+
+def _save(path, key: str, kept: np.ndarray, converged: np.ndarray) -> None:
+    from .._io import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, key=np.array(key), kept=kept, converged=converged)
+
+
+def _resume(path, key: str, kept: np.ndarray, converged: np.ndarray) -> int:
+    """Fill ``kept``/``converged`` from an existing checkpoint; the simulations it holds."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        return 0
+    try:
+        with np.load(path) as z:
+            stored, k, c = str(z["key"]), z["kept"], z["converged"]
+    except (OSError, ValueError, KeyError) as exc:
+        msg = f"SBC checkpoint {path} is unreadable ({exc}); delete it to start over"
+        raise BadInput(msg) from None
+    if stored != key or k.shape[1:] != kept.shape[1:] or k.shape[0] > kept.shape[0]:
+        raise BadInput(
+            f"SBC checkpoint {path} was written with other settings, truths or seeds; "
+            "delete it or give another checkpoint path"
+        )
+    kept[: k.shape[0]], converged[: k.shape[0]] = k, c
+    return int(k.shape[0])
