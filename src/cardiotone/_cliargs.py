@@ -157,7 +157,7 @@ LIKELIHOOD = option(
     choices=("censored", "density", "rounded"),
     default="censored",
     help="censored: each RR known to its sampling bin (default); density: [16]; rounded: "
-    "the exact likelihood of beat times rounded to their samples (constant models)",
+    "the exact likelihood of beat times rounded to their samples (constant and history models)",
 )
 SEED = option(
     "--seed",

@@ -62,6 +62,7 @@ __all__ = [
     "forward",
     "forward_numpy",
     "log_likelihood",
+    "predictive_parts",
     "transitions",
 ]
 
@@ -238,6 +239,58 @@ def forward_numpy(T: np.ndarray, scale: np.ndarray, index, restart) -> np.ndarra
             a = new / c[:, None]
             a[~(c > 0)] = 1.0 / M  # an impossible interval: -inf already, keep a valid state
     return out
+
+
+def predictive_parts(T, scale, F0, index, restart) -> tuple[np.ndarray, np.ndarray]:
+    """The one-step predictive law of each recorded interval given the beats before it, as
+    the parts of a randomised PIT (numpy; the recursion of :func:`forward_numpy`).
+
+    With a_{k-1} the filtered law of the start beat's offset (mass a_j at cell centre c_j),
+    the recorded interval is below R_k with probability
+
+        lower_k = sum_j a_j F_k(R_k - (1/2 + c_j) d) = sum_j a_j F_k(R_k - (j + 1/2) h d),
+
+    the lower edges of the fine bins of :func:`bin_edges` (F there is F0 plus the bins below),
+    and equal to R_k with probability mass_k = c_k; u_k = lower_k + V mass_k, V ~ U(0, 1), is
+    then uniform and independent across k when the model holds (the discrete PIT of the
+    recorded sample indices).
+
+    Parameters
+    ----------
+    T, scale : from :func:`transitions`, (B, K, 2M - 1) and (B, K)
+    F0 : ndarray (B, K)
+        F_k at the lowest fine edge, R_k - (M - 1/2) h d.
+    index, restart : as :func:`forward_numpy`
+
+    Returns
+    -------
+    lower, mass : ndarray (B, N)
+    """
+    index = np.asarray(index)
+    restart = np.asarray(restart, dtype=bool)
+    B, _, width = T.shape
+    M = (width + 1) // 2
+    j = np.arange(M)
+    toeplitz = j[None, :] - j[:, None] + (M - 1)
+    lower, mass = np.empty((B, index.size)), np.empty((B, index.size))
+    a = np.full((B, M), 1.0 / M)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        w = np.exp(np.where(np.isfinite(scale), scale, -np.inf))
+        for k, (cls, fresh) in enumerate(zip(index.tolist(), restart.tolist(), strict=True)):
+            if fresh:
+                a[:] = 1.0 / M
+            t = T[:, cls]
+            # F at fine edges 0..M-1; source cell j sees edge M-1-j as its lower edge
+            edges = F0[:, cls, None] + w[:, cls, None] * np.concatenate(
+                [np.zeros((B, 1)), np.cumsum(t[:, : M - 1], axis=1)], axis=1
+            )
+            lower[:, k] = np.einsum("bj,bj->b", a, edges[:, ::-1])
+            new = np.einsum("bj,bjk->bk", a, t[:, toeplitz])
+            c = new.sum(axis=1)
+            mass[:, k] = c * w[:, cls]
+            a = new / c[:, None]
+            a[~(c > 0)] = 1.0 / M
+    return np.clip(lower, 0.0, 1.0), mass
 
 
 def log_likelihood(

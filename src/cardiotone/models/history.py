@@ -40,10 +40,18 @@ it, which bounds every interval's mean wait by 1/lam_int, and the thresholds' sh
 stable filter.
 
 Likelihoods: ``censored`` (each RR known to its sampling bin, log(F_k(r + d/2) - F_k(r - d/2)),
-the default) or ``density``. Without rate feedback the compiled kernels of :mod:`._kernels` are
-used (the region lookup for fixed thresholds, ``history_ig`` for inverse-Gaussian ones,
-``history_gauss`` for Gaussian ones);
-everything else is evaluated per interval with the kernels of :mod:`._eq16` /
+the default), ``density``, or ``rounded``: the exact likelihood of beat times rounded to their
+samples (:mod:`._rounded`; neighbouring intervals share the rounding offset of their common
+beat, so their errors are triangular and negatively correlated). Under ``rounded`` the history
+x_j is the recorded intervals, as under the other likelihoods: the model is the law of the
+exact interval given the recorded past, and the forward recursion over each beat's offset
+restarts, with a uniform offset, at the first modelled interval of every run (after the
+conditioning intervals and after each cleaning gap); :mod:`._history_rounded` holds it. Each
+interval's 2 cells - 1 fine bins come from the same kernels as ``censored``, so a ``rounded``
+evaluation costs about 2 cells - 1 censored ones plus the recursion (cells^2 per interval and
+row). Without rate feedback the compiled kernels of :mod:`._kernels` are used (the region
+lookup for fixed thresholds, ``history_ig`` for inverse-Gaussian ones, ``history_gauss`` for
+Gaussian ones); everything else is evaluated per interval with the kernels of :mod:`._eq16` /
 :mod:`.thresholds` (``method="direct"`` forces that route).
 """
 
@@ -56,7 +64,7 @@ import numpy as np
 
 from .._validate import as_rng
 from ..errors import BadInput
-from . import _eq16, _gauss_kernel, _kernels
+from . import _eq16, _gauss_kernel, _history_rounded, _kernels, _rounded
 from . import thresholds as _thresholds
 from .base import Model
 from .conditioning import _Prepared, assemble, check_history_data, prepare_history, stationary
@@ -66,6 +74,7 @@ __all__ = ["MAX_ORDER", "HistoryRates"]
 MAX_ORDER = 30
 CHANNELS = ("sym", "int", "vag")
 THRESHOLDS = ("fixed", "inverse_gaussian", "gaussian")
+LIKELIHOODS = ("censored", "density", "rounded")
 _CHUNK = 1 << 22  # elements of the largest (rows x intervals [x channels x nodes]) temporary
 
 
@@ -89,11 +98,14 @@ class HistoryRates(Model):
     thresholds : {"fixed", "inverse_gaussian", "gaussian"}
         Fixed threshold times, inverse-Gaussian ones (means ``T_*``, shapes ``kappa_*``), or
         Gaussian ones (means ``T_*``, one common sd ``jitter``).
-    likelihood : {"censored", "density"}
-        ``censored`` falls back to ``density`` (with a warning) when the data's resolution is
-        unknown.
+    likelihood : {"censored", "density", "rounded"}
+        ``censored`` and ``rounded`` fall back to ``density`` (with a warning) when the data's
+        resolution is unknown.
     rate_feedback : bool
         Let the sympathetic and vagal rates depend log-linearly on the past intervals.
+    cells : int
+        Offset cells per sample of the ``rounded`` recursion (its discretisation; error
+        O(1/cells^2), see :mod:`._rounded`). Ignored by the other likelihoods.
 
     Notes
     -----
@@ -105,7 +117,8 @@ class HistoryRates(Model):
     T_int < T_vag, a stable shift filter (:func:`stationary`), shapes > 0, 0 < jitter <
     T_sym / 6; with data and fixed
     thresholds also T_sym + s_k below every modelled interval (its bin's upper edge when
-    censored).
+    censored, the longest exact interval of the recursion, r + d (1 - 1/(2 cells)), when
+    rounded).
     """
 
     def __init__(
@@ -115,6 +128,8 @@ class HistoryRates(Model):
         thresholds: str = "gaussian",
         likelihood: str = "censored",
         rate_feedback: bool = False,
+        *,
+        cells: int = _rounded.CELLS,
     ):
         if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
             raise BadInput(f"order={order!r} must be an integer from 1 to {MAX_ORDER}")
@@ -128,15 +143,17 @@ class HistoryRates(Model):
             raise BadInput(
                 f"thresholds={thresholds!r}; use 'fixed', 'inverse_gaussian' or 'gaussian'"
             )
-        if likelihood not in ("censored", "density"):
-            raise BadInput(f"likelihood={likelihood!r}; use 'censored' or 'density'")
+        if likelihood not in LIKELIHOODS:
+            raise BadInput(f"likelihood={likelihood!r}; use 'censored', 'density' or 'rounded'")
         self.order = int(order)
         self.center = center
         self.thresholds = thresholds
         self.likelihood = likelihood
         self.rate_feedback = bool(rate_feedback)
+        self.cells = _rounded._check_cells(cells)
         short = {"fixed": "fixed", "inverse_gaussian": "ig", "gaussian": "gauss"}[thresholds]
         self.name = f"history{order}_{short}" + ("_rf" if rate_feedback else "")
+        self.name += "_rounded" if likelihood == "rounded" else ""
         p = self.order
         names = [f"lam_{c}" for c in CHANNELS] + [f"T_{c}" for c in CHANNELS]
         names += [f"a_{j}" for j in range(1, p + 1)]
@@ -149,13 +166,14 @@ class HistoryRates(Model):
             names.append("jitter")
         self.param_names = tuple(names)
         self._cache = None
+        self._fine_cache = None
 
     @property
     def n_conditioning(self) -> int:
         return self.order
 
     def config(self) -> dict[str, Any]:
-        return {
+        out = {
             "name": self.name,
             "order": self.order,
             "center": self.center,
@@ -163,6 +181,9 @@ class HistoryRates(Model):
             "likelihood": self.likelihood,
             "rate_feedback": self.rate_feedback,
         }
+        if self.likelihood == "rounded":
+            out["cells"] = self.cells
+        return out
 
     def describe(self) -> str:
         """One line saying which configuration this is (for reports)."""
@@ -171,9 +192,10 @@ class HistoryRates(Model):
         ]
         fb = ", log-linear rate feedback" if self.rate_feedback else ", constant rates"
         c = "the data's mean RR" if self.center is None else f"{self.center:.4f} s"
+        lik = self.likelihood + (f" ({self.cells} cells)" if self.likelihood == "rounded" else "")
         return (
             f"race with history: order {self.order}, {thr} thresholds shifted by an AR filter "
-            f"of the past intervals{fb}, center {c}, {self.likelihood} likelihood"
+            f"of the past intervals{fb}, center {c}, {lik} likelihood"
         )
 
     def bind(self, data) -> HistoryRates:
@@ -238,12 +260,15 @@ class HistoryRates(Model):
         if data is None or self.thresholds != "fixed":
             return ok
         prep = self._prepare(data)
+        reach = prep.half  # how far above r the longest interval of the likelihood reaches
+        if prep.kind == "rounded":
+            reach = 2.0 * prep.half * (1.0 - 0.5 / self.cells)
         flat, okf = arr.reshape(-1, self.ndim), ok.reshape(-1)
         step = max(1, _CHUNK // max(prep.r.size, 1))
         for i in range(0, flat.shape[0], step):
             rows = flat[i : i + step]
             s = rows[:, 6 : 6 + self.order] @ prep.X.T
-            okf[i : i + step] &= np.min(prep.r + prep.half - s, axis=1) > rows[:, 3]
+            okf[i : i + step] &= np.min(prep.r + reach - s, axis=1) > rows[:, 3]
         return okf.reshape(ok.shape)
 
     # ----------------------------------------------------------------- data
@@ -257,8 +282,11 @@ class HistoryRates(Model):
         if self._cache is not None and self._cache[0] is data:
             return self._cache[1]
         self.check_data(data)
-        prep = prepare_history(data, self.order, self.likelihood, self.name)
-        prep = replace(prep, X=np.ascontiguousarray(prep.X - self._center(data)))
+        rounded = self.likelihood == "rounded"
+        lik = "censored" if rounded else self.likelihood  # the resolution check and fallback
+        prep = prepare_history(data, self.order, lik, self.name)
+        kind = "rounded" if rounded and prep.kind == "censored" else prep.kind
+        prep = replace(prep, kind=kind, X=np.ascontiguousarray(prep.X - self._center(data)))
         self._cache = (data, prep)
         return prep
 
@@ -290,6 +318,8 @@ class HistoryRates(Model):
 
     def _terms(self, rows, prep: _Prepared, method: str) -> np.ndarray:
         """log-likelihood terms (B, M) of the modelled intervals for admissible rows."""
+        if prep.kind == "rounded":
+            return _history_rounded.terms(self, rows, prep, method)
         if not self.rate_feedback and self.thresholds == "fixed" and method != "direct":
             lam, T, a = rows[:, 0:3], rows[:, 3:6], rows[:, 6 : 6 + self.order]
             return _kernels.history_eq16(prep.r, prep.X, a, lam, T, prep.half)
@@ -370,6 +400,16 @@ class HistoryRates(Model):
         batch, flat, ok = self._rows(theta)
         if not ok.all():
             raise BadInput(f"pit: theta row(s) {np.flatnonzero(~ok).tolist()} outside support")
+        if prep.kind == "rounded":
+            lower, mass = _history_rounded.pit_parts(self, flat, prep)
+        else:
+            lower, mass = self._parts(flat, prep)
+        shape = (*batch, lower.shape[-1])
+        return lower.reshape(shape), mass.reshape(shape)
+
+    def _parts(self, flat, prep: _Prepared):
+        """F_k at each interval's bin's lower edge and the bin's mass (B, M), for admissible
+        rows (censored or density)."""
         h = prep.half
         lo_r = np.maximum(prep.r - h, 0.0)
         if not self.rate_feedback and self.thresholds == "fixed":
@@ -393,12 +433,13 @@ class HistoryRates(Model):
                 cdf, bin_prob = _thresholds.cdf, _thresholds.log_bin_prob
             lower = cdf(lo_r - s, *args, **kw)
             mass = np.exp(bin_prob(lo_r - s, prep.r + h - s, *args, **kw)) if h else 0 * lower
-        shape = (*batch, lower.shape[-1])
-        return lower.reshape(shape), mass.reshape(shape)
+        return lower, mass
 
     def pit(self, theta, data, *, rng=None) -> np.ndarray:
         """u_k = F_k(RR_k | history) of the modelled intervals, shape (..., M); under
-        ``censored`` the randomised PIT F_k(r - d/2) + V (F_k(r + d/2) - F_k(r - d/2))."""
+        ``censored`` the randomised PIT F_k(r - d/2) + V (F_k(r + d/2) - F_k(r - d/2)); under
+        ``rounded`` that of the recorded sample index given the recorded beats before it
+        (:func:`._history_rounded.pit_parts`)."""
         lower, mass = self.pit_parts(theta, data)
         if not mass.any():
             return lower
