@@ -214,3 +214,54 @@ def test_history_gauss_pit_parts_equal_the_closed_forms(likelihood, rng):
     else:
         assert not mass.any()
     assert np.mean((lower > 0.01) & (lower < 0.99)) > 0.1
+
+
+@pytest.mark.parametrize("likelihood", ["censored", "density"])
+def test_history_gauss_with_rate_feedback_equals_direct_route(likelihood, rng):
+    """Gaussian thresholds with log-linear rate feedback: the compiled kernel (rates of every
+    interval lam_sym exp(b_sym . x), lam_vag exp(b_vag . x)) against the direct route, and its
+    PIT parts against the closed forms at those rates; gains that overflow lam_sym on every
+    interval (b . x > 2000) give -inf in both routes. A kernel that ignored the gains fails."""
+    data = _data(rng)
+    model = HistoryRates(2, 0.1, "gaussian", likelihood=likelihood, rate_feedback=True)
+    rows = []
+    for jitter, Lam, gains in itertools.product(
+        (0.003, 0.02), (5.0, 40.0), ((0.0, 0.0), (2.0, -3.0), (-1.5, 4.0), (1e4, 0.0))
+    ):
+        bs, bv = gains[0] * np.array([1.0, 0.5]), gains[1] * np.array([0.7, -0.2])
+        rows.append([*(Lam * SHARES), *T, 0.6, 0.25, *bs, *bv, jitter])
+    theta = np.array(rows)
+    assert model.support(theta).all()
+    fast = model.log_likelihood(theta, data, pointwise=True)
+    direct = model.log_likelihood(theta, data, pointwise=True, method="direct")
+    np.testing.assert_array_equal(np.isneginf(fast), np.isneginf(direct))
+    overflow = np.arange(len(rows)) % 4 == 3
+    assert np.isneginf(fast[overflow]).all()
+    fast, direct, theta = fast[~overflow], direct[~overflow], theta[~overflow]
+    fin = np.isfinite(direct)
+    assert fin.mean() > 0.5
+    np.testing.assert_allclose(fast[fin], direct[fin], rtol=1e-11, atol=1e-12)
+    plain = HistoryRates(2, 0.1, "gaussian", likelihood=likelihood)
+    no_gain = plain.log_likelihood(theta[:, [*range(8), 12]], data, pointwise=True)
+    both = fin & np.isfinite(no_gain)
+    assert np.abs(no_gain[both] - fast[both]).max() > 1e-3  # the gains change the terms
+    lower, mass = model.pit_parts(theta, data)
+    rr = data.rr
+    X = np.stack([rr[1:-1] - 0.1, rr[:-2] - 0.1], axis=1)
+    r, t = rr[2:], theta
+    s = t[:, 6:8] @ X.T
+    lam = np.stack(
+        [
+            t[:, None, 0] * np.exp(t[:, 8:10] @ X.T),
+            np.broadcast_to(t[:, None, 1], s.shape),
+            t[:, None, 2] * np.exp(t[:, 10:12] @ X.T),
+        ],
+        axis=-1,
+    )
+    args = (lam, t[:, None, 3:6], np.repeat(t[:, None, 12:13], 3, -1))
+    half = data.resolution / 2 if likelihood == "censored" else 0.0
+    lo = np.maximum(r - half, 0.0) - s
+    np.testing.assert_allclose(lower, th.cdf(lo, *args, kind="gaussian"), rtol=1e-12, atol=1e-14)
+    if likelihood == "censored":
+        want = np.exp(th.log_bin_prob(lo, r + half - s, *args, kind="gaussian"))
+        np.testing.assert_allclose(mass, want, rtol=1e-10, atol=1e-14)

@@ -6,8 +6,10 @@ z_i = (y - T_i) / sigma and c = Lam sigma the channel terms are closed forms, G_
 and I_i = exp(-Lam (y - T_i) + c^2 / 2 + log Phi(z_i - c)), summed as
 :func:`.thresholds._cdf_sf` sums them (F and 1 - F at both edges, the difference taken on the
 side where it does not cancel). The shift and the normal-CDF helpers are those of
-:mod:`._kernels`. Equal to the numpy route (the ``thresholds`` closed forms on the shifted
-edges) to 1e-12.
+:mod:`._kernels`. With rate feedback (``bs``, ``bv``) every interval has rates of its own,
+lam_sym exp(b_sym . x), lam_int, lam_vag exp(b_vag . x); a rate that overflows makes the
+interval impossible (-inf), as on the numpy route. Equal to the numpy route (the
+``thresholds`` closed forms on the shifted edges) to 1e-12.
 """
 
 from __future__ import annotations
@@ -67,14 +69,26 @@ def _gauss_logpdf(y, log_lam, T, sigma, Lam):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gauss_row(lam_b):
-    """Total rate, channel shares and log rates of one row."""
-    Lam = lam_b[0] + lam_b[1] + lam_b[2]
-    p, log_lam = np.empty(3), np.empty(3)
+def _fill_rates(l0, l1, l2, p, log_lam):
+    """Total rate of the channel rates (l0, l1, l2), their shares into ``p`` and their logs
+    into ``log_lam``; the total is inf or NaN where a rate overflowed."""
+    Lam = l0 + l1 + l2
+    if not math.isfinite(Lam):
+        return Lam
+    rates = (l0, l1, l2)
     for i in range(3):
-        log_lam[i] = math.log(lam_b[i]) if lam_b[i] > 0.0 else -math.inf
+        log_lam[i] = math.log(rates[i]) if rates[i] > 0.0 else -math.inf
         p[i] = math.exp(log_lam[i] - math.log(Lam))
-    return Lam, p, log_lam
+    return Lam
+
+
+@numba.njit(cache=True, nogil=True)
+def _interval_rates(lam, bs, bv, X, b, m, p, log_lam):
+    """The rates of interval m under row b: with rate feedback (bs, bv of width p > 0)
+    lam_sym exp(b_sym . x_m) and lam_vag exp(b_vag . x_m); returns their total."""
+    gs = math.exp(_shift(bs, X, b, m))
+    gv = math.exp(_shift(bv, X, b, m))
+    return _fill_rates(lam[b, 0] * gs, lam[b, 1], lam[b, 2] * gv, p, log_lam)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -88,13 +102,20 @@ def _gauss_bin(lo, hi, p, T, sigma, Lam):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gauss_kernel(r, X, a, lam, T, sigma, half):
+def _gauss_kernel(r, X, a, bs, bv, lam, T, sigma, half):
     B, M = a.shape[0], r.shape[0]
     out = np.empty((B, M))
+    p, log_lam = np.empty(3), np.empty(3)
+    feedback = bs.shape[1] > 0
     for b in range(B):
-        Lam, p, log_lam = _gauss_row(lam[b])
+        Lam = _fill_rates(lam[b, 0], lam[b, 1], lam[b, 2], p, log_lam)
         Tb, sb = T[b], sigma[b]
         for m in range(M):
+            if feedback:
+                Lam = _interval_rates(lam, bs, bv, X, b, m, p, log_lam)
+                if not math.isfinite(Lam):
+                    out[b, m] = -math.inf
+                    continue
             s = _shift(a, X, b, m)
             if half == 0.0:
                 out[b, m] = _gauss_logpdf(r[m] - s, log_lam, Tb, sb, Lam)
@@ -105,13 +126,20 @@ def _gauss_kernel(r, X, a, lam, T, sigma, half):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gauss_parts_kernel(r, X, a, lam, T, sigma, half):
+def _gauss_parts_kernel(r, X, a, bs, bv, lam, T, sigma, half):
     B, M = a.shape[0], r.shape[0]
     lower, mass = np.empty((B, M)), np.zeros((B, M))
+    p, log_lam = np.empty(3), np.empty(3)
+    feedback = bs.shape[1] > 0
     for b in range(B):
-        Lam, p, _ = _gauss_row(lam[b])
+        Lam = _fill_rates(lam[b, 0], lam[b, 1], lam[b, 2], p, log_lam)
         Tb, sb = T[b], sigma[b]
         for m in range(M):
+            if feedback:
+                Lam = _interval_rates(lam, bs, bv, X, b, m, p, log_lam)
+                if not math.isfinite(Lam):
+                    lower[b, m] = math.nan
+                    continue
             s = _shift(a, X, b, m)
             lo = max(r[m] - half, 0.0) - s
             if half == 0.0:
@@ -122,7 +150,14 @@ def _gauss_parts_kernel(r, X, a, lam, T, sigma, half):
     return lower, mass
 
 
-def history_gauss(r, X, a, lam, T, sigma, half: float) -> np.ndarray:
+def _gains(a, bs, bv):
+    """The rate-feedback gains, or empty (B, 0) arrays without rate feedback."""
+    if bs is None:
+        bs = bv = np.empty((np.shape(a)[0], 0))
+    return bs, bv
+
+
+def history_gauss(r, X, a, lam, T, sigma, half: float, bs=None, bv=None) -> np.ndarray:
     """log p or log bin probability of every interval under HistoryRates with Gaussian
     (jittered) thresholds, for every row.
 
@@ -140,15 +175,21 @@ def history_gauss(r, X, a, lam, T, sigma, half: float) -> np.ndarray:
         The threshold jitter (sd, s) of the rows, common to the three channels.
     half : float
         Half the bin width (censored); 0 for the density.
+    bs, bv : ndarray (B, p), optional
+        Rate-feedback gains of the sympathetic and vagal rates (1/s per s of x), for
+        ``HistoryRates(rate_feedback=True)``; None without rate feedback.
 
     Returns
     -------
-    ndarray (B, M); -inf where the probability is 0.
+    ndarray (B, M); -inf where the probability is 0 (or a rate overflows).
     """
-    return _gauss_kernel(*as_f64(r, X, a, lam, T, sigma), float(half))
+    bs, bv = _gains(a, bs, bv)
+    return _gauss_kernel(*as_f64(r, X, a, bs, bv, lam, T, sigma), float(half))
 
 
-def history_gauss_parts(r, X, a, lam, T, sigma, half: float) -> tuple[np.ndarray, np.ndarray]:
+def history_gauss_parts(
+    r, X, a, lam, T, sigma, half: float, bs=None, bv=None
+) -> tuple[np.ndarray, np.ndarray]:
     """The PIT parts of every interval under HistoryRates with Gaussian thresholds, for
     every row: F_k at the bin's lower edge max(r - half, 0) and the bin's mass (0 for the
     density, ``half`` = 0, where the lower edge is r itself). Arguments as
@@ -156,6 +197,7 @@ def history_gauss_parts(r, X, a, lam, T, sigma, half: float) -> tuple[np.ndarray
 
     Returns
     -------
-    lower, mass : ndarray (B, M)
+    lower, mass : ndarray (B, M); lower NaN where a rate overflows.
     """
-    return _gauss_parts_kernel(*as_f64(r, X, a, lam, T, sigma), float(half))
+    bs, bv = _gains(a, bs, bv)
+    return _gauss_parts_kernel(*as_f64(r, X, a, bs, bv, lam, T, sigma), float(half))

@@ -49,10 +49,11 @@ restarts, with a uniform offset, at the first modelled interval of every run (af
 conditioning intervals and after each cleaning gap); :mod:`._history_rounded` holds it. Each
 interval's 2 cells - 1 fine bins come from the same kernels as ``censored``, so a ``rounded``
 evaluation costs about 2 cells - 1 censored ones plus the recursion (cells^2 per interval and
-row). Without rate feedback the compiled kernels of :mod:`._kernels` are used (the region
-lookup for fixed thresholds, ``history_ig`` for inverse-Gaussian ones, ``history_gauss`` for
-Gaussian ones); everything else is evaluated per interval with the kernels of :mod:`._eq16` /
-:mod:`.thresholds` (``method="direct"`` forces that route).
+row). The compiled kernels are used where they exist: without rate feedback those of
+:mod:`._kernels` (the region lookup for fixed thresholds, ``history_ig`` for inverse-Gaussian
+ones), and ``history_gauss`` for Gaussian ones, with rate feedback too; everything else is
+evaluated per interval with the kernels of :mod:`._eq16` / :mod:`.thresholds`
+(``method="direct"`` forces that route).
 """
 
 from __future__ import annotations
@@ -326,9 +327,11 @@ class HistoryRates(Model):
         if not self.rate_feedback and self.thresholds == "inverse_gaussian" and method != "direct":
             lam, T, a, _, _, kappa = self._split(rows)
             return _kernels.history_ig(prep.r, prep.X, a, lam, T, kappa, prep.half)
-        if not self.rate_feedback and self.thresholds == "gaussian" and method != "direct":
-            lam, T, a, _, _, shape = self._split(rows)
-            return _gauss_kernel.history_gauss(prep.r, prep.X, a, lam, T, shape[:, 0], prep.half)
+        if self.thresholds == "gaussian" and method != "direct":
+            lam, T, a, bs, bv, shape = self._split(rows)
+            return _gauss_kernel.history_gauss(
+                prep.r, prep.X, a, lam, T, shape[:, 0], prep.half, bs=bs, bv=bv
+            )
         B, M = rows.shape[0], prep.r.size
         out = np.empty((B, M))
         per = 3 * (_thresholds.N_QUAD if self.thresholds == "inverse_gaussian" else 1)
@@ -375,9 +378,10 @@ class HistoryRates(Model):
             Per-interval terms, shape (..., len(data) - order), 0 where an interval is
             conditioned on (:meth:`modelled`).
         method : {"auto", "direct"}
-            ``auto``: without rate feedback, the compiled kernels of ``_kernels`` (the
-            region-lookup kernel for fixed thresholds, ``history_ig`` for inverse-Gaussian
-            ones); ``direct``: the per-interval numpy kernels of ``_eq16`` / ``thresholds``.
+            ``auto``: the compiled kernels (without rate feedback, the region-lookup kernel
+            of ``_kernels`` for fixed thresholds and ``history_ig`` for inverse-Gaussian
+            ones; ``history_gauss`` for Gaussian ones, with rate feedback or without);
+            ``direct``: the per-interval numpy kernels of ``_eq16`` / ``thresholds``.
 
         Returns
         -------
@@ -416,10 +420,10 @@ class HistoryRates(Model):
             lam, T, a = flat[:, 0:3], flat[:, 3:6], flat[:, 6 : 6 + self.order]
             lower = _kernels.history_eq16_cdf(lo_r, prep.X, a, lam, T)
             mass = np.exp(self._terms(flat, prep, "auto")) if h else np.zeros_like(lower)
-        elif not self.rate_feedback and self.thresholds == "gaussian":
-            lam, T, a, _, _, shape = self._split(flat)
+        elif self.thresholds == "gaussian":
+            lam, T, a, bs, bv, shape = self._split(flat)
             lower, mass = _gauss_kernel.history_gauss_parts(
-                prep.r, prep.X, a, lam, T, shape[:, 0], h
+                prep.r, prep.X, a, lam, T, shape[:, 0], h, bs=bs, bv=bv
             )
         else:
             s, lam, T, kappa = self._per_interval(flat, prep.X)
