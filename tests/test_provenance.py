@@ -68,9 +68,13 @@ def test_dependencies_follow_imports_and_nothing_else(tmp_path):
     cohort = provenance.dependencies([REPO / "analyses" / "05_cohort.py"])
     assert "src/cardiotone/inference.py" in cohort and "src/cardiotone/models/feedback.py" in cohort
     assert not {"src/cardiotone/tracking.py", "src/cardiotone/signals/detect.py"} & cohort
-    # fitresult rebuilds stored models by name: every model counts
-    fr = provenance.dependencies([REPO / "src" / "cardiotone" / "fitresult.py"])
-    assert "src/cardiotone/models/history.py" in fr
+    # models are imported one by one (the package is lazy): a ConstantRates user does not
+    # depend on the race with history, a user of cardiotone.models.HistoryRates does
+    assert "src/cardiotone/models/history.py" not in cohort
+    script.write_text("import cardiotone\nm = cardiotone.models.HistoryRates()\n")
+    assert "src/cardiotone/models/history.py" in provenance.dependencies([script])
+    script.write_text("from cardiotone import models\nm = models.HistoryRates()\n")
+    assert "src/cardiotone/models/history.py" in provenance.dependencies([script])
 
 
 @in_git

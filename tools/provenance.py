@@ -29,9 +29,9 @@ REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src"
 STALE_MARK = "> **STALE OUTPUTS**"
 _STAMP = re.compile(r"^<!-- code: (\{.*\}) -->$", re.MULTILINE)
-#: modules that import others by a name computed at run time: ``fitresult`` rebuilds a stored
-#: fit's model from its recorded module name (any model).
-DYNAMIC = {"cardiotone.fitresult": ("cardiotone.models",)}
+# Not followed: imports by a name read at run time. ``fitresult`` rebuilds a saved fit's model
+# from the class name stored in the file; the fits an analysis loads are ones it wrote, from
+# model classes it imports itself (so their files are among its dependencies already).
 
 
 def _git(*args: str) -> str | None:
@@ -62,34 +62,60 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
-def _lazy_names() -> dict[str, str]:
-    """``cardiotone``'s lazily imported names (its ``_LAZY`` table) -> their modules, and its
-    lazily imported subpackages."""
-    tree = ast.parse((SRC / "cardiotone" / "__init__.py").read_text())
-    out = {n: n for n in ("models", "analytic", "checks", "priors")}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Assign) and any(
-            isinstance(t, ast.Name) and t.id == "_LAZY" for t in node.targets
-        ):
-            out |= ast.literal_eval(node.value)
-    return {k: f"cardiotone.{v}" for k, v in out.items()}
+def _lazy_tables() -> dict[str, dict[str, str]]:
+    """Per package with a ``_LAZY`` table in its ``__init__`` (``cardiotone``,
+    ``cardiotone.models``): its lazily imported names -> their modules (cardiotone's lazily
+    imported subpackages included)."""
+    out = {}
+    for init in sorted(SRC.rglob("__init__.py")):
+        pkg = ".".join(init.parent.relative_to(SRC).parts)
+        for node in ast.walk(ast.parse(init.read_text())):
+            if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "_LAZY" for t in node.targets
+            ):
+                table = {k: f"{pkg}.{v}" for k, v in ast.literal_eval(node.value).items()}
+                out[pkg] = out.get(pkg, {}) | table
+    subpackages = ("models", "analytic", "checks", "priors")
+    out.setdefault("cardiotone", {}).update({n: f"cardiotone.{n}" for n in subpackages})
+    return out
 
 
-def _imports(path: Path, module: str | None, lazy: dict[str, str]) -> set[str]:
+def _dotted(node) -> list[str] | None:
+    """``a.b.c`` of an attribute chain rooted at a name, as ["a", "b", "c"]."""
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    return [node.id, *reversed(parts)] if isinstance(node, ast.Name) else None
+
+
+def _resolve(dotted: str, lazy: dict[str, dict[str, str]]) -> str:
+    """A dotted name with lazily imported names replaced by their modules, step by step
+    (``cardiotone.models.HistoryRates`` -> ``cardiotone.models.history``)."""
+    parts = dotted.split(".")
+    name = parts[0]
+    for part in parts[1:]:
+        name = lazy.get(name, {}).get(part, f"{name}.{part}")
+    return name
+
+
+def _imports(path: Path, module: str | None, lazy: dict[str, dict[str, str]]) -> set[str]:
     """Dotted names ``path`` imports anywhere (function bodies included): absolute and
-    relative imports, submodules named in ``from pkg import name``, and cardiotone's lazy
-    names reached as ``from cardiotone import name`` or ``<alias of cardiotone>.name``."""
+    relative imports, submodules named in ``from pkg import name``, and lazily imported
+    names (:func:`_lazy_tables`) reached as ``from pkg import name`` or ``<alias>.name``."""
     tree = ast.parse(path.read_text())
     package = None
     if module is not None:
         package = module if path.name == "__init__.py" else module.rpartition(".")[0]
-    names, aliases = set(), set()
+    names, aliases = set(), {}
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for a in node.names:
                 names.add(a.name)
-                if a.name == "cardiotone":
-                    aliases.add(a.asname or a.name)
+                if a.asname:
+                    aliases[a.asname] = a.name
+                else:
+                    aliases[a.name.split(".")[0]] = a.name.split(".")[0]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 if package is None:
@@ -100,17 +126,15 @@ def _imports(path: Path, module: str | None, lazy: dict[str, str]) -> set[str]:
                 base = node.module
             names.add(base)
             for a in node.names:
-                if base == "cardiotone" and a.name in lazy:
-                    names.add(lazy[a.name])
-                names.add(f"{base}.{a.name}")
+                full = _resolve(f"{base}.{a.name}", lazy)
+                names.add(full)
+                aliases[a.asname or a.name] = full
     for node in ast.walk(tree):
-        if (
-            isinstance(node, ast.Attribute)
-            and isinstance(node.value, ast.Name)
-            and node.value.id in aliases
-            and node.attr in lazy
-        ):
-            names.add(lazy[node.attr])
+        dotted = _dotted(node) if isinstance(node, ast.Attribute) else None
+        if dotted and dotted[0] in aliases and aliases[dotted[0]].startswith("cardiotone"):
+            full = ".".join([aliases[dotted[0]], *dotted[1:]])
+            if any(full.startswith(pkg + ".") or full == pkg for pkg in lazy):
+                names.add(_resolve(full, lazy))
     return names
 
 
@@ -120,7 +144,7 @@ def dependencies(scripts: Iterable[Path]) -> set[str]:
     folder (``_common``, ``_harness``) and every package ``__init__`` on the way (a file under
     src/ given as a script counts with its imports). Static, so it over-counts a little (an
     import in a branch never taken), never under-counts a static import."""
-    lazy = _lazy_names()
+    lazy = _lazy_tables()
     todo = [(Path(p).resolve(), None) for p in scripts]
     for i, (path, _) in enumerate(todo):  # a source file given as a script: its own name
         if path.is_relative_to(SRC):
@@ -136,7 +160,6 @@ def dependencies(scripts: Iterable[Path]) -> set[str]:
         if path.is_relative_to(SRC):
             out.add(path.relative_to(REPO).as_posix())
         found = _imports(path, module, lazy)
-        found |= {d for name in found for d in DYNAMIC.get(name, ())}
         for name in found:
             parts = name.split(".")
             if parts[0] != "cardiotone":
