@@ -3,7 +3,8 @@
 - ``analyses/<script>.md``: one page per ``analyses/NN_topic.py``: what the script does (its
   docstring), how to run it, and its section of ``analyses/RESULTS.md`` (links to its output
   files kept working); ``results.md``: the whole of RESULTS.md.
-- ``toplevel.rst``: the names ``import cardiotone`` gives (``cardiotone.__all__``).
+- ``toplevel.rst``, ``models.rst``: the names ``import cardiotone`` and ``cardiotone.models``
+  give (their ``__all__``; both packages import them on first use).
 - ``cli.md``: every subcommand's ``--help``, from :func:`cardiotone.cli.build_parser`.
 
 So a new analysis or subcommand is on the site at the next build without editing the docs.
@@ -124,19 +125,19 @@ def _cli_page(out: Path) -> None:
     _write(out / "cli.md", "\n".join(lines))
 
 
-def _toplevel_page(out: Path) -> None:
-    """``import cardiotone`` gives these names (``cardiotone.__all__``), each documented."""
-    import cardiotone
+def _namespace_page(out: Path, package: str, page: str, intro: str) -> None:
+    """The names a lazy package gives (its ``__all__``), each documented on its own page."""
+    from importlib import import_module
 
-    names = [n for n in cardiotone.__all__ if not n.startswith("__")]
+    names = [n for n in import_module(package).__all__ if not n.startswith("__")]
+    title = f"The ``{package}`` namespace"
     lines = [
-        "The ``cardiotone`` namespace",
-        "============================",
+        title,
+        "=" * len(title),
         "",
-        ".. currentmodule:: cardiotone",
+        f".. currentmodule:: {package}",
         "",
-        "``import cardiotone`` gives the entry points below (the heavier ones are imported on",
-        "first use). Each is defined in one of the modules of the :doc:`package <api/cardiotone>`.",
+        intro,
         "",
         ".. autosummary::",
         "   :toctree: api",
@@ -144,7 +145,26 @@ def _toplevel_page(out: Path) -> None:
         *(f"   {n}" for n in names),
         "",
     ]
-    _write(out / "toplevel.rst", "\n".join(lines))
+    _write(out / page, "\n".join(lines))
+
+
+def _toplevel_page(out: Path) -> None:
+    """``import cardiotone`` gives these names (``cardiotone.__all__``); ``cardiotone.models``
+    gives the models (its ``__all__``, imported on first use)."""
+    _namespace_page(
+        out,
+        "cardiotone",
+        "toplevel.rst",
+        "``import cardiotone`` gives the entry points below (the heavier ones are imported on\n"
+        "first use). Each is defined in one of the modules of the :doc:`package <api/cardiotone>`.",
+    )
+    _namespace_page(
+        out,
+        "cardiotone.models",
+        "models.rst",
+        "``from cardiotone.models import ...`` gives the models below, each imported on first\n"
+        "use from its module in :doc:`cardiotone.models <api/cardiotone.models>`.",
+    )
 
 
 def write_generated_pages(docs: Path) -> None:
