@@ -88,6 +88,7 @@ def make_models() -> dict:
         "history2_gauss": HistoryRates(order=2, thresholds="gaussian"),
         "history4_gauss": HistoryRates(order=4, thresholds="gaussian"),
         "history8_gauss": HistoryRates(order=8, thresholds="gaussian"),
+        "history8_gauss_rf": HistoryRates(order=8, thresholds="gaussian", rate_feedback=True),
         "igar2": InverseGaussianAR(order=2),
         "igar9": InverseGaussianAR(order=9),
     }
