@@ -20,9 +20,9 @@ Bonferroni-corrected over the 6 parameters.
 Writes per model (prefix ``feedback_`` for the feedback model) ``ranks.csv`` (truths and ranks
 per simulation), ``chi_square.csv/.md``, ``rank_histograms.png`` (with the 99% band of a
 uniform histogram), and ``summary.json`` for both. A full run interrupted part-way resumes
-from ``<prefix>sbc.ckpt.npz`` (the fits done so far; removed when the model's SBC completes;
-``wall_time_s`` then counts only the resumed part). ``--quick``: 2 simulations of 80
-intervals per model with the shortest runs (a smoke run, no verdict).
+from ``<prefix>sbc.ckpt.npz`` (the fits done so far, per model; removed when both models'
+SBC is complete; ``wall_time_s`` then counts only the resumed part). ``--quick``: 2
+simulations of 80 intervals per model with the shortest runs (a smoke run, no verdict).
 """
 
 from __future__ import annotations
@@ -108,14 +108,19 @@ def _plot(res, out: Path, name: str, prefix: str) -> None:
     save_figure(fig, out, f"{prefix}rank_histograms")
 
 
+def checkpoint_path(args, prefix: str) -> Path:
+    """Where a model's full SBC keeps its fits so far (gitignored)."""
+    return args.out / f"{prefix}sbc.ckpt.npz"
+
+
 def calibrate(name, model, rates, extra, prefix, args) -> dict:
     """One model's SBC: its tables and figure, and its summary entry."""
     from cardiotone.checks.sbc import sbc
 
     settings = QUICK if args.quick else FULL
-    # an interrupted full run resumes from here; removed once the model's SBC is complete, so
-    # that a later run recomputes with its own code
-    ckpt = None if args.quick else args.out / f"{prefix}sbc.ckpt.npz"
+    # an interrupted full run resumes from here; removed by main once every model's SBC is
+    # complete, so that a later run recomputes with its own code
+    ckpt = None if args.quick else checkpoint_path(args, prefix)
     t0 = time.perf_counter()
     res = sbc(
         model,
@@ -127,8 +132,6 @@ def calibrate(name, model, rates, extra, prefix, args) -> dict:
         **extra,
     )
     wall = time.perf_counter() - t0
-    if ckpt is not None:
-        ckpt.unlink(missing_ok=True)
     frame = pd.DataFrame(res.truths, columns=[f"true_{n}" for n in res.names])
     for j, param in enumerate(res.names):
         frame[f"rank_{param}"] = res.ranks[:, j]
@@ -187,6 +190,8 @@ def main(argv=None) -> int:
             "text": "; ".join(sbc_convergence_text(k, v) for k, v in results.items()),
         },
     )
+    for *_, prefix in models().values():
+        checkpoint_path(args, prefix).unlink(missing_ok=True)
     return 0
 
 
