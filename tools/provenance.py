@@ -18,6 +18,7 @@ Usage::
 from __future__ import annotations
 
 import ast
+import functools
 import json
 import re
 import subprocess
@@ -69,7 +70,7 @@ def _lazy_tables() -> dict[str, dict[str, str]]:
     out = {}
     for init in sorted(SRC.rglob("__init__.py")):
         pkg = ".".join(init.parent.relative_to(SRC).parts)
-        for node in ast.walk(ast.parse(init.read_text())):
+        for node in ast.walk(_parse(init, init.stat().st_mtime_ns)):
             if isinstance(node, ast.Assign) and any(
                 isinstance(t, ast.Name) and t.id == "_LAZY" for t in node.targets
             ):
@@ -99,11 +100,17 @@ def _resolve(dotted: str, lazy: dict[str, dict[str, str]]) -> str:
     return name
 
 
+@functools.lru_cache(maxsize=1024)
+def _parse(path: Path, mtime_ns: int) -> ast.Module:
+    """The syntax tree of ``path`` (cached per file version: one parse per report)."""
+    return ast.parse(path.read_text())
+
+
 def _imports(path: Path, module: str | None, lazy: dict[str, dict[str, str]]) -> set[str]:
     """Dotted names ``path`` imports anywhere (function bodies included): absolute and
     relative imports, submodules named in ``from pkg import name``, and lazily imported
     names (:func:`_lazy_tables`) reached as ``from pkg import name`` or ``<alias>.name``."""
-    tree = ast.parse(path.read_text())
+    tree = _parse(path, path.stat().st_mtime_ns)
     package = None
     if module is not None:
         package = module if path.name == "__init__.py" else module.rpartition(".")[0]
