@@ -39,6 +39,7 @@ from _common import (
     DAYTIME_OFFSET_S,
     WINDOW,
     bootstrap_ci,
+    code_stamp,
     daytime_window,
     describe_fit,
     figure,
@@ -48,6 +49,7 @@ from _common import (
     parse,
     posterior_medians,
     read_json,
+    reusable,
     run_fit,
     save_figure,
     write_json,
@@ -247,6 +249,11 @@ def record_job(job) -> dict:
     res = read_json(path) if path.is_file() else {}
     if res.get("settings") != key:
         res = {"settings": key}
+    stale = [p for p in PARTS if p in res and not reusable(res[p].get("code"), __file__)]
+    if "window" in stale and "feedback" in res:
+        stale.append("feedback")  # compared with the window fit's pointwise LOO terms
+    for part in stale:  # made by code whose change could alter it: recomputed
+        del res[part]
     failed_before = res.pop("error", None) is not None  # an earlier run's failure: retried
     try:
         rec = cardiotone.load_record(name, download=False)
@@ -263,6 +270,7 @@ def record_job(job) -> dict:
                 t0 = time.perf_counter()
                 value = PARTS[part](rec, seed, key["quick"], cache)
                 value["wall_s"] = time.perf_counter() - t0
+                value["code"] = code_stamp()
                 # merge into the file as it is now: other runners may have added parts
                 now = read_json(path) if path.is_file() else {}
                 now = now if now.get("settings") == key else {}
@@ -464,6 +472,7 @@ def main(argv=None):
             return tuple(p for p in args.parts if p in ("fractal", "window"))
         return tuple(args.parts)
 
+    code_stamp()  # the code this run is, read before any fit (the workers fork with it)
     jobs = [(n, str(folder), key, parts_of(n), str(cache)) for n in names]
     t0 = time.perf_counter()
     if args.summary_only:
@@ -495,9 +504,10 @@ def summarise(results, args, wall):
             if "fractal" not in r:
                 continue
             row = {"record": r["record"], "group": r["group"], **r["fractal"][part]}
-            row.update(r.get(part, {}))
+            row.update({k: v for k, v in r.get(part, {}).items() if k != "code"})
             fb = r.get("feedback" if part == "window" else "24h_feedback", {})
-            row.update({k: v for k, v in fb.items() if k != "wall_s"})  # wall_s: constant fit
+            # wall_s: the constant fit's
+            row.update({k: v for k, v in fb.items() if k not in ("wall_s", "code")})
             rows.append(row)
         if not rows:
             continue

@@ -8,9 +8,11 @@ Markdown tables, PNG figures and a ``summary.json`` of the headline numbers that
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +117,48 @@ def write_json(path: Path, obj) -> None:
 def read_json(path: Path):
     """Read a JSON file written by :func:`write_json`."""
     return json.loads(Path(path).read_text())
+
+
+def _provenance():
+    """``tools/provenance.py`` (the staleness rules of every recorded output), imported."""
+    tools = str(ROOT.parent / "tools")
+    if tools not in sys.path:
+        sys.path.insert(0, tools)
+    import provenance
+
+    return provenance
+
+
+@functools.cache
+def code_stamp() -> dict:
+    """The code state this process runs (``provenance.code_state``: commit, src/ tree,
+    uncommitted src/ changes), read once, at the first call: a script calls it before it
+    computes anything, so a commit made while it runs does not relabel what it computes.
+    Stored beside every result a resumable analysis caches (see :func:`reusable`)."""
+    return _provenance().code_state()
+
+
+@functools.cache
+def _script_deps(script: str) -> frozenset[str]:
+    return frozenset(_provenance().dependencies([Path(script)]))
+
+
+@functools.cache
+def _fresh(commit, src_tree, src_dirty, script: str) -> bool:
+    recorded = {"commit": commit, "src_tree": src_tree, "src_dirty": src_dirty}
+    return _provenance().is_fresh(recorded, code_stamp(), set(_script_deps(script)))
+
+
+def reusable(stamp, script) -> bool:
+    """Whether a cached result made by code ``stamp`` (a :func:`code_stamp`) may be reused
+    by ``script`` now: True when no file under src/ that the script imports changed since
+    (``provenance.staleness``). A result with no stamp, or made from uncommitted changes, is
+    not reusable. This is what lets ``run_all`` label a resumed output with the code it runs:
+    a resumed run recomputes every cached result older code could have changed."""
+    if not isinstance(stamp, dict):
+        return False
+    key = (stamp.get("commit"), stamp.get("src_tree"), stamp.get("src_dirty"))
+    return _fresh(*key, str(Path(script).resolve()))
 
 
 def bootstrap_ci(stat, *samples, n_boot=2000, rng=0, level=0.95):
