@@ -23,6 +23,7 @@ import pandas as pd
 from _common import (
     OUTPUT,
     WINDOW,
+    code_stamp,
     daytime_window,
     describe_fit,
     figure,
@@ -30,6 +31,7 @@ from _common import (
     parse,
     posterior_medians,
     read_json,
+    reusable,
     run_fit,
     save_figure,
     write_json,
@@ -113,7 +115,8 @@ def recovery(n: int, reps: int) -> tuple[pd.DataFrame, dict]:
 def bayes_window(name: str, folder: Path, quick: bool, cohort: Path, *, fit: bool) -> dict | None:
     """Posterior medians of the constant model on the record's window: taken from 05_cohort's
     per-record result when it has the same window and sampler settings, else fitted here
-    (cached per record in ``folder``)."""
+    (cached per record in ``folder``). Either is used only when made by code whose src/ files
+    its script uses have not changed since (``_common.reusable``)."""
     import cardiotone
     from cardiotone.models.constant import ConstantRates
 
@@ -123,19 +126,22 @@ def bayes_window(name: str, folder: Path, quick: bool, cohort: Path, *, fit: boo
     shared = cohort / f"{name}.json"
     if shared.is_file():
         res = read_json(shared)
-        if res.get("settings", {}).get("fit") == key["fit"] and "window" in res:
-            return {**res["window"], "source": "05_cohort"}
+        window = res.get("window", {})
+        if res.get("settings", {}).get("fit") == key["fit"] and reusable(
+            window.get("code"), Path(__file__).with_name("05_cohort.py")
+        ):
+            return {**{k: v for k, v in window.items() if k != "code"}, "source": "05_cohort"}
     path = folder / f"{name}.json"
     if path.is_file():
         cached = read_json(path)
-        if cached.get("settings") == key:
+        if cached.get("settings") == key and reusable(cached.get("code"), __file__):
             return cached["medians"]
     if not fit:
         return None
     win = window_of(cardiotone.load_record(name, download=False), quick)
     fit = run_fit(ConstantRates(), win, seed=SEED, quick=quick)
     med = {**posterior_medians(fit), "source": STEM}
-    write_json(path, {"settings": key, "medians": med})
+    write_json(path, {"settings": key, "medians": med, "code": code_stamp()})
     return med
 
 
@@ -156,6 +162,7 @@ def main(argv=None):
         )
 
     args = parse(STEM, __doc__.splitlines()[0], argv, extra)
+    code_stamp()  # the code this run is, read before any fit
     import cardiotone
 
     names = (

@@ -17,9 +17,10 @@ the first 1000 intervals, and the whole 24 h record.
   autocorrelation of Phi^-1(u) (``cardiotone.checks.goodness``), and the LOO comparison.
 
 Fits are cached as NetCDF (``Fit.save``) in ``~/.cache/cardiotone/analyses/09_feedback_nsr001``
-so an interrupted run resumes (not with --quick). Writes ``grid.csv/.md``,
-``grid.png``, ``posterior_24h.csv/.md``, ``goodness.csv/.md``, ``compare_24h.csv/.md``,
-``goodness.png`` and ``summary.json``.
+so an interrupted run resumes (not with --quick), each beside the code state that made it: a
+fit made by older code is redone when a src/ file this script uses has changed since. Writes
+``grid.csv/.md``, ``grid.png``, ``posterior_24h.csv/.md``, ``goodness.csv/.md``,
+``compare_24h.csv/.md``, ``goodness.png`` and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -33,7 +34,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 import pandas as pd
-from _common import describe_fit, figure, parse, run_fit, save_figure, write_json, write_table
+from _common import (
+    code_stamp,
+    describe_fit,
+    figure,
+    parse,
+    read_json,
+    reusable,
+    run_fit,
+    save_figure,
+    write_json,
+    write_table,
+)
 
 STEM = "09_feedback_nsr001"
 SEED = 20261214
@@ -49,12 +61,15 @@ LOGLIK_BYTES_24H = 2**29
 
 def cached_fit(name: str, model, data, *, cache: Path, seed: int, quick, loglik_bytes=2**30):
     """The fit of ``model`` to ``data`` from ``cache/<name>.nc``, or fitted and stored there
-    (not with ``quick``); returns (fit, seconds spent fitting, 0 when cached)."""
+    (not with ``quick``); returns (fit, seconds spent fitting, 0 when cached). A cached fit is
+    reused only when ``cache/<name>.code.json`` says it was made by code whose src/ files this
+    script uses are unchanged since (``_common.reusable``)."""
     from cardiotone.errors import BadInput
     from cardiotone.inference import load_fit
 
     path = cache / f"{name}.nc"
-    if path.is_file() and not quick:
+    stamp = path.with_suffix(".code.json")
+    if path.is_file() and not quick and stamp.is_file() and reusable(read_json(stamp), __file__):
         try:
             fit = load_fit(path)
             if fit.data.sha256 == data.sha256:
@@ -66,6 +81,7 @@ def cached_fit(name: str, model, data, *, cache: Path, seed: int, quick, loglik_
     seconds = time.perf_counter() - t0
     if not quick:
         fit.save(path, overwrite=True)
+        write_json(stamp, code_stamp())
     return fit, seconds
 
 
@@ -190,6 +206,7 @@ def main(argv=None) -> int:
     import cardiotone
 
     args = parse(STEM, __doc__.splitlines()[0], argv)
+    code_stamp()  # the code this run is, read before any fit
     cache = Path.home() / ".cache" / "cardiotone" / "analyses" / STEM
     if not args.quick:
         cache.mkdir(parents=True, exist_ok=True)

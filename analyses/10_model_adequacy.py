@@ -49,6 +49,7 @@ import numpy as np
 import pandas as pd
 from _common import (
     bootstrap_ci,
+    code_stamp,
     daytime_window,
     describe_fit,
     fit_settings,
@@ -57,6 +58,7 @@ from _common import (
     parse,
     read_json,
     rescaling,
+    reusable,
     run_fit,
     write_json,
     write_table,
@@ -204,11 +206,19 @@ def record_job(job) -> dict:
     res = read_json(path) if path.is_file() else {}
     if res.get("settings") != key:
         res = {"settings": key}
+    built = make_models()
+    names = set(built) | {"pointprocess"}
+
+    def fresh(results: dict) -> dict:  # without the models made by code since changed
+        return {
+            k: v for k, v in results.items() if k not in names or reusable(v.get("code"), __file__)
+        }
+
+    res = fresh(res)  # a stale model is recomputed
     rec = cardiotone.load_record(name, download=False)
     win, k = window_of(rec, quick)
     res.update(record=name, group=GROUP.get(rec.db, rec.db), start_index=k, n=len(win))
     seed = SEED + sum(map(ord, name)) * 7
-    built = make_models()
     for m in models:
         if m in res:
             continue
@@ -223,10 +233,11 @@ def record_job(job) -> dict:
         except Exception as exc:  # recorded, the run goes on with the next model
             value = {"error": f"{type(exc).__name__}: {exc}"}
         value["wall_s"] = time.perf_counter() - t0
+        value["code"] = code_stamp()
         res[m] = value
         now = read_json(path) if path.is_file() else {}  # other runners may have added models
         if now.get("settings") == key:
-            res = {**now, **res}
+            res = {**fresh(now), **res}
         write_json(path, res)
     return res
 
@@ -486,6 +497,7 @@ def main(argv=None):
     models = ["constant", "history1", "igar2"] if args.quick else list(args.models)
     folder = args.out / "records"
     folder.mkdir(exist_ok=True)
+    code_stamp()  # the code this run is, read before any fit (the workers fork with it)
     jobs = [(n, str(folder), models, bool(args.quick)) for n in names]
     t0 = time.perf_counter()
     if not args.summary_only:

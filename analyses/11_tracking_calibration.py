@@ -30,7 +30,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 import pandas as pd
-from _common import bootstrap_ci, figure, parse, save_figure, write_json, write_table
+from _common import (
+    bootstrap_ci,
+    code_stamp,
+    figure,
+    parse,
+    reusable_row,
+    save_figure,
+    stamp_columns,
+    write_json,
+    write_table,
+)
 
 STEM = "11_tracking_calibration"
 SEED = 20261216
@@ -104,13 +114,14 @@ def one_run(shape: str, rep: int, n: int, settings: dict) -> dict:
 def runs_part(args, n_seeds: int, n: int, settings: dict) -> pd.DataFrame:
     path = args.out / "runs.csv"
     done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
-    rows = done.to_dict(orient="records")
+    # a run made by code whose change could alter it is redone
+    rows = [r for r in done.to_dict(orient="records") if reusable_row(r, __file__)]
     have = {(r["shape"], int(r["replicate"])) for r in rows}
     for rep in range(n_seeds):
         for shape in SHAPES:
             if (shape, rep) in have:
                 continue
-            row = one_run(shape, rep, n, settings)
+            row = {**one_run(shape, rep, n, settings), **stamp_columns()}
             rows.append(row)
             pd.DataFrame(rows).to_csv(path, index=False)
             print(f"{shape} {rep}: coverage lam_vag {row['cover_lam_vag']:.3f}, "
@@ -182,6 +193,7 @@ def plot_example(n: int, settings: dict, out: Path) -> None:
 
 def main(argv=None):
     args = parse(STEM, __doc__.splitlines()[0], argv)
+    code_stamp()  # the code this run is, read before any run
     n_seeds, n = (1, 1500) if args.quick else (SEEDS, N)
     settings = {"grid": 12, "fit_beats": 800} if args.quick else TRACK
     runs = runs_part(args, n_seeds, n, settings)

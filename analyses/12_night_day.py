@@ -19,9 +19,10 @@ jitter: the threshold noise left after the history filter) and, were lam_vag ide
 larger P_vag at night. A cached track made with another model or tracked pair is redone.
 
 Tracks are cached per record in ``tracks/`` (the run resumes after a kill: finished records
-are read back, the record in flight resumes from its checkpoint). Writes ``records.csv``,
-``night_day.csv/.md``, ``night_day.png`` and ``summary.json``; a run that did not reach every
-record says how many it covers.
+are read back, the record in flight resumes from its checkpoint; each track is stored beside
+the code state that made it, and one made by code whose change could alter it is redone).
+Writes ``records.csv``, ``night_day.csv/.md``, ``night_day.png`` and ``summary.json``; a run
+that did not reach every record says how many it covers.
 """
 
 from __future__ import annotations
@@ -34,7 +35,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 import pandas as pd
-from _common import figure, parse, save_figure, write_json, write_table
+from _common import (
+    code_stamp,
+    figure,
+    parse,
+    read_json,
+    reusable,
+    reusable_row,
+    save_figure,
+    stamp_columns,
+    write_json,
+    write_table,
+)
 
 STEM = "12_night_day"
 SEED = 20261216
@@ -72,7 +84,11 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     t0 = time.perf_counter()
     model = default_model()
     assert default_tracked(model) == TRACKED
-    tr = cardiotone.load_track(path) if path.is_file() and not quick else None
+    ckpt, stamp = path.with_suffix(".ckpt.npz"), path.with_suffix(".code.json")
+    if quick or not (stamp.is_file() and reusable(read_json(stamp), __file__)):
+        path.unlink(missing_ok=True)  # made by code whose change could alter it: redone
+        ckpt.unlink(missing_ok=True)
+    tr = cardiotone.load_track(path) if path.is_file() else None
     if tr is not None and (
         tr.meta["model"]["name"] != model.config()["name"] or tuple(tr.meta["tracked"]) != TRACKED
     ):
@@ -82,7 +98,7 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
         settings = {"grid": 10, "fit_beats": 800} if quick else {}
         if quick:
             data = data.window(0, beats=30000)  # ~7 h: a 4-h night band and a day
-        ckpt = path.with_suffix(".ckpt.npz")
+        write_json(stamp, code_stamp())  # the code of the track and of its checkpoint
         tr = cardiotone.track(data, rng=SEED, progress=False, checkpoint=ckpt, **settings)
         tr.save(path)
         ckpt.unlink(missing_ok=True)
@@ -91,7 +107,7 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     ok = np.isfinite(tr.quantiles[0, :, 1])
     row = {"db": db, "record": rec, "rule": night["rule"], "night_h":
            (night["stop_s"] - night["start_s"]) / 3600, "seconds": tr.meta.get("seconds"),
-           "wall_s": time.perf_counter() - t0}  # fmt: skip
+           "wall_s": time.perf_counter() - t0, **stamp_columns()}  # fmt: skip
     for q in QUANTITIES:
         x = tr.rr if q == "RR" else tr.quantiles[tr.parameters.index(q), :, 1]
         row[f"{q}_night"] = float(np.median(x[ok & in_night]))
@@ -142,6 +158,7 @@ def plot(records: pd.DataFrame, out: Path) -> None:
 
 def main(argv=None):
     args = parse(STEM, __doc__.splitlines()[0], argv, extra=_extra)
+    code_stamp()  # the code this run is, read before any track
     order = record_order()
     limit = 1 if args.quick else args.max_records
     if limit is not None:
@@ -152,7 +169,8 @@ def main(argv=None):
     done = pd.read_csv(path, dtype={"record": str}) if keep else pd.DataFrame()
     if keep and not {f"{q}_night" for q in QUANTITIES} <= set(done.columns):
         done = pd.DataFrame()  # rows of an earlier default's tracks
-    rows = done.to_dict(orient="records")
+    # a record tracked by code whose change could alter it is redone
+    rows = [r for r in done.to_dict(orient="records") if reusable_row(r, __file__)]
     have = {(r["db"], r["record"]) for r in rows}
     t_start = time.perf_counter()
     for db, rec in order:

@@ -26,7 +26,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 import pandas as pd
-from _common import describe_fit, figure, parse, run_fit, save_figure, write_json, write_table
+from _common import (
+    code_stamp,
+    describe_fit,
+    figure,
+    parse,
+    reusable_row,
+    run_fit,
+    save_figure,
+    stamp_columns,
+    write_json,
+    write_table,
+)
 
 STEM = "15_rounded_coverage"
 SEED = 20261216
@@ -102,19 +113,27 @@ def replicate_fit(rep: int, lik: str, n: int, quick) -> dict:
     return {"replicate": rep, **fit_row(lik, data, SEED + rep, quick or "study")}
 
 
+def stored_rows(path: Path, quick) -> list[dict]:
+    """The rows of a resumable table (``fits.csv``, ``nsr001_fits.csv``) that this code may
+    reuse: none with ``quick``; else those made by code whose src/ files this script uses
+    have not changed since (``_common.reusable_row``; the others are redone)."""
+    if quick or not path.is_file():
+        return []
+    return [r for r in pd.read_csv(path).to_dict(orient="records") if reusable_row(r, __file__)]
+
+
 def coverage_part(args, n_rep: int, n: int) -> pd.DataFrame:
     """Fit every replicate under both likelihoods (resuming from ``fits.csv``), in
     ``args.jobs`` worker processes."""
     from concurrent.futures import ProcessPoolExecutor
 
     path = args.out / "fits.csv"
-    done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
-    rows = done.to_dict(orient="records")
+    rows = stored_rows(path, args.quick)
     have = {(int(r["replicate"]), r["likelihood"]) for r in rows}
     todo = [(rep, lik) for rep in range(n_rep) for lik in LIKELIHOODS if (rep, lik) not in have]
 
     def record(row):
-        rows.append(row)
+        rows.append({**row, **stamp_columns()})
         pd.DataFrame(rows).sort_values(["replicate", "likelihood"]).to_csv(path, index=False)
         print(f"replicate {row['replicate']} {row['likelihood']}: {row['wall_s']:.1f} s, "
               f"converged {row['converged']}", file=sys.stderr, flush=True)  # fmt: skip
@@ -162,8 +181,7 @@ def nsr001_part(args) -> pd.DataFrame:
     parts = [("first 200 [QUICK]", rec.window(0, beats=200))] if args.quick else [
         (f"first {BEATS}", rec.window(0, beats=BEATS)), ("whole record", rec)]  # fmt: skip
     path = args.out / "nsr001_fits.csv"
-    done = pd.read_csv(path) if path.is_file() and not args.quick else pd.DataFrame()
-    rows = done.to_dict(orient="records")
+    rows = stored_rows(path, args.quick)
     have = {(r["data"], r["likelihood"]) for r in rows}
     for label, data in parts:
         if args.window_only and label == "whole record":
@@ -172,7 +190,7 @@ def nsr001_part(args) -> pd.DataFrame:
             if (label, lik) in have:
                 continue
             row = fit_row(lik, data, SEED, args.quick)
-            rows.append({"data": label, "intervals": len(data), **row})
+            rows.append({"data": label, "intervals": len(data), **row, **stamp_columns()})
             pd.DataFrame(rows).to_csv(path, index=False)
             print(f"{RECORD} {label} {lik}: {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
     return pd.DataFrame(rows)
@@ -212,13 +230,14 @@ def main(argv=None) -> int:
                             "the others (none: only rewrite the tables)")  # fmt: skip
 
     args = parse(STEM, __doc__.splitlines()[0], argv, extra)
+    code_stamp()  # the code this run is, read before any fit
     n_rep, n = (1, 150) if args.quick else (REPLICATES, N)
     t0 = time.perf_counter()
     if "coverage" in args.parts or args.quick:
         fits = coverage_part(args, n_rep, n)
-    elif (args.out / "fits.csv").is_file():
-        fits = pd.read_csv(args.out / "fits.csv")
-    else:  # the coverage part has not run yet: only the nsr001 tables
+    elif stored := stored_rows(args.out / "fits.csv", False):
+        fits = pd.DataFrame(stored)
+    else:  # the coverage part has not run (at this code) yet: only the nsr001 tables
         fits = pd.DataFrame(columns=["replicate", "likelihood", "converged", "wall_s"])
     t_cov = time.perf_counter() - t0
     if args.quick:
@@ -246,8 +265,8 @@ def main(argv=None) -> int:
     rec_path = args.out / "nsr001_fits.csv"
     if "nsr001" in args.parts or args.quick:
         rec = nsr001_part(args)
-    elif rec_path.is_file():
-        rec = pd.read_csv(rec_path)
+    elif stored := stored_rows(rec_path, False):
+        rec = pd.DataFrame(stored)
     else:
         rec = pd.DataFrame(columns=cols)
     t_rec = time.perf_counter() - t1

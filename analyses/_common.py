@@ -161,6 +161,23 @@ def reusable(stamp, script) -> bool:
     return _fresh(*key, str(Path(script).resolve()))
 
 
+def stamp_columns() -> dict:
+    """:func:`code_stamp` as the ``code_*`` columns of a row of a resumable CSV table."""
+    return {f"code_{k}": v for k, v in code_stamp().items()}
+
+
+def reusable_row(row: dict, script) -> bool:
+    """:func:`reusable` for a row read back from a CSV table with :func:`stamp_columns`
+    (pandas reads the flag back as numpy.bool_, and a missing one as NaN)."""
+    dirty = row.get("code_src_dirty")
+    stamp = {
+        "commit": row.get("code_commit"),
+        "src_tree": row.get("code_src_tree"),
+        "src_dirty": bool(dirty) if isinstance(dirty, (bool, np.bool_)) else None,
+    }
+    return reusable(stamp, script)
+
+
 def bootstrap_ci(stat, *samples, n_boot=2000, rng=0, level=0.95):
     """Percentile bootstrap interval of ``stat(*samples)``, resampling each sample independently.
 

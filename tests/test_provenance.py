@@ -136,3 +136,48 @@ def test_analysis_runs_record_their_code(tmp_path):
     assert entry["status"] == "ok"
     rec = json.loads((folder / run_all.PROVENANCE).read_text())
     assert {k: rec[k] for k in CURRENT} == CURRENT and rec["quick"] is True
+
+
+@in_git
+def test_a_resumed_analysis_recomputes_what_changed_code_made(tmp_path):
+    """05_cohort's resume keeps a cached part made by the current src/ and recomputes one
+    made by a commit git does not know; the recomputed part carries the current stamp."""
+    run_all = _run_all()
+    cohort = run_all.load(REPO / "analyses" / "05_cohort.py")
+    common = sys.modules["_common"]
+    stale = {"commit": "0" * 40, "src_tree": "t-old", "src_dirty": False}
+    key = cohort.settings_key(True)
+    folder = tmp_path / "records"
+    folder.mkdir()
+    common.write_json(
+        folder / "nsr001.json",
+        {
+            "settings": key,
+            "fractal": {"marker": 1, "code": stale},
+            "window": {"marker": 2, "code": common.code_stamp()},
+        },
+    )
+    job = ("nsr001", str(folder), key, ("fractal", "window"), str(tmp_path / "cache"))
+    res = cohort.record_job(job)
+    assert "error" not in res, res.get("error")
+    assert "marker" not in res["fractal"] and res["fractal"]["code"] == CURRENT
+    assert res["window"]["marker"] == 2  # made by this code: reused, not refitted
+
+
+@in_git
+def test_csv_rows_reusable_only_when_stamped_by_current_code(tmp_path):
+    import pandas as pd
+
+    run_all = _run_all()
+    run_all.load(REPO / "analyses" / "15_rounded_coverage.py")
+    common = sys.modules["_common"]
+    script = REPO / "analyses" / "15_rounded_coverage.py"
+    rows = [
+        {"replicate": 0, **common.stamp_columns()},
+        {"replicate": 1, **common.stamp_columns(), "code_src_dirty": True},
+        {"replicate": 2, **common.stamp_columns(), "code_commit": "0" * 40, "code_src_tree": "x"},
+    ]
+    pd.DataFrame([*rows, {"replicate": 3}]).to_csv(tmp_path / "fits.csv", index=False)
+    back = pd.read_csv(tmp_path / "fits.csv").to_dict(orient="records")  # numpy.bool_, NaN
+    assert [common.reusable_row(r, script) for r in back] == [True, False, False, False]
+    assert not common.reusable(None, script)
