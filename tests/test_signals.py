@@ -326,7 +326,7 @@ def test_beats_are_placed_by_one_lead():
 def test_search_back_needs_one_leads_majority_and_another_lead():
     """Of the clusters the vote rejected, the search-back takes the one most of a lead's
     detectors saw with a sign on the other lead, not one lead's alone nor a minority's."""
-    from cardiotone.signals.vote import _placing, _vote_rest
+    from cardiotone.signals.vote import _lead_votes, _placing, _vote_rest
 
     a = np.arange(1, 30) * 600
     beat, lone, minority = 3300, 6300, 9300  # three rejected clusters, mid-interval
@@ -342,9 +342,99 @@ def test_search_back_needs_one_leads_majority_and_another_lead():
     weights = np.ones((6, 1))
     place, _ = _placing(weights, groups, 0.6)
     rest = np.ones(a.size + 4, dtype=bool)  # every cluster eligible: the rule decides
-    got, vote = _vote_rest(cands, weights, 18000, 20, place, rest, groups, 54)
+    clusters, own = _lead_votes(cands, weights, 18000, 20, place, groups)
+    got, vote = _vote_rest(clusters, own, cands, groups, rest, 54)
     assert beat in got and lone not in got and minority not in got
     assert np.all(vote >= 0.5)
+
+
+def test_one_lead_beat_gives_way_to_a_two_lead_rival():
+    """Most of lead 0's detectors take a sharp wave 60 samples (200 ms at 300 Hz) before each
+    QRS of beats 10-19, which lead 1 and one lead-0 detector take: the vote keeps the waves,
+    and each gives way to its two-lead rival. A two-lead artifact 70 samples before a
+    one-lead beat, out of the rhythm, does not replace it."""
+    from cardiotone.signals.vote import _lead_votes, _placing, _rivals, _vote
+
+    fs = 300.0
+    a = np.arange(1, 40) * 250
+    run = (a > 2400) & (a < 5000)
+    wave = np.where(run, a - 60, a)
+    art = a[30] - 70  # a two-lead artifact before beat 30, which lead 0 alone takes
+    cands = [wave, wave, wave, np.r_[a[run], wave[~run]], a, a, np.r_[a, art]]
+    cands = [np.sort(c) for c in cands]
+    cands[3] = np.sort(np.r_[cands[3], art])
+    lead1 = a[a != a[30]]
+    cands[4], cands[5] = lead1, lead1
+    groups = [0, 0, 0, 0, 1, 1, 1]
+    weights = np.ones((7, 1))
+    weights[4:] = 0.8
+    place, _ = _placing(weights, groups, 0.6)
+    voted, frac, _ = _vote(cands, weights, 10_000, 18, place)
+    keep = frac >= 0.5
+    beats, frac = voted[keep], frac[keep]
+    assert np.array_equal(beats, wave)  # the vote took the waves, and beat 30
+    clusters, own = _lead_votes(cands, weights, 10_000, 18, place, groups)
+    size = np.ones((clusters.size, 2))  # apexes alike: only the one-lead rule acts
+    got, _ = _rivals(beats, frac, clusters, own, size, np.ones(clusters.size, bool), fs)
+    assert np.array_equal(got, a)
+
+
+def test_a_beat_gives_way_to_a_rival_larger_on_every_lead():
+    """Two detectors of each lead take a wave 60 samples before each QRS of beats 10-19, the
+    third of each takes the QRS: both clusters have voters of both leads, the vote keeps the
+    waves, and each gives way to its QRS, larger on both leads; not at beat 15, where the
+    QRS is larger on lead 0 only."""
+    from cardiotone.signals.vote import _lead_votes, _placing, _rivals, _vote
+
+    fs = 300.0
+    a = np.arange(1, 40) * 250
+    run = (a > 2400) & (a < 5000)
+    wave = np.where(run, a - 60, a)
+    cands = [wave, wave, a, wave, wave, a]
+    groups = [0, 0, 0, 1, 1, 1]
+    weights = np.ones((6, 1))
+    place, _ = _placing(weights, groups, 0.6)
+    voted, frac, _ = _vote(cands, weights, 10_000, 18, place)
+    beats, frac = voted[frac >= 0.5], frac[frac >= 0.5]
+    assert np.array_equal(beats, wave)
+    clusters, own = _lead_votes(cands, weights, 10_000, 18, place, groups)
+    size = np.ones((clusters.size, 2))
+    size[np.isin(clusters, wave[run])] = 0.4
+    size[clusters == a[14], 1] = 0.3  # beat 15's QRS is small on lead 1
+    got, _ = _rivals(beats, frac, clusters, own, size, np.ones(clusters.size, bool), fs)
+    assert np.array_equal(got, np.where(a == a[14], wave, a))
+
+
+def test_a_lone_extra_beat_is_dropped():
+    """A beat halfway through an interval, taken by every detector of lead 1 and by none of
+    lead 0, is dropped however well voted; the same beat seen on both leads (an interpolated
+    ventricular beat) is kept."""
+    from cardiotone.signals.vote import _drop_extra
+
+    beats = np.sort(np.r_[np.arange(1, 30) * 300, 4650])
+    frac = np.full(beats.size, 0.99)
+    lone = beats == 4650
+    got, _ = _drop_extra(beats, frac, lone)
+    assert 4650 not in got and got.size == beats.size - 1
+    got, _ = _drop_extra(beats, frac, np.zeros(beats.size, bool))
+    assert np.array_equal(got, beats)
+
+
+def test_an_artifact_before_a_searched_back_beat_is_dropped():
+    """An artifact 0.37 of an interval before a beat the vote missed (as on mitdb 105, 250 ms
+    before, the detectors' own refractory periods hiding the beat): the search-back finds the
+    beat in the long interval the artifact leaves, and the artifact, now splitting a normal
+    interval, goes."""
+    from cardiotone.signals.vote import _drop_extra, _search_back
+
+    a = np.arange(1, 30) * 300
+    art = a[15] - 110
+    beats = np.sort(np.r_[np.delete(a, 15), art])
+    frac = np.where(beats == art, 0.8, 0.99)
+    beats, frac = _search_back(beats, frac, np.array([a[15]]), np.array([0.6]))
+    assert a[15] in beats and art in beats
+    got, _ = _drop_extra(beats, frac, np.zeros(beats.size, bool))
+    assert np.array_equal(got, a)
 
 
 # ------------------------------------------------------------------------------ pressure

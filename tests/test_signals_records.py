@@ -32,13 +32,9 @@ def _short(reason):
         ("mitdb/100", 0.995),
         ("mitdb/101", 0.995),
         ("mitdb/103", 0.995),
-        pytest.param(
-            "mitdb/105",
-            0.995,
-            marks=_short("+P 99.30% < 99.5% (Se 99.76%; 18 FP, noise spikes every detector takes)"),
-        ),
+        ("mitdb/105", 0.995),
         ("mitdb/106", 0.995),
-        pytest.param("mitdb/108", 0.98, marks=_short("Se 97.70%, +P 96.26% < 98%")),
+        ("mitdb/108", 0.98),
         ("mitdb/208", 0.995),
         ("challenge2014/1003", 0.995),
     ],
@@ -50,6 +46,22 @@ def test_detection_goal(name, goal):
     assert s.se >= goal and s.ppv >= goal, s
 
 
+def test_gross_detection_goal():
+    """Gross Se and +P over every given annotated record and challenge2014/1003 >= 99.7%
+    (measured 99.79% and 99.73%: 34 FN and 44 FP against 16,292 reference beats)."""
+    tp = fn = fp = 0
+    for name in ("100", "101", "103", "105", "106", "108", "208"):
+        sig, det = _detected(f"mitdb/{name}")
+        ref, _ = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
+        s = score_beats(ref, det.samples, sig.fs, sig.n_samples)
+        tp, fn, fp = tp + s.tp, fn + s.fn, fp + s.fp
+    sig, det = _detected("challenge2014/1003")
+    ref, _ = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
+    s = score_beats(ref, det.samples, sig.fs, sig.n_samples)
+    tp, fn, fp = tp + s.tp, fn + s.fn, fp + s.fp
+    assert tp / (tp + fn) >= 0.997 and tp / (tp + fp) >= 0.997, (tp, fn, fp)
+
+
 @pytest.mark.parametrize(
     "name",
     [
@@ -58,12 +70,12 @@ def test_detection_goal(name, goal):
         "mitdb/103",
         pytest.param(
             "mitdb/105",
-            marks=_short("N-N wrongly excluded 6.5% > 1%: beats distorted in the noise episodes"),
+            marks=_short("N-N wrongly excluded 6.7% > 1%: beats distorted in the noise episodes"),
         ),
         "mitdb/106",
         pytest.param(
             "mitdb/108",
-            marks=_short("N-N wrongly excluded 8.1% > 1%: beats distorted by noise on both leads"),
+            marks=_short("N-N wrongly excluded 9.5% > 1%: beats distorted by noise on both leads"),
         ),
         "mitdb/208",
         pytest.param(

@@ -19,8 +19,16 @@ finder), moved back by their median delay after the R wave. Then:
 4. a window where no voter agrees with the others (best weight below ``min_quality``) is
    noise: its candidates are not beats and the intervals touching it are excluded, with the
    segment reported.
-5. an interval over 1.3 local medians is searched for a rejected cluster that most of one
-   lead's detectors took and another lead also shows (see ``vote._vote_rest``).
+5. a beat gives way to a cluster 150-250 ms away (one QRS is one instant on every lead, and
+   no second QRS follows in the refractory period) that two leads saw, where one lead alone
+   saw the beat or where the rival's apex is larger on every lead, unless the rhythm objects
+   (see ``vote._rivals``);
+6. an interval over 1.3 local medians is searched for a rejected cluster that most of one
+   lead's detectors took and another lead also shows (see ``vote._vote_rest``);
+7. extra beats are dropped (``vote._drop_extra``) before step 5 and again after step 6: an
+   artifact that took the detectors hides the beat 250-300 ms after it behind their own
+   refractory periods; once the search-back has found that beat, the artifact splits a
+   normal interval (mitdb 105's noise).
 
 References
 ----------
@@ -43,10 +51,16 @@ from ..records import CleaningReport, RRSeries
 from . import ectopic as _ectopic
 from .formats import Signal, choose_channels, read_signal
 from .vote import (
+    RIVAL_RHYTHM,
+    RIVAL_S,
+    RIVAL_VOTE,
     VOTE_POWER,
     _drop_extra,
+    _lead_votes,
+    _lone,
     _placing,
     _refractory,
+    _rivals,
     _search_back,
     _vote,
     _vote_rest,
@@ -87,7 +101,8 @@ class BeatDetection:
         ``noise`` (see :mod:`cardiotone.signals.ectopic`).
     votes : ndarray of float
         The weighted vote fraction each beat won (0.5..1); for a beat found by the search-back,
-        the vote among the detectors of the lead that saw it.
+        or one that replaced a beat the vote took (its rival), the vote among the detectors of
+        its best lead.
     noise : tuple of (float, float)
         Segments (s) judged noise on every lead: no beats are taken there.
     pressure : PressureBeats or None
@@ -291,6 +306,18 @@ def _apex(y, cand, half):
     return np.unique(best)
 
 
+def _apex_size(leads, at, beats, half):
+    """The largest |y| within +-half samples of each of ``at``, per lead, shape (len(at),
+    len(leads)), in units of its median at ``beats``."""
+    offs = np.arange(-half, half + 1)
+    out = np.empty((at.size, len(leads)))
+    for j, y in enumerate(leads):
+        a = np.abs(y[np.clip(at[:, None] + offs, 0, y.size - 1)]).max(axis=1)
+        typical = float(np.median(a[np.searchsorted(at, beats)])) if beats.size else 1.0
+        out[:, j] = a / max(typical, 1e-12)
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # consensus
 # --------------------------------------------------------------------------------------------
@@ -413,13 +440,17 @@ def detect_beats(
     usable = ~noisy_win[k]
     accept = (frac >= 0.5) & usable
     beats, frac = _refractory(beats[accept], frac[accept], int(round(REFRACTORY_S * fs_)))
-    beats, frac = _drop_extra(beats, frac)
-    spare_b, spare_f = _vote_rest(cands, weights, win, gap, place, ~accept & usable, groups, tol)
+    clusters, own = _lead_votes(cands, weights, win, gap, place, groups)
+    beats, frac = _drop_extra(beats, frac, _lone(beats, clusters, own))
+    size = _apex_size([cleaned[g] for g in sorted(leads)], clusters, beats, half)
+    beats, frac = _rivals(beats, frac, clusters, own, size, usable, fs_)
+    spare_b, spare_f = _vote_rest(clusters, own, cands, groups, ~accept & usable, tol)
     for _ in range(SEARCH_BACK_PASSES):  # one beat per long interval and pass
         n_before = beats.size
         beats, frac = _search_back(beats, frac, spare_b, spare_f)
         if beats.size == n_before:
             break
+    beats, frac = _drop_extra(beats, frac, _lone(beats, clusters, own))
     noise = _segments(noisy_win, win, n, fs_)
     classes, reasons = _ectopic.classify(beats, fs_, [cleaned[i] for i in leads], noise=noise)
     pbeats = None
@@ -446,6 +477,8 @@ def detect_beats(
             "min_quality": min_quality,
             "vote": f"weighted half, weights = bSQI^{VOTE_POWER:g}",
             "placement": "the reference lead's candidate (a window's best lead where it is noise)",
+            "rivals": f"{RIVAL_S[0]:g}-{RIVAL_S[1]:g} s away, lead vote {RIVAL_VOTE:g}, "
+            f"rhythm slack {RIVAL_RHYTHM:g} of the neighbours' span",
         },
         "versions": {p: version(p) for p in ("wfdb", "neurokit2")},
         "timings_s": {**timings, "total": round(time.perf_counter() - t_start, 3)},

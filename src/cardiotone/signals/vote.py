@@ -1,5 +1,6 @@
 """The vote of :func:`cardiotone.signals.detect.detect_beats`: per-window voter weights (bSQI),
-clusters of candidates, the refractory rule, dropping extra beats and the search-back.
+clusters of candidates, the refractory rule, dropping extra beats, one-lead beats giving way to
+two-lead rivals, and the search-back.
 
 Candidates are sample indices of R apexes, one array per voter (a detector on a lead, or the
 pressure pulses); see the detect module's notes for the procedure these steps make up.
@@ -9,13 +10,28 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SEARCH_BACK_LONG", "SEARCH_BACK_VOTE", "VOTE_POWER"]
+__all__ = [
+    "RIVAL_RHYTHM",
+    "RIVAL_S",
+    "RIVAL_VOTE",
+    "SEARCH_BACK_LONG",
+    "SEARCH_BACK_VOTE",
+    "VOTE_POWER",
+]
 
 VOTE_POWER = 12.0
 #: The weighted vote among one lead's detectors that a rejected cluster needs to be searched back.
 SEARCH_BACK_VOTE = 0.5
 #: An interval this many local medians long may hide a beat the vote rejected.
 SEARCH_BACK_LONG = 1.3
+#: Beyond the first, two clusters are not one QRS seen on two leads; within the second, a second
+#: QRS cannot follow (the refractory period): of two clusters so far apart, one is no beat.
+RIVAL_S = (0.15, 0.25)
+#: The weighted vote among one lead's detectors a two-lead rival of a one-lead beat needs.
+RIVAL_VOTE = 0.3
+#: How much further from the middle of its neighbours (a fraction of their span) a rival may
+#: sit than the beat it replaces.
+RIVAL_RHYTHM = 0.1
 
 
 def _matched(a, b, tol):
@@ -137,26 +153,53 @@ def _local_median(beats):
     return pd.Series(rr).rolling(21, center=True, min_periods=1).median().to_numpy()
 
 
-def _drop_extra(beats, frac, *, sure=0.9):
-    """Remove weakly voted beats that split a normal interval into two short ones (both under
-    0.7 of the local median, their sum within 25% of it): artifacts that most voters took."""
+def _drop_extra(beats, frac, lone, *, sure=0.9):
+    """Remove beats that split a normal interval into two short ones (their sum within 25% of
+    the local median): weakly voted ones with both intervals under 0.7 of the median
+    (artifacts most voters took), and ``lone`` ones, which no voter of some other lead took.
+
+    A beat is seen on every lead, and an extra beat between two sinus beats (an interpolated
+    ventricular beat) is no exception; a deflection that all of one lead's detectors take and
+    none of another lead's, halfway through an interval, is an artifact of that lead (on
+    mitdb 108 electrode pops on V1, the clean MLII silent)."""
     if beats.size < 5:
         return beats, frac
     med = _local_median(beats)
     rr = np.diff(beats)
     i = np.arange(1, beats.size - 1)  # inner beats: interval i-1 before, i after
     m = 0.5 * (med[i - 1] + med[i])
-    odd = (rr[i - 1] < 0.7 * m) & (rr[i] < 0.7 * m) & (np.abs(rr[i - 1] + rr[i] - m) < 0.25 * m)
-    odd &= frac[i] < sure
+    split = np.abs(rr[i - 1] + rr[i] - m) < 0.25 * m
+    weak = (rr[i - 1] < 0.7 * m) & (rr[i] < 0.7 * m) & (frac[i] < sure)
+    odd = split & (weak | lone[i])
     keep = np.ones(beats.size, dtype=bool)
     keep[i[odd]] = False
     return beats[keep], frac[keep]
 
 
-def _vote_rest(cands, weights, win, gap, place, rest, groups, tol):
-    """The clusters of :func:`_vote` picked by ``rest`` that most of one lead's detectors saw
-    (a weighted vote of SEARCH_BACK_VOTE among that lead's voters): their samples and that
-    vote, the largest over the leads.
+def _lone(beats, clusters, own):
+    """Per beat (a cluster of :func:`_lead_votes`): True where no voter of some lead took it."""
+    if own.shape[1] < 2:
+        return np.zeros(beats.size, dtype=bool)
+    return (own[np.searchsorted(clusters, beats)] == 0).any(axis=1)
+
+
+def _lead_votes(cands, weights, win, gap, place, groups):
+    """The clusters of :func:`_vote` (their samples) and, per lead, the weighted vote among
+    that lead's own voters, shape (n_clusters, n_leads) in the order of ``np.unique(groups)``
+    without the pressure pulses (group -1)."""
+    groups = np.asarray(groups)
+    med, _, _ = _vote(cands, weights, win, gap, place)
+    own = [
+        _vote(cands, np.where((groups == g)[:, None], weights, 0.0), win, gap, place)[1]
+        for g in np.unique(groups[groups >= 0])
+    ]
+    return med, np.stack(own, axis=1)
+
+
+def _vote_rest(clusters, own, cands, groups, rest, tol):
+    """The clusters picked by ``rest`` that most of one lead's detectors saw (a weighted vote
+    of SEARCH_BACK_VOTE among that lead's voters, ``own`` of :func:`_lead_votes`): their
+    samples and that vote, the largest over the leads.
 
     The cluster must also have a candidate of another lead (or the pressure pulses) within
     ``tol`` samples, where there is another. A beat is an event of the heart, seen on every
@@ -166,16 +209,71 @@ def _vote_rest(cands, weights, win, gap, place, rest, groups, tol):
     mostly a T wave or an artifact of that lead (on mitdb 106 and 208 the one-lead clusters
     were artifacts)."""
     groups = np.asarray(groups)
-    med, _, _ = _vote(cands, weights, win, gap, place)
-    by_lead = np.zeros(med.size)
-    for g in np.unique(groups[groups >= 0]):
-        mine = groups == g
-        own = _vote(cands, np.where(mine[:, None], weights, 0.0), win, gap, place)[1]
-        other = [c for c, m in zip(cands, mine, strict=True) if not m]
-        seen = _matched(med, np.unique(np.concatenate(other)), tol) if other else True
-        by_lead = np.maximum(by_lead, np.where(seen, own, 0.0))
+    by_lead = np.zeros(clusters.size)
+    for j, g in enumerate(np.unique(groups[groups >= 0])):
+        other = [c for c, m in zip(cands, groups == g, strict=True) if not m]
+        seen = _matched(clusters, np.unique(np.concatenate(other)), tol) if other else True
+        by_lead = np.maximum(by_lead, np.where(seen, own[:, j], 0.0))
     pick = rest & (by_lead >= SEARCH_BACK_VOTE)
-    return med[pick], by_lead[pick]
+    return clusters[pick], by_lead[pick]
+
+
+def _rivals(beats, frac, clusters, own, size, eligible, fs):
+    """Replace a beat by a cluster RIVAL_S[0]..RIVAL_S[1] s away that is more like a QRS,
+    unless that breaks the rhythm.
+
+    Ventricular depolarisation is one event, seen at the same instant on every lead (its apex
+    on two leads at most a QRS width, RIVAL_S[0], apart), and a second QRS cannot follow
+    within the refractory period (RIVAL_S[1]). So of two clusters in that range, at most one
+    is the QRS. A rival (``eligible``: not in a noise window) needs a weighted vote of
+    RIVAL_VOTE among one lead's detectors (``own`` of :func:`_lead_votes`) and voters of two
+    leads, and it replaces the beat the vote took
+
+    * when no voter of another lead took that beat: a wave one lead alone shows is that
+      lead's P wave, T wave or artifact (on mitdb 108 sharp P-like waves 200 ms before a low
+      QRS took most MLII detectors while the QRS had V1's); the rival with the largest summed
+      vote wins; or
+    * when the rival has voters of as many leads as the beat and a larger apex on every lead
+      (``size``: the largest absolute deviation of each cleaned lead within +-75 ms, in units
+      of its median at the beats): the QRS is the largest deflection of the cycle, and a P or
+      T wave that took the detectors is smaller on every lead; the largest summed apex wins.
+
+    A two-lead artifact in the refractory period looks the same; the rhythm tells them apart:
+    with every replacement made, one is undone if the new beat sits further from the middle
+    of its neighbours than the old beat did from the middle of its own by more than
+    RIVAL_RHYTHM of the neighbours' span. Replacements are judged together, so a run of
+    misplaced beats is moved as a whole. The new beat's vote is its best lead's."""
+    if own.shape[1] < 2 or beats.size < 3:
+        return beats, frac
+    n_seen = (own > 0).sum(axis=1)
+    ci = np.searchsorted(clusters, beats)
+    lo, hi = (round(s * fs) for s in RIVAL_S)
+    fit = eligible & (n_seen >= 2) & (own.max(axis=1) >= RIVAL_VOTE)
+    fit[ci] = False
+    new = beats.copy()
+    for i, c in enumerate(ci):
+        d = np.abs(clusters - beats[i])
+        r = np.flatnonzero(fit & (d > lo) & (d < hi))
+        if not r.size:
+            continue
+        if n_seen[c] == 1:
+            new[i] = clusters[r[np.argmax(own[r].sum(axis=1))]]
+            continue
+        r = r[(n_seen[r] >= n_seen[c]) & (size[r] > size[c]).all(axis=1)]
+        if r.size:
+            new[i] = clusters[r[np.argmax(size[r].sum(axis=1))]]
+
+    def off(b):  # distance from the middle of the neighbours, and the neighbours' span
+        return np.abs(b[1:-1] - 0.5 * (b[:-2] + b[2:])), b[2:] - b[:-2]
+
+    (was, _), (now, span) = off(beats), off(new)
+    undo = np.r_[False, now > was + RIVAL_RHYTHM * span, False]
+    moved = (new != beats) & ~undo
+    f = frac.copy()
+    f[moved] = own[np.searchsorted(clusters, new[moved])].max(axis=1)
+    b = np.where(moved, new, beats)
+    o = np.argsort(b, kind="stable")
+    return b[o], f[o]
 
 
 def _search_back(beats, frac, spare, spare_frac):
