@@ -302,6 +302,40 @@ def test_morphology_near_the_fence_needs_the_rr_pattern(rng):
     assert set(np.flatnonzero(classes != "normal")) == {59, 60}
 
 
+def test_morphology_compares_at_the_best_shift(rng):
+    """A run of sinus beats placed 42 ms after their apex (as by another lead, where the
+    reference lead is noise) is not unlike the template: the QRS is compared at the shift
+    within the window's half width where it matches best."""
+    fs = 360.0
+    beats, y = _ecg(rng, fs, 118, set())
+    placed = beats.copy()
+    placed[60:72] += 15
+    corr, _ = ectopic.template_correlation(
+        placed, [y], fs, template=ectopic.sinus_template_beats(placed, fs)
+    )
+    assert corr[0].min() > 0.99
+    assert not (ectopic.classify(placed, fs, [y])[0] == "morphology").any()
+
+
+def test_morphology_is_not_judged_on_a_noisy_stretch(rng):
+    """Ten seconds of noise in the QRS band distort the sinus QRS there, but the lead is noisy
+    at those beats and at their sinus neighbours, so their shape is not judged; a ventricular
+    beat on time in the clean part is still excluded, though its own wide QRS raises the
+    slopes around it."""
+    fs = 360.0
+    beats, y = _ecg(rng, fs, 118, {90})
+    burst = slice(int(39.5 * fs), int(49.5 * fs))
+    y[burst] += 0.3 * rng.standard_normal(burst.stop - burst.start)
+    template = ectopic.sinus_template_beats(beats, fs)
+    corr, jitter = ectopic.template_correlation(beats, [y], fs, template=template)
+    z, best = ectopic.template_distance(corr, jitter, template)
+    assert z[best, 39:49].max() > ectopic.STRONG_IQR  # what the old rule excluded
+    noisy = ectopic.noisy_leads(ectopic.noise_ratio(beats, [y], fs, template=template), template)
+    assert noisy[0, 39:49].all() and not noisy[0, :38].any() and not noisy[0, 51:].any()
+    classes = ectopic.classify(beats, fs, [y])[0]
+    assert set(np.flatnonzero(classes == "morphology")) == {89, 90}
+
+
 def test_beats_are_placed_by_one_lead():
     """Two leads whose apexes are 9 samples apart, one of lead 1's detectors missing every
     other beat: the cluster median would hop between the leads from beat to beat; every beat

@@ -70,12 +70,16 @@ def test_gross_detection_goal():
         "mitdb/103",
         pytest.param(
             "mitdb/105",
-            marks=_short("N-N wrongly excluded 6.7% > 1%: beats distorted in the noise episodes"),
+            marks=_short(
+                "N-N wrongly excluded 2.8% > 1%: 43 of the 70 touch a beat noise moved >20 ms"
+            ),
         ),
         "mitdb/106",
         pytest.param(
             "mitdb/108",
-            marks=_short("N-N wrongly excluded 9.5% > 1%: beats distorted by noise on both leads"),
+            marks=_short(
+                "N-N wrongly excluded 4.5% > 1%: 42 of the 75 are timing flags on rhythm jumps"
+            ),
         ),
         "mitdb/208",
         pytest.param(

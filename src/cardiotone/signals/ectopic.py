@@ -13,22 +13,32 @@ deviation, else a change of one sample is called ectopic (:func:`timing_classes`
 Morphology adds what interval timing misses (bigeminy and frequent ventricular beats widen
 the Lipponen-Tarvainen thresholds until a regular bigeminy passes as normal). Each beat's QRS
 (+-60 ms) is correlated, per lead, with the median QRS of the sinus-template beats (not
-premature, not ectopic by timing); the distance of a beat is how far its correlation falls
-below the template beats' first quartile, in units of their interquartile range (floored at
-the correlation one sample of fiducial jitter costs). So the threshold comes from each
-record's and lead's own distribution, not from a fixed correlation. A beat is
-ventricular-like when
+premature, not ectopic by timing), at the shift within +-60 ms where it matches best; the
+distance of a beat is how far its correlation falls below the template beats' first
+quartile, in units of their interquartile range (floored at the correlation one sample of
+fiducial jitter costs). So the threshold comes from each record's and lead's own
+distribution, not from a fixed correlation. A beat is ventricular-like when
 
 * it is beyond Tukey's far-out fence (3 IQR) on some lead **and** the RR pattern agrees: the
   interval before is over 15% shorter than the running median, or the interval after is over
   15% longer than the one before (the compensatory pause); or
 * it is beyond 10 IQR on the lead whose template beats are most alike, whatever its timing
-  (late-coupled ventricular beats and couplets, mitdb 208).
+  (late-coupled ventricular beats and couplets, mitdb 208);
 
-Why: noise on one lead spoils the correlation of sinus beats there, which on the expert
-labels was the main source of sinus intervals wrongly excluded; shape alone is trusted only
-far out and on the record's cleanest lead, and near the fence only with timing agreeing.
-Both intervals touching a ventricular-like beat are excluded.
+counting only the leads that are not noisy at that beat (:func:`noisy_leads`). Both intervals
+touching a ventricular-like beat are excluded.
+
+Why the shift: a beat sits at one lead's apex, and which lead places the beats changes from
+window to window (where the reference lead is noise), and noise can move the apex; one QRS's
+apexes on two leads are tens of ms apart. Compared at the placed sample, a run of sinus beats
+placed by the other lead was "unlike" its template (mitdb 108, 1768-1780 s: 12 beats 40-60
+ms off), and so was every beat whose apex noise had moved.
+
+Why the noise gate: noise in the QRS band distorts a sinus QRS as much as an ectopic focus
+does, and on the expert labels it was the main source of sinus intervals wrongly excluded
+(mitdb 105, 1194-1340 s: slope noise 5-30 times the lead's typical, sinus beats correlating
+down to -0.9 with their template). Where a lead is noisy its shape is not judged, and the
+interval is judged by its timing alone.
 
 Interval ``j`` joins beat ``j`` and beat ``j + 1``. An ectopic or extra beat excludes both
 intervals touching it; a missed beat or a long/short interval excludes the interval itself.
@@ -48,6 +58,8 @@ __all__ = [
     "CLASSES",
     "REASONS",
     "classify",
+    "noise_ratio",
+    "noisy_leads",
     "premature",
     "sinus_template_beats",
     "template_correlation",
@@ -71,6 +83,10 @@ LT_ALPHA = 5.2  # Lipponen and Tarvainen's threshold, in quartile deviations of 
 FENCE_IQR = 3.0
 STRONG_IQR = 10.0
 PREMATURE = 0.15
+#: The slopes of a QRS, a wide ventricular one too, lie within this of its apex (s).
+NOISE_GAP_S = 0.1
+#: Noise power, over the lead's typical, above which a lead's QRS shapes are not judged.
+NOISE_RATIO = 2.0
 
 
 def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
@@ -156,25 +172,80 @@ def sinus_template_beats(beats, fs: float, *, timing_ectopic=None) -> np.ndarray
     return before if before.sum() >= 5 else np.ones(beats.size, dtype=bool)
 
 
+def _unit(seg):
+    """Rows with the mean removed, scaled to unit norm (zero rows stay zero)."""
+    seg = seg - seg.mean(axis=1, keepdims=True)
+    norm = np.linalg.norm(seg, axis=1, keepdims=True)
+    return np.divide(seg, norm, out=np.zeros_like(seg), where=norm > 0)
+
+
 def template_correlation(beats, leads, fs: float, *, template):
     """Correlation of each beat's QRS (+-60 ms, mean removed) with the median QRS of the
-    ``template`` beats, per lead, shape (len(leads), len(beats)); and per lead the correlation
-    the template loses against itself one sample off (the fiducial's own resolution)."""
+    ``template`` beats, per lead, at the shift of the beat's window within +-60 ms where it is
+    largest, shape (len(leads), len(beats)); and per lead the correlation the template loses
+    against itself one sample off (the fiducial's own resolution)."""
     beats = np.asarray(beats, dtype=np.int64)
     half = int(round(QRS_S * fs))
-    corr = np.empty((len(leads), beats.size))
+    corr = np.full((len(leads), beats.size), -np.inf)
     jitter = np.empty(len(leads))
     for k, y in enumerate(leads):
-        seg = _segments(beats, y, half)
-        seg = seg - seg.mean(axis=1, keepdims=True)
-        norm = np.linalg.norm(seg, axis=1, keepdims=True)
-        seg = np.divide(seg, norm, out=np.zeros_like(seg), where=norm > 0)
-        tmpl = np.median(seg[template], axis=0)
+        tmpl = np.median(_unit(_segments(beats[template], y, half)), axis=0)
         tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
-        corr[k] = seg @ tmpl
+        for shift in range(-half, half + 1):
+            corr[k] = np.maximum(corr[k], _unit(_segments(beats + shift, y, half)) @ tmpl)
         a, b = tmpl[1:] - tmpl[1:].mean(), tmpl[:-1] - tmpl[:-1].mean()
         jitter[k] = 1.0 - a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
     return corr, jitter
+
+
+def noise_ratio(beats, leads, fs: float, *, template) -> np.ndarray:
+    """Noise power around each beat, per lead, over the lead's typical, shape (len(leads),
+    len(beats)).
+
+    The noise is the mean square of the lead's first difference (its slopes) between the
+    midpoints to the neighbouring beats, leaving out NOISE_GAP_S around each apex. The QRS is
+    the steepest wave of the cycle, and P and T waves and baseline wander have small slopes,
+    so what is left is muscle and electrode-motion noise in the QRS's own band. Each side of
+    the beat is taken over its median at the ``template`` beats (a P wave lies before a sinus
+    QRS, a T wave after), and the quieter side counts: a premature beat's side before holds
+    the previous T wave and a ventricular beat's side after its own large T wave, while noise
+    at the beat shows on both."""
+    beats = np.asarray(beats, dtype=np.int64)
+    gap = int(round(NOISE_GAP_S * fs))
+    out = np.empty((len(leads), beats.size))
+    for k, y in enumerate(leads):
+        cs = np.r_[0.0, np.cumsum(np.diff(y, prepend=y[0]) ** 2)]
+        mid = np.clip(np.r_[beats[0], (beats[1:] + beats[:-1]) // 2, beats[-1]], 0, y.size)
+        sides = [_mean_square(cs, mid[:-1], beats - gap), _mean_square(cs, beats + gap, mid[1:])]
+        out[k] = np.fmin(*(x / max(float(np.nanmedian(x[template])), 1e-300) for x in sides))
+    return out
+
+
+def _mean_square(cs, lo, hi):
+    """Mean of the squares summed in ``cs`` over [lo, hi), NaN where empty."""
+    lo = np.clip(lo, 0, cs.size - 1)
+    hi = np.clip(hi, 0, cs.size - 1)
+    n = hi - lo
+    return np.where(n > 0, (cs[hi] - cs[lo]) / np.maximum(n, 1), np.nan)
+
+
+def noisy_leads(ratio, template) -> np.ndarray:
+    """Where a lead is too noisy to judge a beat's QRS, shape of ``ratio``: its noise
+    (:func:`noise_ratio`) is over NOISE_RATIO at the beat and at the nearest template beat
+    before or after it.
+
+    The template beats' spread, the scale of :func:`template_distance`, is measured at the
+    lead's typical noise, and noise power is what widens it; at twice that power a sinus
+    beat's distance is no longer on that scale (on a clean record, mitdb 100, 90% of the
+    sinus beats are within 1.2 times the typical). A neighbour must agree because a wide
+    ventricular QRS and its T wave raise the slopes around that beat alone, while the noise
+    of a noisy stretch is around its sinus beats too."""
+    ti = np.flatnonzero(template)
+    i = np.arange(ratio.shape[1])
+    before = ti[np.clip(np.searchsorted(ti, i) - 1, 0, ti.size - 1)]
+    after = ti[np.clip(np.searchsorted(ti, i, side="right"), 0, ti.size - 1)]
+    high = ratio > NOISE_RATIO
+    return high & (high[:, before] | high[:, after])
 
 
 def template_distance(corr, jitter, template) -> tuple[np.ndarray, int]:
@@ -231,6 +302,7 @@ def classify(beats, fs: float, leads, *, noise=()):
         template = sinus_template_beats(beats, fs, timing_ectopic=masks["ectopic_beat"])
         corr, jitter = template_correlation(beats, leads, fs, template=template)
         z, best = template_distance(corr, jitter, template)
+        z[noisy_leads(noise_ratio(beats, leads, fs, template=template), template)] = -np.inf
         odd = ((z.max(axis=0) > FENCE_IQR) & premature(beats)) | (z[best] > STRONG_IQR)
         masks["morphology"] = odd[:-1] | odd[1:]
     nz = np.zeros(n_int, dtype=bool)
