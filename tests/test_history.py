@@ -8,7 +8,7 @@ from scipy import integrate, stats
 
 from cardiotone.checks.goodness import autocorrelation, ks_test
 from cardiotone.errors import BadInput
-from cardiotone.models import ConstantRates, HistoryRates
+from cardiotone.models import ConstantRates, HistoryRates, InverseGaussianAR
 from cardiotone.models.conditioning import stationary
 from cardiotone.models.thresholds import ig_logpdf
 from cardiotone.records import RRSeries
@@ -65,6 +65,9 @@ def test_names_config_bind_and_bad_input():
         )
     with pytest.raises(BadInput, match="no center"):
         HistoryRates(order=2, thresholds="fixed").simulate(TH, 10)
+    for model in (HistoryRates(order=2), InverseGaussianAR(order=2)):  # not an RRSeries
+        with pytest.raises(BadInput, match="needs an RRSeries"):
+            model.check_data(np.linspace(0.6, 0.9, 50))
 
 
 def test_stationarity_rule():

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cardiotone as ct
-from cardiotone import _gridfilter, tracking
+from cardiotone import _gridfilter, _gridterms, tracking
 from cardiotone.errors import BadInput, TooFewIntervals
 from cardiotone.models import ConstantRates, HistoryRates, InverseGaussianAR
 from cardiotone.records import RRSeries
@@ -62,6 +62,32 @@ def test_forward_backward_equal_brute_force_enumeration():
     np.testing.assert_allclose(logml, np.log(total), rtol=1e-12)
     np.testing.assert_allclose(gamma, post / total, rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(pred[0], T @ init, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "model",
+    [HistoryRates(), HistoryRates(2, thresholds="fixed"), ConstantRates()],
+    ids=["history-gauss", "history-fixed", "constant"],
+)
+def test_grid_terms_split_over_threads_equal_one_thread(model, monkeypatch):
+    # threaded rows and the censored shortcut (log of the PIT's bin mass) against one thread
+    # and the model's own pointwise log-likelihood, on a block after the segment start
+    data = RRSeries.from_rr(0.8 + 0.05 * np.sin(np.arange(400) / 7.0), fs=128)
+    model = model.bind(data)
+    values = {**TRUTH, "a_2": 0.0, "jitter": 0.02}
+    theta = np.array([values.get(n, 0.0) for n in model.param_names])
+    rows = np.repeat(theta[None], 40, axis=0)
+    rows[:, 1] *= np.linspace(0.7, 1.4, 40)  # lam_int varies over the rows
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "4")
+    many = _gridterms.block_terms(model, rows, data, 0, 100, 300)
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    one = _gridterms.block_terms(model, rows, data, 0, 100, 300)
+    direct = _gridterms.block_terms(model, rows, data, 0, 100, 300, pit=False)[0]
+    for x, y in zip(many, one, strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert np.isfinite(one[0]).all() and not one[3].any()
+    np.testing.assert_allclose(one[0], direct, rtol=1e-9, atol=1e-11)
+    assert _gridterms.threads() == 1
 
 
 def test_grid_quantiles_of_a_known_law():
@@ -147,7 +173,7 @@ def test_a_killed_run_resumes_to_the_same_track(tmp_path, monkeypatch):
     whole = ct.track(data, HistoryRates(2, thresholds="fixed"), **kw)
     ckpt = tmp_path / "track.ckpt.npz"
     calls = {"n": 0}
-    real = tracking._block_terms
+    real = tracking.block_terms
 
     def dying(*args, **kw):
         calls["n"] += 1
@@ -161,10 +187,10 @@ def test_a_killed_run_resumes_to_the_same_track(tmp_path, monkeypatch):
         return dying(*args, **kw)
 
     monkeypatch.setattr(tracking, "CHECKPOINT_EVERY", 0.0)
-    monkeypatch.setattr(tracking, "_block_terms", counting)
+    monkeypatch.setattr(tracking, "block_terms", counting)
     with pytest.raises(KeyboardInterrupt):
         ct.track(data, HistoryRates(2, thresholds="fixed"), checkpoint=ckpt, **kw)
-    monkeypatch.setattr(tracking, "_block_terms", real)
+    monkeypatch.setattr(tracking, "block_terms", real)
     again = ct.track(data, HistoryRates(2, thresholds="fixed"), checkpoint=ckpt, **kw)
     np.testing.assert_array_equal(again.quantiles, whole.quantiles)
     np.testing.assert_array_equal(again.u, whole.u)

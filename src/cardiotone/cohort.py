@@ -56,7 +56,12 @@ __all__ = ["EXECUTORS", "TRACK_COLUMNS", "CohortResult", "cohort_records", "fit_
 EXECUTORS = ("process", "dask")
 MARKER = "cohort.json"
 PARTIAL = ".partial"
-SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+SINGLE_THREAD_ENV = (
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+)
 
 #: Leading columns of the cohort table; per posterior variable ``v`` (tones, thresholds and
 #: derived quantities) follow ``v_median``, ``v_hdi_low`` and ``v_hdi_high``.
@@ -345,7 +350,8 @@ def _summary_row(fit) -> dict[str, Any]:
 
 @contextlib.contextmanager
 def _single_threaded_env():
-    """Set OMP/MKL/OpenBLAS threads to 1 for the worker processes started inside."""
+    """Set OMP/MKL/OpenBLAS threads and the threads of tracking's grid rows (numba) to 1 for
+    the worker processes started inside: the cohort runs one record per core."""
     saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
     os.environ.update(dict.fromkeys(SINGLE_THREAD_ENV, "1"))
     try:

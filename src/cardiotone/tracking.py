@@ -72,6 +72,7 @@ from ._gridfilter import (
     quantiles,
     walk_kernels,
 )
+from ._gridterms import block_terms
 from ._io import atomic_path
 from ._validate import as_rng
 from .errors import BadInput, TooFewIntervals
@@ -86,6 +87,7 @@ SIGMA_RANGE = (1e-4, 0.5)  # per-beat walk sd in log units searched by the margi
 BLOCK = 1000  # intervals per likelihood block
 EB_GRID = 20  # grid points per tracked parameter while phi and sigma are estimated
 MODES = 3  # searches for the constant-parameter mode; each distinct end starts an EB search
+EB_EVALS = 20  # filter passes per searched coordinate in the joint search of phi and sigma
 CHECKPOINT_EVERY = 20.0  # s between checkpoint writes
 
 
@@ -96,7 +98,8 @@ def default_model():
     Why: it is the race configuration that passes time rescaling on the cohort windows
     (analyses/10: KS and lag-1 ACF inside their bands on 35 of the 36 windows fitted). Order
     2 with fixed thresholds (``cardiotone track --model history-fixed``, 4-5x cheaper per
-    grid point) left 0 of 105 segments of nsr001 inside the KS band; this model, 52 of 102.
+    grid point) left 0 of 105 segments of nsr001 inside the KS band; this model, 42 of 102
+    (seed 1; 52 in a run with seed 0).
     """
     from .models import HistoryRates
 
@@ -168,35 +171,6 @@ def _blocks(start: int, stop: int, size: int):
     if len(edges) > 1 and stop - edges[-1] < size // 2:
         edges.pop()
     return list(zip(edges, [*edges[1:], stop], strict=True))
-
-
-def _block_terms(model, rows, data: RRSeries, seg_start: int, a: int, b: int, pit: bool = True):
-    """Pointwise log-likelihood terms (G, b - a) of intervals a..b-1 (0 where conditioned
-    on), their PIT parts (lower, mass) (G, b - a) (NaN lower where conditioned on), and the
-    intervals (b - a,) that no grid point can produce (probability 0 under the static
-    parameters, e.g. below the shifted first threshold): they are not used to update (terms
-    0), keep their PIT (0 or 1, a misfit the KS shows) and are counted in the track's meta."""
-    c = model.n_conditioning
-    lo = max(seg_start, a - c)
-    win = replace(data, times=data.times[lo:b], rr=data.rr[lo:b], symbols=data.symbols[lo:b])
-    L = model.log_likelihood(rows, win, pointwise=True)  # (G, len(win) - c)
-    mask = model.modelled(win)
-    G = rows.shape[0]
-    lower = np.full((G, mask.size), np.nan)
-    mass = np.zeros((G, mask.size))
-    if pit:
-        lower[:, mask], mass[:, mask] = model.pit_parts(rows, win)  # over the modelled entries
-    L = np.where(mask, L, 0.0)
-    impossible = ~np.isfinite(L.max(axis=0))
-    L[:, impossible] = 0.0
-    skip = (b - a) - mask.size  # entries before the first modelled one at a segment start
-    pad = ((0, 0), (skip, 0))
-    return (
-        np.pad(L, pad)[:, -(b - a) :],
-        np.pad(lower, pad, constant_values=np.nan)[:, -(b - a) :],
-        np.pad(mass, pad)[:, -(b - a) :],
-        np.pad(impossible, (skip, 0))[-(b - a) :],
-    )
 
 
 def _subsample(data: RRSeries, segments, beats: int, piece: int = 500) -> RRSeries:
@@ -355,7 +329,7 @@ def track(
     for i, ((s0, _), (a, b)) in enumerate(blocks):  # forward
         if i < state.n_forward:
             continue
-        L, lower, mass, impossible = _block_terms(model, g.rows, data, s0, a, b)
+        L, lower, mass, impossible = block_terms(model, g.rows, data, s0, a, b)
         state.impossible += int(impossible.sum())
         alpha = init if a == s0 else state.alpha[i - 1]
         pred, filt, logml = forward(alpha, L, K1, K2)
@@ -377,7 +351,7 @@ def track(
         if b == s1 or state.beta is None:
             state.beta = np.ones(g.rows.shape[0])
         beta = state.beta
-        L = _block_terms(model, g.rows, data, s0, a, b, pit=False)[0]
+        L = block_terms(model, g.rows, data, s0, a, b, pit=False)[0]
         alpha = init if a == s0 else state.alpha[i - 1]
         _, filt, _ = forward(alpha, L, K1, K2)
         gamma, state.beta = backward(beta, L, filt, K1, K2)
@@ -436,9 +410,13 @@ def _empirical_bayes(
 ):
     """phi, sigma and the objective at them: the filter's marginal likelihood on the subsample
     plus phi's log prior density (type-II maximum a posteriori), first sigma alone at ``start``
-    (the terms computed once), then phi and sigma together by Nelder-Mead in the priors'
-    unconstrained coordinates (``joint=False``: sigma alone, phi = ``start``, the screening of
-    the starts). The grid ``g`` (placed around ``start``) stays fixed. Any
+    (the terms computed once, Nelder-Mead), then phi and sigma together in the priors'
+    unconstrained coordinates by COBYQA (Powell's derivative-free trust-region method with
+    quadratic models, scipy >= 1.14), ``EB_EVALS`` filter passes per coordinate
+    (``joint=False``: sigma alone, phi = ``start``, the screening of the starts). Why COBYQA:
+    on 1000 intervals of nsr001 (HistoryRates, 15 coordinates) it reached an objective of
+    -2142.12 in 300 passes, where Nelder-Mead was at -2143.00 after 300 and needed 800 for
+    -2142.11. The grid ``g`` (placed around ``start``) stays fixed. Any
     interval that phi makes impossible for every grid point makes the objective -inf.
     ``tick()`` is called after every filter pass over the subsample (a progress bar)."""
     c = model.n_conditioning
@@ -452,7 +430,7 @@ def _empirical_bayes(
         tot = 0.0
         for i, (a, b) in enumerate(pieces):
             L, _, _, impossible = (
-                terms[i] if terms else _block_terms(model, rows, sub, a, a, b, pit=False)
+                terms[i] if terms else block_terms(model, rows, sub, a, a, b, pit=False)
             )
             if impossible.any():
                 return -np.inf
@@ -460,7 +438,7 @@ def _empirical_bayes(
         tick()
         return tot
 
-    fixed = [_block_terms(model, g.rows, sub, a, a, b, pit=False) for a, b in pieces]
+    fixed = [block_terms(model, g.rows, sub, a, a, b, pit=False) for a, b in pieces]
     first = minimize(lambda w: -logml(g.rows, w, fixed), np.full(len(cols), np.log(0.02)),
                      method="Nelder-Mead", options={"xatol": 0.05, "fatol": 0.1})  # fmt: skip
     if not joint:
@@ -480,8 +458,8 @@ def _empirical_bayes(
         return -val if np.isfinite(val) else 1e300
 
     w0 = np.concatenate([z0[free], first.x])
-    opts = {"maxfev": 60 * w0.size, "xatol": 1e-3, "fatol": 0.05, "adaptive": True}
-    res = minimize(neg, w0, method="Nelder-Mead", options=opts)
+    opts = {"maxfev": EB_EVALS * w0.size, "initial_tr_radius": 0.3, "final_tr_radius": 1e-3}
+    res = minimize(neg, w0, method="COBYQA", options=opts)
     w, fun = (res.x, res.fun) if res.fun < neg(w0) else (w0, neg(w0))
     z = z0.copy()
     z[free] = w[: free.size]

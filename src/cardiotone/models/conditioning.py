@@ -89,11 +89,12 @@ def assemble(terms, ok, prep: _Prepared, batch, pointwise: bool) -> np.ndarray:
     return out.reshape(batch)[()]
 
 
-def check_history_data(data, order: int, name: str) -> None:
-    """BadInput unless ``data`` is an RRSeries with at least order + 10 intervals."""
-    Model.check_data(None, data)
+def check_history_data(model, data) -> None:
+    """BadInput unless ``data`` is an RRSeries with at least ``model.order`` + 10 intervals."""
+    Model.check_data(model, data)
+    order = model.order
     if len(data) - order < 10:
         raise BadInput(
-            f"{name} needs at least {order + 10} intervals (order {order} + 10 modelled); "
-            f"{data!r} has {len(data)}"
+            f"{model.name} needs at least {order + 10} intervals (order {order} + 10 "
+            f"modelled); {data!r} has {len(data)}"
         )

@@ -277,7 +277,7 @@ class HistoryRates(Model):
         return self.center if self.center is not None else float(np.mean(data.rr))
 
     def check_data(self, data) -> None:
-        check_history_data(data, self.order, self.name)
+        check_history_data(self, data)
 
     def _prepare(self, data) -> _Prepared:
         if self._cache is not None and self._cache[0] is data:

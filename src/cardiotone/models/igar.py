@@ -80,7 +80,7 @@ class InverseGaussianAR(Model):
 
     # ----------------------------------------------------------------- data and support
     def check_data(self, data) -> None:
-        check_history_data(data, self.order, self.name)
+        check_history_data(self, data)
 
     modelled = HistoryRates.modelled
 
