@@ -20,8 +20,9 @@ Bonferroni-corrected over the 6 parameters.
 Writes per model (prefix ``feedback_`` for the feedback model) ``ranks.csv`` (truths and ranks
 per simulation), ``chi_square.csv/.md``, ``rank_histograms.png`` (with the 99% band of a
 uniform histogram), and ``summary.json`` for both. A full run interrupted part-way resumes
-from ``<prefix>sbc.ckpt.npz`` (the fits done so far, per model; removed when both models'
-SBC is complete; ``wall_time_s`` then counts only the resumed part). ``--quick``: 2
+from ``<prefix>sbc.ckpt.npz`` (the fits done so far, per model, stamped with their code in
+``<prefix>sbc.code.json`` and committed between sessions; removed when both models' SBC is
+complete; ``wall_time_s`` then counts only the resumed part). ``--quick``: 2
 simulations of 80 intervals per model with the shortest runs (a smoke run, no verdict).
 """
 
@@ -38,6 +39,7 @@ import pandas as pd
 import scipy.stats
 from _common import (
     SBC_RULE,
+    drop_stale,
     figure,
     parse,
     save_figure,
@@ -109,7 +111,10 @@ def _plot(res, out: Path, name: str, prefix: str) -> None:
 
 
 def checkpoint_path(args, prefix: str) -> Path:
-    """Where a model's full SBC keeps its fits so far (gitignored)."""
+    """Where a model's full SBC keeps its fits so far. It is committed with its code stamp
+    (``<prefix>sbc.code.json``) so that a run cut short by the end of a session resumes in the
+    next; a checkpoint made by code whose src/ files this script uses have changed since is
+    dropped (``_common.drop_stale``)."""
     return args.out / f"{prefix}sbc.ckpt.npz"
 
 
@@ -121,6 +126,8 @@ def calibrate(name, model, rates, extra, prefix, args) -> dict:
     # an interrupted full run resumes from here; removed by main once every model's SBC is
     # complete, so that a later run recomputes with its own code
     ckpt = None if args.quick else checkpoint_path(args, prefix)
+    if ckpt is not None:
+        drop_stale(args.out / f"{prefix}sbc.code.json", ckpt, script=__file__)
     t0 = time.perf_counter()
     res = sbc(
         model,
@@ -192,6 +199,7 @@ def main(argv=None) -> int:
     )
     for *_, prefix in models().values():
         checkpoint_path(args, prefix).unlink(missing_ok=True)
+        (args.out / f"{prefix}sbc.code.json").unlink(missing_ok=True)
     return 0
 
 

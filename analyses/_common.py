@@ -178,6 +178,19 @@ def reusable_row(row: dict, script) -> bool:
     return reusable(stamp, script)
 
 
+def drop_stale(stamp: Path, *paths: Path, script) -> None:
+    """Delete the cached ``paths`` (a checkpoint, a stored result) unless the code stamp in
+    ``stamp`` (a ``.code.json`` beside them) is :func:`reusable` by ``script``, and then stamp
+    them afresh with :func:`code_stamp`: what is computed next into them is labelled with the
+    code computing it, and a later run (another session included, once they are committed)
+    resumes from them only while that code's src/ files are unchanged."""
+    if stamp.is_file() and reusable(read_json(stamp), script):
+        return
+    for path in paths:
+        path.unlink(missing_ok=True)
+    write_json(stamp, code_stamp())
+
+
 def bootstrap_ci(stat, *samples, n_boot=2000, rng=0, level=0.95):
     """Percentile bootstrap interval of ``stat(*samples)``, resampling each sample independently.
 

@@ -181,3 +181,25 @@ def test_csv_rows_reusable_only_when_stamped_by_current_code(tmp_path):
     back = pd.read_csv(tmp_path / "fits.csv").to_dict(orient="records")  # numpy.bool_, NaN
     assert [common.reusable_row(r, script) for r in back] == [True, False, False, False]
     assert not common.reusable(None, script)
+
+
+@in_git
+def test_a_checkpoint_made_by_changed_code_is_dropped(tmp_path):
+    """06_calibration's SBC checkpoints (committed between sessions) are kept while their
+    stamp is the current code's and dropped, then stamped afresh, when it is not."""
+    run_all = _run_all()
+    run_all.load(REPO / "analyses" / "06_calibration.py")
+    common = sys.modules["_common"]
+    script = REPO / "analyses" / "06_calibration.py"
+    ckpt, stamp = tmp_path / "sbc.ckpt.npz", tmp_path / "sbc.code.json"
+    ckpt.write_bytes(b"fits")
+    common.write_json(stamp, common.code_stamp())
+    common.drop_stale(stamp, ckpt, script=script)
+    assert ckpt.read_bytes() == b"fits"
+    common.write_json(stamp, {"commit": "0" * 40, "src_tree": "t-old", "src_dirty": False})
+    common.drop_stale(stamp, ckpt, script=script)
+    assert not ckpt.exists() and common.read_json(stamp) == CURRENT
+    ckpt.write_bytes(b"fits")
+    stamp.unlink()
+    common.drop_stale(stamp, ckpt, script=script)  # no stamp: not reusable
+    assert not ckpt.exists() and common.read_json(stamp) == CURRENT
