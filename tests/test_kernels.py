@@ -163,7 +163,12 @@ def test_history_gauss_equals_direct_route(likelihood, rng):
     0.5-300 /s, with shifted edges far into both tails of every channel: the same -inf
     entries; 1e-12 relative where the probability exceeds 1e-130, 1e-10 below it (there F
     is a difference of G_i and I_i cancelling deep in a channel's left tail, in both
-    routes)."""
+    routes). A censored term is log(F(hi) - F(lo)) (or of 1 - F): where the bin is narrow
+    against min(F, 1 - F) the difference cancels in both routes, so they may also differ by
+    a few eps times that condition number min(F, 1 - F) / (F(hi) - F(lo)). (On an AMD EPYC,
+    a bin with F(lo) = 0.5 + 1.5e-14 and mass 1.55e-7 differs by 2.6e-10 in the log; 60-digit
+    arithmetic puts the direct route 9.6e-11 and the kernel 2.6e-10 from the exact value,
+    against 8 eps times the condition number, 5.7e-9.)"""
     data = _data(rng)
     model = HistoryRates(order=2, center=0.1, thresholds="gaussian", likelihood=likelihood)
     rows = [
@@ -180,7 +185,15 @@ def test_history_gauss_equals_direct_route(likelihood, rng):
     fin = np.isfinite(direct)
     assert fin.mean() > 0.5 and (direct[fin] < -300).any()
     rtol = np.where(direct[fin] > -300, 1e-12, 1e-10)
-    assert np.all(np.abs(fast[fin] - direct[fin]) <= rtol * np.abs(direct[fin]) + 1e-12)
+    cond = np.zeros(fast.shape)
+    if likelihood == "censored":
+        lower, _ = model.pit_parts(theta, data)  # F at each bin's lower edge
+        m = model.modelled(data)
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):  # -inf entries
+            cond[:, m] = np.exp(np.log(np.minimum(lower, 1 - lower)) - direct[:, m])
+        cond[~(direct > -300)] = 0.0  # the 1e-10 regime (and -inf entries)
+    atol = 1e-12 + 8 * np.finfo(float).eps * cond[fin]
+    assert np.all(np.abs(fast[fin] - direct[fin]) <= rtol * np.abs(direct[fin]) + atol)
 
 
 @pytest.mark.parametrize("likelihood", ["censored", "density"])
