@@ -161,6 +161,9 @@ def calibrate(name, model, rates, extra, prefix, args) -> dict:
             f"{prefix}chi_square_converged",
             f"{name} model: the same tests on the {conv.ranks.shape[0]} converged fits only.",
         )
+    else:  # too few converged fits to test: no table of an earlier run may stand for this one
+        for ext in (".csv", ".md"):
+            (args.out / f"{prefix}chi_square_converged{ext}").unlink(missing_ok=True)
     _plot(res, args.out, name, prefix)
     conv_p = conv.min_p() if conv.ranks.shape[0] >= 2 * res.bins else None
     verdict = sbc_verdict(res.min_p(), res.unconverged, conv_p)
