@@ -118,6 +118,11 @@ def checkpoint_path(args, prefix: str) -> Path:
     return args.out / f"{prefix}sbc.ckpt.npz"
 
 
+def stamp_path(args, prefix: str) -> Path:
+    """The code stamp of the checkpoint at :func:`checkpoint_path`."""
+    return args.out / f"{prefix}sbc.code.json"
+
+
 def calibrate(name, model, rates, extra, prefix, args) -> dict:
     """One model's SBC: its tables and figure, and its summary entry."""
     from cardiotone.checks.sbc import sbc
@@ -127,7 +132,7 @@ def calibrate(name, model, rates, extra, prefix, args) -> dict:
     # complete, so that a later run recomputes with its own code
     ckpt = None if args.quick else checkpoint_path(args, prefix)
     if ckpt is not None:
-        drop_stale(args.out / f"{prefix}sbc.code.json", ckpt, script=__file__)
+        drop_stale(stamp_path(args, prefix), ckpt, script=__file__)
     t0 = time.perf_counter()
     res = sbc(
         model,
@@ -202,7 +207,7 @@ def main(argv=None) -> int:
     )
     for *_, prefix in models().values():
         checkpoint_path(args, prefix).unlink(missing_ok=True)
-        (args.out / f"{prefix}sbc.code.json").unlink(missing_ok=True)
+        stamp_path(args, prefix).unlink(missing_ok=True)
     return 0
 
 
