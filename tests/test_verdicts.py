@@ -95,18 +95,23 @@ def test_feedback_verdicts_count_only_what_they_show():
 def test_sbc_verdict_rule():
     common = _load("_common")
     assert common.sbc_verdict(0.3, 0) == "holds"
-    assert common.sbc_verdict(0.3, 33, 0.027) == "cannot be decided"  # 06's constant model
+    assert common.sbc_verdict(0.3, 33, 0.027) == "cannot be decided"  # converged-only p decides
     assert common.sbc_verdict(0.3, 0, 0.004) == "does not hold"
     assert common.sbc_verdict(0.005, 0) == "does not hold"
 
 
 def test_claim_calibration_reports_convergence(run_all):
-    """The recorded SBC (33 and 100 of 100 fits unconverged) is no longer 'holds'; the text
-    gives the unconverged counts and says the feedback SBC skipped the censored likelihood."""
+    """The recorded SBC (most fits stopped unconverged) is not 'holds'; the text gives each
+    model's recorded unconverged count and says the feedback SBC skipped the censored
+    likelihood."""
     _, verdict, text = run_all.claim_calibration(OUTPUT)
+    summary = json.loads((OUTPUT / "06_calibration" / "summary.json").read_text())
+    counts = [m["unconverged_fits"] for m in summary["models"].values()]
+    assert len(counts) == 2 and min(counts) > 0
     assert verdict == run_all.UNDECIDED
-    assert "33 stopped unconverged" in text and "100 stopped unconverged" in text
-    assert "NOT the censored likelihood" in text
+    for n in counts:
+        assert f"{n} stopped unconverged" in text
+    assert "censored feedback likelihood that every real-data fit uses is NOT calibrated" in text
 
 
 def test_claim_feedback_applies_the_rule_to_the_recorded_table(run_all):
