@@ -1,8 +1,8 @@
 """Case II (ModulatedRates) against Case I (ConstantRates) on nsr001's first 500 intervals,
-measured in the same run: one censored log-likelihood call for 64 theta rows (the separable
-form against the direct per-row trigonometry), and a whole :func:`cardiotone.fit` to
-convergence of each model with the package defaults (4 ensembles, DE moves, 50 tau, R-hat <
-1.01, bulk ESS >= 400). Target: the ModulatedRates fit within 6x the ConstantRates fit.
+measured in the same run: one censored log-likelihood call for 64 theta rows (the compiled
+kernel of ``models._modulated_kernel`` against the direct per-row trigonometry), and a whole
+:func:`cardiotone.fit` to convergence of each model with the package defaults (4 ensembles,
+DE moves, 50 tau, R-hat < 1.01, bulk ESS >= 400). Target: the ModulatedRates fit within 6x the ConstantRates fit.
 
 ``quick`` uses 200 intervals, 2 ensembles and at most 1000 steps (a smoke run; no target).
 """

@@ -124,8 +124,8 @@ def test_vectorised_support_and_errors():
 
 
 @pytest.mark.parametrize("lik", ["censored", "density"])
-def test_separable_form_equals_direct_trigonometry(lik, rng):
-    """The separable evaluation (frequencies shared by all rows) against the per-row sines,
+def test_compiled_kernel_equals_direct_trigonometry(lik, rng):
+    """The compiled kernel (frequencies shared by all rows) against the per-row sines,
     with bins above, straddling and below each threshold."""
     m = _polar(likelihood=lik)
     data = m.simulate(TH, 400, rng=5, resolution=1 / 128, history=np.full(50, 0.7))
@@ -148,6 +148,27 @@ def test_separable_form_equals_direct_trigonometry(lik, rng):
     ref = [_polar(likelihood=lik, fixed={"freq_vag": f}).log_likelihood(r, data)
            for r, f in zip(rows, freqs, strict=True)]  # fmt: skip
     np.testing.assert_allclose(free.log_likelihood(theta, data), ref, rtol=1e-11)
+
+
+def test_rows_off_the_support_keep_the_compiled_kernel(monkeypatch):
+    """A batch with rows off the support (their stand-in frequencies differ from the others')
+    is still evaluated by the kernel, not the direct route (emcee and the mode search pass
+    such batches; the direct route made a fit 5x slower)."""
+    m = _polar()
+    data = m.simulate(TH, 200, rng=3, resolution=1 / 128)
+    rows = np.tile(TH, (4, 1))
+    rows[1, 6] = 1.5  # amplitude > 1
+    rows[3, 3] = -0.1  # T_sym < 0
+    want = m.log_likelihood(rows, data, method="direct")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the direct route was taken")
+
+    monkeypatch.setattr(ModulatedRates, "_direct_terms", refuse)
+    got = m.log_likelihood(rows, data)
+    assert np.isneginf(got[[1, 3]]).all()
+    np.testing.assert_allclose(got[[0, 2]], want[[0, 2]], rtol=1e-11)
+    assert np.isneginf(m.log_likelihood(rows[[1, 3]], data)).all()
 
 
 def test_cartesian_phase_is_the_same_law():

@@ -36,6 +36,7 @@ import numpy as np
 
 from .._validate import as_rng
 from ..errors import BadInput
+from ._modulated_kernel import modulated_terms
 from ._partial import PartialModel
 
 __all__ = ["ModulatedRates"]
@@ -242,6 +243,22 @@ class ModulatedRates(PartialModel):
             lt = np.log(self._own_rate(coef, t0, u)) - self._Lambda(coef, t0, u)
         return np.where(w >= 0, lt, -np.inf)
 
+    def _direct_terms(self, coef, t0, r, half) -> np.ndarray:
+        """Per-interval log-likelihood terms (B, K), summed over channels from
+        :meth:`_log_terms` in chunks."""
+        out = np.empty((coef[0].shape[0], r.size))
+        nodes = _BIN_NODES[0].size if half else 1
+        step = max(1, _CHUNK // (out.shape[0] * 3 * nodes))
+        for s0 in range(0, r.size, step):
+            sl = slice(s0, s0 + step)
+            lt = self._log_terms(coef, t0[sl], r[sl], half)
+            m = np.max(lt, -1)
+            ms = np.where(np.isfinite(m), m, 0.0)
+            with np.errstate(divide="ignore"):
+                v = np.log(np.sum(np.exp(lt - ms[..., None]), -1)) + ms
+            out[:, sl] = np.where(np.isfinite(m), v, -np.inf)
+        return out
+
     def cdf(self, theta, data, x=None) -> np.ndarray:
         """F(x_k | beat at t_k) for every interval (x = data.rr by default), (..., N):
         1 - exp(-Lambda(w_3)) + sum_{i=1,2} int_{w_3}^{w_i} lambda_i e^{-Lambda} (module doc)."""
@@ -264,112 +281,29 @@ class ModulatedRates(PartialModel):
         """log-likelihood (sum over intervals, or per interval with ``pointwise=True``);
         -inf off the support.
 
-        ``method``: ``auto`` takes the separable form of :meth:`_separable_terms` when every
-        theta row has the same frequencies (always, unless a ``freq_*`` is free), else the
-        ``direct`` evaluation of the trigonometric terms per row, node and interval."""
+        ``method``: ``auto`` takes the compiled kernel of :mod:`._modulated_kernel` (angle
+        addition from per-interval, per-row and per-node tables) when every admissible theta row
+        has the same frequencies (always, unless a ``freq_*`` is free), else the ``direct``
+        evaluation of the trigonometric terms per row, node and interval."""
         if method not in ("auto", "direct"):
             raise BadInput(f"method={method!r}; choose 'auto' or 'direct'")
         self.check_data(data)
-        kind, half = self._kind(data)
+        _, half = self._kind(data)
         batch, p, ok = self._rows(theta)
         coef = self._coef(p)
-        om = coef[2][:, 0, :]
-        separable = method == "auto" and bool(np.all(om == om[:1]))
-        t0 = data.times - data.rr
+        om = coef[2][ok, 0, :]  # rows off the support hold stand-in values; they get -inf
         r = data.rr
-        B = ok.size
-        out = np.empty((B, r.size))
-        nodes = _BIN_NODES[0].size if half else 1
-        step = max(1, _CHUNK // (B * 3 * nodes * (4 if separable else 1)))
-        for s0 in range(0, r.size, step):
-            sl = slice(s0, s0 + step)
-            if separable:
-                lt = self._separable_terms(coef, t0[sl], r[sl], half)
-            else:
-                lt = self._log_terms(coef, t0[sl], r[sl], half)
-            m = np.max(lt, -1)
-            ms = np.where(np.isfinite(m), m, 0.0)
-            with np.errstate(divide="ignore"):
-                v = np.log(np.sum(np.exp(lt - ms[..., None]), -1)) + ms
-            out[:, sl] = np.where(np.isfinite(m), v, -np.inf)
+        if not ok.any():
+            out = np.full((ok.size, r.size), -np.inf)
+        elif method == "auto" and bool(np.all(om == om[:1])):
+            lam, amp, _, phi, T = (c[:, 0, :] for c in coef)
+            out = modulated_terms(r, data.times, lam, amp, phi, T, om[0], half, _BIN_NODES)
+        else:
+            out = self._direct_terms(coef, data.times - r, r, half)
         out[~ok] = -np.inf
         if pointwise:
             return out.reshape(*batch, r.size)
         return out.sum(-1).reshape(batch)
-
-    @staticmethod
-    def _separable_terms(coef, t0, r, half):
-        """:meth:`_log_terms` with the trigonometric functions split between intervals and
-        theta rows (frequencies common to all rows).
-
-        Every node's waiting time is u = P + Q with P depending on the interval and the node
-        only (r_k + h x_n for a bin above T_i, (r_k + h)(1 + x_n)/2 for a bin straddling it)
-        and Q on the theta row, the channel and the node (-T_i, -T_i (1 + x_n)/2). By
-        sin(A + B) = sin A cos B + cos A sin B, the oscillating part of Lambda,
-        sum_j (2 a_j lam_j / om_j) sin(om_j u / 2) sin(om_j (t_k + u / 2) + phi_j), is a sum of
-        12 products of an interval factor and a row factor: one matrix product per node
-        instead of sines of every (row, interval, channel, node, channel) combination.
-        """
-        lam, a, om, phi, T = (c[:, 0, :] for c in coef)  # (B, 3)
-        omega = om[0]  # (3,) the same in every row
-        if half > 0:
-            x, wts = _BIN_NODES
-        else:
-            x, wts = np.zeros(1), np.ones(1)
-        Lam = lam.sum(-1)  # (B,)
-        amp = 2.0 * a * lam / omega  # (B, 3) over channels j
-        lo = r[:, None] - half - T[:, None, :]  # (B, K, 3): bin start minus T_i
-        hi = r[:, None] + half - T[:, None, :]
-        straddle = (lo < 0.0) & (hi > 0.0)
-        out = np.full(lo.shape, -np.inf)
-        for form, mask in (("above", lo >= 0.0), ("straddle", straddle)):
-            ks = np.flatnonzero(mask.any(axis=(0, 2)))
-            if ks.size == 0:
-                continue
-            tk, rk = t0[ks], r[ks]
-            if form == "above":  # u = (r_k + h x_n) - T_i
-                P = rk[:, None] + half * x  # (K', Q)
-                Qb = -np.broadcast_to(T[:, :, None], (*T.shape, x.size))  # (B, 3 i, Q)
-                width = np.full(lo.shape[:1] + (ks.size, 3), half)
-            else:  # u = (r_k + h - T_i)(1 + x_n) / 2
-                P = (rk[:, None] + half) * (0.5 * (1.0 + x))
-                Qb = -T[:, :, None] * (0.5 * (1.0 + x))
-                width = 0.5 * hi[:, ks]
-            # interval factors (K', Q, 3 j) and row factors (B, 3 i, Q, 3 j)
-            a1 = 0.5 * P[..., None] * omega
-            a2 = (tk[:, None] + 0.5 * P)[..., None] * omega
-            b1 = 0.5 * Qb[..., None] * omega
-            b2 = b1 + phi[:, None, None, :]
-            s1, c1, s2, c2 = np.sin(a1), np.cos(a1), np.sin(a2), np.cos(a2)
-            t1, d1, t2, d2 = np.sin(b1), np.cos(b1), np.sin(b2), np.cos(b2)
-            ampj = amp[:, None, None, :]
-            # sin(a1 + b1) sin(a2 + b2) = sum over the four products below
-            K = np.stack([s1 * s2, s1 * c2, c1 * s2, c1 * c2], 0)  # (4, K', Q, 3)
-            R = np.stack([d1 * d2, d1 * t2, t1 * d2, t1 * t2], 0) * ampj  # (4, B, 3, Q, 3)
-            Kq = K.transpose(2, 0, 3, 1).reshape(x.size, 12, ks.size)  # (Q, 12, K')
-            Rq = R.transpose(3, 1, 2, 0, 4).reshape(x.size, -1, 12)  # (Q, B*3, 12)
-            wave = (Rq @ Kq).reshape(x.size, *T.shape, ks.size)  # (Q, B, 3 i, K')
-            u = P.T[:, None, None, :] + Qb.transpose(2, 0, 1)[..., None]  # (Q, B, 3, K')
-            Lt = Lam[None, :, None, None] * u + wave
-            # own rate lambda_i(t_k + u) with om_i (t_k + P) + (om_i Q + phi_i)
-            a3 = (tk[:, None] + P)[..., None] * omega  # (K', Q, 3 i)
-            b3 = Qb * omega[None, :, None] + phi[:, :, None]  # (B, 3 i, Q)
-            sin3 = np.sin(a3).transpose(1, 2, 0)[:, None] * np.cos(b3).transpose(2, 0, 1)[..., None]
-            sin3 += (
-                np.cos(a3).transpose(1, 2, 0)[:, None] * np.sin(b3).transpose(2, 0, 1)[..., None]
-            )
-            own = lam[None, :, :, None] * (1.0 + a[None, :, :, None] * sin3)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                if half > 0:
-                    top = -np.min(Lt, axis=0)
-                    val = np.tensordot(wts, own * np.exp(-Lt - top), axes=(0, 0))
-                    lt = np.log(val) + top + np.log(width.transpose(0, 2, 1))
-                else:
-                    lt = np.log(own[0]) - Lt[0]
-            lt = lt.transpose(0, 2, 1)  # (B, K', 3)
-            sub = mask[:, ks]
-            out[:, ks] = np.where(sub, lt, out[:, ks])
-        return out
 
     def pit(self, theta, data, *, rng=None) -> np.ndarray:
         """u_k = F(RR_k | t_k), randomised within the sampling bin for quantised data."""

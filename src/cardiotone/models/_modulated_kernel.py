@@ -1,0 +1,141 @@
+"""Compiled per-interval likelihood kernel of Case II (:class:`.modulated.ModulatedRates`).
+
+Interval k starts at t0_k = t_k - RR_k (t_k its closing beat). Channel i wins at waiting time
+u = RR_k - T_i with density lambda_i(t0_k + u) exp(-Lambda(t0_k, u)), where
+theta_j = om_j t0_k + phi_j and
+
+    Lambda(t0, u) = sum_j lam_j [u + (a_j / om_j) (cos theta_j - cos(theta_j + om_j u))],
+    lambda_i(t0 + u) = lam_i (1 + a_i sin(theta_i + om_i u)).
+
+Every trigonometric value is formed by angle addition from tables, with no sine per
+(row, interval): theta_j + om_j u = om_j t_k + (phi_j - om_j T_i) + om_j h x_n for a bin above
+T_i, where the first angle depends on the interval only, the second on the theta row and the
+third on the Gauss-Legendre node only (the frequencies are common to all rows). cos theta_j
+comes the same way from om_j t0_k and phi_j. A censored bin's probability is the 3-node
+Gauss-Legendre rule of ``_log_integral`` (``modulated._BIN_NODES``) over the part of the bin
+above T_i; bins straddling T_i (rare: within half a bin of a threshold) take the sines of
+their own nodes directly. The terms of every channel and node are summed in linear space
+scaled by the least Lambda among them, so no integrated intensity under- or overflows. Its
+numpy twin is ``method="direct"`` of :meth:`ModulatedRates.log_likelihood` (sines per row,
+node, interval and channel); the tests hold the two equal to 1e-11.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["modulated_terms"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _node(u, lam_b, amp_om, om, s_ang, c_ang, cos_theta, lam_i, amp_i, i):
+    """Lambda(t0, u) and lambda_i(t0 + u), from sin/cos(theta_j + om_j u) (3,)."""
+    big_lam = 0.0
+    for j in range(3):
+        big_lam += lam_b[j] * (u + amp_om[j] * (cos_theta[j] - c_ang[j]))
+    return big_lam, lam_i * (1.0 + amp_i * s_ang[i])
+
+
+@numba.njit(cache=True, nogil=True)
+def _log_mix(big_lam, own, n):
+    """log sum_q own_q exp(-Lambda_q) over the nodes with own_q > 0 (-inf if none), scaled
+    by the least such Lambda so that nothing under- or overflows."""
+    m = math.inf
+    for q in range(n):
+        if own[q] > 0.0 and big_lam[q] < m:
+            m = big_lam[q]
+    if m == math.inf:
+        return -math.inf
+    s = 0.0
+    for q in range(n):
+        if own[q] > 0.0:
+            s += own[q] * math.exp(m - big_lam[q])
+    return math.log(s) - m
+
+
+@numba.njit(cache=True, nogil=True)
+def _kernel(r, ts, tc, s0, c0, lam, amp, phi, T, om, sB, cB, x, w, sC, cC, half, out):
+    B, K, Q = lam.shape[0], r.size, x.size
+    s_bin, c_bin = np.empty(3), np.empty(3)  # sin/cos(theta_j + om_j (r_k - T_i))
+    s_ang, c_ang = np.empty(3), np.empty(3)  # sin/cos(theta_j + om_j u) at a node
+    cos_theta, amp_om = np.empty(3), np.empty(3)
+    big_lam, own = np.empty(3 * Q), np.empty(3 * Q)  # per (channel, node)
+    for b in range(B):
+        sphi, cphi = np.sin(phi[b]), np.cos(phi[b])
+        for j in range(3):
+            amp_om[j] = amp[b, j] / om[j]
+        for k in range(K):
+            for j in range(3):  # theta_j = om_j t0_k + phi_j
+                cos_theta[j] = c0[k, j] * cphi[j] - s0[k, j] * sphi[j]
+            n = 0
+            for i in range(3):
+                lo = r[k] - half - T[b, i]
+                hi = r[k] + half - T[b, i]
+                if (half > 0.0 and hi <= 0.0) or (half == 0.0 and lo < 0.0):
+                    continue  # channel i cannot have produced this interval
+                if lo >= 0.0:  # the whole bin above T_i (the density: lo = r_k - T_i)
+                    for j in range(3):  # om_j t_k + (phi_j - om_j T_i)
+                        s_bin[j] = ts[k, j] * cB[b, i, j] + tc[k, j] * sB[b, i, j]
+                        c_bin[j] = tc[k, j] * cB[b, i, j] - ts[k, j] * sB[b, i, j]
+                    for q in range(Q):  # ... + om_j h x_q
+                        for j in range(3):
+                            s_ang[j] = s_bin[j] * cC[q, j] + c_bin[j] * sC[q, j]
+                            c_ang[j] = c_bin[j] * cC[q, j] - s_bin[j] * sC[q, j]
+                        u = r[k] - T[b, i] + half * x[q]
+                        big_lam[n], rate = _node(
+                            u, lam[b], amp_om, om, s_ang, c_ang, cos_theta, lam[b, i], amp[b, i], i
+                        )
+                        own[n] = rate * (w[q] * half if half > 0.0 else 1.0)
+                        n += 1
+                else:  # straddling T_i: the part of the bin above it, u in [0, hi]
+                    for q in range(Q):
+                        u = 0.5 * hi * (1.0 + x[q])
+                        for j in range(3):  # om_j t0_k + (om_j u + phi_j)
+                            ang = om[j] * u + phi[b, j]
+                            sa, ca = math.sin(ang), math.cos(ang)
+                            s_ang[j] = s0[k, j] * ca + c0[k, j] * sa
+                            c_ang[j] = c0[k, j] * ca - s0[k, j] * sa
+                        big_lam[n], rate = _node(
+                            u, lam[b], amp_om, om, s_ang, c_ang, cos_theta, lam[b, i], amp[b, i], i
+                        )
+                        own[n] = rate * w[q] * 0.5 * hi
+                        n += 1
+            out[b, k] = _log_mix(big_lam, own, n)
+
+
+def modulated_terms(r, t, lam, amp, phi, T, omega, half: float, nodes) -> np.ndarray:
+    """Per-interval log-likelihood terms (B, K) of Case II with frequencies common to all rows.
+
+    Parameters
+    ----------
+    r, t : ndarray (K,)
+        The intervals and their closing beat times (s).
+    lam, amp, phi, T : ndarray (B, 3)
+        Rates (1/s), modulation amplitudes, phases (rad) and thresholds (s) per row.
+    omega : ndarray (3,)
+        Angular frequencies 2 pi f_i (rad/s), the same in every row.
+    half : float
+        Half the sampling bin (s) for the censored likelihood; 0 for the density.
+    nodes : (x, w)
+        Gauss-Legendre nodes and weights on [-1, 1] (censored; ignored for the density).
+
+    Returns
+    -------
+    ndarray (B, K): log P(bin) or log p(RR_k); -inf where no channel can produce it.
+    """
+    f64 = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
+    r, t, lam, amp, phi, T, om = map(f64, (r, t, lam, amp, phi, T, omega))
+    x, w = (f64(nodes[0]), f64(nodes[1])) if half > 0 else (np.zeros(1), np.ones(1))
+    t0 = t - r
+    ang_t, ang_0 = t[:, None] * om, t0[:, None] * om  # (K, 3)
+    ang_b = phi[:, None, :] - T[:, :, None] * om  # (B, 3 i, 3 j): phi_j - om_j T_i
+    ang_c = half * x[:, None] * om  # (Q, 3)
+    out = np.empty((lam.shape[0], r.size))
+    _kernel(
+        r, np.sin(ang_t), np.cos(ang_t), np.sin(ang_0), np.cos(ang_0), lam, amp, phi, T,
+        om, np.sin(ang_b), np.cos(ang_b), x, w, np.sin(ang_c), np.cos(ang_c), float(half), out,
+    )  # fmt: skip
+    return out
