@@ -336,6 +336,49 @@ def test_morphology_is_not_judged_on_a_noisy_stretch(rng):
     assert set(np.flatnonzero(classes == "morphology")) == {89, 90}
 
 
+def test_fiducials_undo_an_apex_that_noise_moved(rng):
+    """A sinus beat placed 83 ms after its QRS (noise on the placing lead was the largest
+    deflection) makes a long-short pair of intervals; the template match of both leads puts
+    it back, and the intervals are normal. The clean sinus beats and this ventricular beat
+    (symmetric, its apex where the template matches best) keep their apexes, and one lead
+    alone moves nothing."""
+    fs = 360.0
+    beats, y0 = _ecg(rng, fs, 118, {90})
+    _, y1 = _ecg(rng, fs, 118, {90}, width=0.04, sign=-1.0)
+    placed = beats.copy()
+    placed[60] += 30
+    assert ectopic.classify(placed, fs, [y0, y1])[0][59] != "normal"
+    moved = ectopic.fiducials(placed, fs, [y0, y1])
+    assert abs(moved[60] - beats[60]) <= 1
+    assert np.array_equal(np.delete(moved, 60), np.delete(placed, 60))
+    classes = ectopic.classify(moved, fs, [y0, y1])[0]
+    assert set(np.flatnonzero(classes != "normal")) == {89, 90}
+    assert np.array_equal(ectopic.fiducials(placed, fs, [y0]), placed)
+
+
+def test_best_lead_is_the_one_whose_beats_are_most_alike():
+    """The lead whose template beats correlate most alike is the best lead even where its
+    sharper template sets a larger jitter floor, so that its scale is the larger (on mitdb
+    105 the two floored scales were 0.0130 and 0.0133, the ranges 0.0031 and 0.0133)."""
+    rng = np.random.default_rng(3)
+    corr = np.vstack([0.995 + 0.0046 * rng.random(200), 0.98 + 0.02 * rng.random(200)])
+    template = np.ones(200, dtype=bool)
+    q1, q3 = np.quantile(corr, [0.25, 0.75], axis=1)
+    jitter = np.array([0.013, 0.005])
+    assert q3[0] - q1[0] < q3[1] - q1[1] < jitter[0]  # lead 0's floored scale is the larger
+    assert ectopic.template_distance(corr, jitter, template)[1] == 0
+
+
+def test_local_noise_needs_a_neighbour():
+    """The noise a stretch shares: a beat's own noise, capped by the larger at its nearest
+    template beats; over NOISE_RATIO the lead is not judged (noisy_leads)."""
+    ratio = np.array([[1.0, 5.0, 1.0, 1.5, 3.0, 3.0, 1.0]])
+    template = np.array([True, False, True, True, True, True, True])
+    local = ectopic.local_noise(ratio, template)
+    assert np.allclose(local, [[1.0, 1.0, 1.0, 1.5, 3.0, 3.0, 1.0]])
+    assert np.array_equal(ectopic.noisy_leads(ratio, template), local > ectopic.NOISE_RATIO)
+
+
 def test_beats_are_placed_by_one_lead():
     """Two leads whose apexes are 9 samples apart, one of lead 1's detectors missing every
     other beat: the cluster median would hop between the leads from beat to beat; every beat

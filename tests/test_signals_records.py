@@ -48,7 +48,7 @@ def test_detection_goal(name, goal):
 
 def test_gross_detection_goal():
     """Gross Se and +P over every given annotated record and challenge2014/1003 >= 99.7%
-    (measured 99.79% and 99.73%: 34 FN and 44 FP against 16,292 reference beats)."""
+    (measured 99.80% and 99.74%: 33 FN and 43 FP against 16,292 reference beats)."""
     tp = fn = fp = 0
     for name in ("100", "101", "103", "105", "106", "108", "208"):
         sig, det = _detected(f"mitdb/{name}")
@@ -71,20 +71,22 @@ def test_gross_detection_goal():
         pytest.param(
             "mitdb/105",
             marks=_short(
-                "N-N wrongly excluded 2.8% > 1%: 43 of the 70 touch a beat noise moved >20 ms"
+                "N-N wrongly excluded 1.74% > 1%: 28 timing flags (19 at a beat still >20 ms "
+                "off the expert's mark, where the leads' template matches disagree), 15 morphology"
             ),
         ),
         "mitdb/106",
         pytest.param(
             "mitdb/108",
             marks=_short(
-                "N-N wrongly excluded 4.5% > 1%: 42 of the 75 are timing flags on rhythm jumps"
+                "N-N wrongly excluded 3.99% > 1%: 45 of the 67 are timing flags on rhythm "
+                "jumps (the beats match the template where placed)"
             ),
         ),
         "mitdb/208",
         pytest.param(
             "challenge2014/1003",
-            marks=_short("N-N wrongly excluded 1.6% > 1%: premature beats the reference calls N"),
+            marks=_short("N-N wrongly excluded 1.57% > 1%: premature beats the reference calls N"),
         ),
     ],
 )
@@ -97,6 +99,25 @@ def test_ectopic_validation(name):
     if touches_v.sum() >= 10:
         assert det.excluded[touches_v].mean() >= 0.90
     assert det.excluded[nn].mean() <= 0.01
+
+
+def test_noise_moved_beats_are_put_back_at_the_qrs():
+    """On mitdb 105 noise on the placing lead moved sinus beats' apexes 50-130 ms off their
+    QRS; where two leads' template matches agree, the beat moves there. Sinus beats over
+    50 ms from the expert's mark: measured 22 (44 at the apexes); N-N intervals wrongly
+    excluded 1.74% (2.84% at the apexes)."""
+    import numpy as np
+
+    sig, det = _detected("mitdb/105")
+    ref, sym = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
+    j = np.clip(np.searchsorted(ref, det.samples), 1, ref.size - 1)
+    j = np.where(det.samples - ref[j - 1] <= ref[j] - det.samples, j - 1, j)
+    off = det.samples - ref[j]
+    sinus = (sym[j] == "N") & (np.abs(off) <= 0.15 * sig.fs)
+    far = sinus & (np.abs(off - np.median(off)) > 0.05 * sig.fs)
+    assert far.sum() <= 25, far.sum()
+    nn, _ = interval_labels(det.samples, ref, sym, sig.fs)
+    assert det.excluded[nn].mean() <= 0.02
 
 
 @pytest.mark.parametrize("name", ["mitdb/100", "mitdb/103"])

@@ -28,7 +28,10 @@ finder), moved back by their median delay after the R wave. Then:
 7. extra beats are dropped (``vote._drop_extra``) before step 5 and again after step 6: an
    artifact that took the detectors hides the beat 250-300 ms after it behind their own
    refractory periods; once the search-back has found that beat, the artifact splits a
-   normal interval (mitdb 105's noise).
+   normal interval (mitdb 105's noise);
+8. each beat moves to where the sinus template matches its QRS, where two leads' matches
+   agree on a place over 10 ms from its apex (on mitdb 105, sinus beats whose apex noise
+   had moved; see ``ectopic.fiducials``), before the intervals are classed.
 
 References
 ----------
@@ -87,7 +90,8 @@ class BeatDetection:
     Attributes
     ----------
     times : ndarray of float
-        Seconds (from the start of the signal) of every detected beat, at the R apex.
+        Seconds (from the start of the signal) of every detected beat, at the R apex, or
+        where two leads' matches with the sinus template agree, over 10 ms from it.
     samples : ndarray of int
         The same beats as sample indices.
     fs : float
@@ -452,6 +456,7 @@ def detect_beats(
             break
     beats, frac = _drop_extra(beats, frac, _lone(beats, clusters, own))
     noise = _segments(noisy_win, win, n, fs_)
+    beats = _ectopic.fiducials(beats, fs_, [cleaned[i] for i in leads], reach_s=MATCH_S)
     classes, reasons = _ectopic.classify(beats, fs_, [cleaned[i] for i in leads], noise=noise)
     pbeats = None
     if use_pressure and pressure:
@@ -476,7 +481,8 @@ def detect_beats(
             "match_s": MATCH_S,
             "min_quality": min_quality,
             "vote": f"weighted half, weights = bSQI^{VOTE_POWER:g}",
-            "placement": "the reference lead's candidate (a window's best lead where it is noise)",
+            "placement": "the reference lead's candidate (a window's best lead where it is noise), "
+            "moved to the template match two leads agree on over 10 ms from it",
             "rivals": f"{RIVAL_S[0]:g}-{RIVAL_S[1]:g} s away, lead vote {RIVAL_VOTE:g}, "
             f"rhythm slack {RIVAL_RHYTHM:g} of the neighbours' span",
         },

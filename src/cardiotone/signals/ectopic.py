@@ -38,7 +38,22 @@ Why the noise gate: noise in the QRS band distorts a sinus QRS as much as an ect
 does, and on the expert labels it was the main source of sinus intervals wrongly excluded
 (mitdb 105, 1194-1340 s: slope noise 5-30 times the lead's typical, sinus beats correlating
 down to -0.9 with their template). Where a lead is noisy its shape is not judged, and the
-interval is judged by its timing alone.
+interval is judged by its timing alone. Below the gate the distance is divided by the
+noise a stretch shares (:func:`local_noise`, when over the typical): the template beats'
+spread is measured at the typical noise, and the correlation deficit noise causes grows
+with its power (on mitdb 105 sinus beats 10-15 spreads out on the best lead at 1.2-1.9
+times its typical noise were excluded by the far-out rule, which ignores timing; the
+division took the N-N intervals wrongly excluded from 51 to 43, and cost 0.5-0.8 points of
+the V-touching exclusion on 106 and 208; divided by each beat's own noise instead, wide
+ventricular beats raising their own slopes, 106's fell to 91%).
+
+Why the fiducials (:func:`fiducials`, applied by the detection before the classes): noise
+on the placing lead moves the apex (mitdb 105: beats 50-130 ms from the expert's mark
+where that lead was noisy), and the intervals then look premature or long-short. Where the
+template matches of two leads agree on a place over 10 ms from the apex, the beat moves
+there. On 105 that moved 29 beats, 28 of them nearer the expert's mark; sinus beats over
+50 ms from it went from 44 to 22, kept N-N intervals over 20 ms off the expert's from 60 to
+35, and N-N intervals wrongly excluded from 70 to 51 (to 43 with the noise division).
 
 Interval ``j`` joins beat ``j`` and beat ``j + 1``. An ectopic or extra beat excludes both
 intervals touching it; a missed beat or a long/short interval excludes the interval itself.
@@ -58,11 +73,14 @@ __all__ = [
     "CLASSES",
     "REASONS",
     "classify",
+    "fiducials",
+    "local_noise",
     "noise_ratio",
     "noisy_leads",
     "premature",
     "sinus_template_beats",
     "template_correlation",
+    "template_shift",
     "timing_classes",
     "template_distance",
 ]
@@ -87,6 +105,8 @@ PREMATURE = 0.15
 NOISE_GAP_S = 0.1
 #: Noise power, over the lead's typical, above which a lead's QRS shapes are not judged.
 NOISE_RATIO = 2.0
+#: Two leads' template matches within this (s) agree; an apex within it of them stays.
+FIDUCIAL_TOL_S = 0.01
 
 
 def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
@@ -198,6 +218,84 @@ def template_correlation(beats, leads, fs: float, *, template):
     return corr, jitter
 
 
+def template_shift(beats, leads, fs: float, *, template, reach: int):
+    """Per lead, the shift of each beat's QRS window (+-QRS_S) within +-``reach`` samples
+    where it best matches the median QRS of the ``template`` beats, and the correlation
+    there, both shape (len(leads), len(beats))."""
+    beats = np.asarray(beats, dtype=np.int64)
+    half = int(round(QRS_S * fs))
+    best = np.full((len(leads), beats.size), -np.inf)
+    shift = np.zeros((len(leads), beats.size), dtype=np.int64)
+    for k, y in enumerate(leads):
+        tmpl = np.median(_unit(_segments(beats[template], y, half)), axis=0)
+        tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
+        for s in range(-reach, reach + 1):
+            c = _unit(_segments(beats + s, y, half)) @ tmpl
+            better = c > best[k]
+            best[k] = np.where(better, c, best[k])
+            shift[k] = np.where(better, s, shift[k])
+    return shift, best
+
+
+def fiducials(beats, fs: float, leads, *, reach_s: float = 0.15) -> np.ndarray:
+    """The beats, each moved to where the sinus template matches its QRS, where two leads
+    agree on that place and it lies over FIDUCIAL_TOL_S from the apex.
+
+    Noise on the placing lead can take the detectors and the apex step (the largest
+    deflection within 75 ms of a candidate): on mitdb 105 the beats 50-130 ms from the
+    expert's mark were where that lead was noisy, and their intervals looked premature or
+    long-short. The template match uses the whole QRS, not one sample, and a QRS is one
+    instant on every lead, so where the best lead's match (the lead whose template beats are
+    most alike, :func:`template_distance`) and another lead's agree within FIDUCIAL_TOL_S,
+    that is where the QRS is. The search reaches ``reach_s``, the detection's tolerance for
+    one beat (its MATCH_S); a match at the end of the search is no match. Elsewhere (a
+    clean sinus beat, matched within FIDUCIAL_TOL_S of its apex; a beat the leads'
+    matches disagree on) the apex stays, and one lead alone moves nothing (on 105,
+    letting the best lead's match move a beat where it was like the template and the other
+    lead disagreed moved 19 more beats and left the kept N-N intervals less accurate: rms
+    error against the expert's 3.0 -> 4.1 samples).
+
+    Ventricular beats move too where the two leads' matches agree, to the part of their QRS
+    most like the sinus one: 136 on mitdb 106 (114 of them nearer the expert's mark) and 45
+    on 208 (42 nearer); their intervals are excluded by their shape all the same (asking
+    the match to be like the template as well kept them in place but moved fewer of 105's
+    noisy sinus beats: N-N wrongly excluded 1.90% instead of 1.74%).
+
+    Parameters
+    ----------
+    beats : array of int
+        Beat sample indices (R apexes), increasing.
+    fs : float
+    leads : list of arrays
+        Cleaned ECG leads.
+    reach_s : float
+        How far (s) the search for the match reaches either side of the beat.
+
+    Returns
+    -------
+    ndarray of int
+        The beats, moved or not, still increasing.
+    """
+    beats = np.asarray(beats, dtype=np.int64)
+    if len(leads) < 2 or beats.size < 5:
+        return beats
+    template = sinus_template_beats(
+        beats, fs, timing_ectopic=timing_classes(beats, fs)["ectopic_beat"]
+    )
+    corr, jitter = template_correlation(beats, leads, fs, template=template)
+    best = template_distance(corr, jitter, template)[1]
+    reach = int(round(reach_s * fs))
+    tol = int(round(FIDUCIAL_TOL_S * fs))
+    shift, _ = template_shift(beats, leads, fs, template=template, reach=reach)
+    s = shift[best]
+    agree = (np.abs(np.delete(shift, best, axis=0) - s) <= tol).any(axis=0)
+    moved = np.where(agree & (np.abs(s) > tol) & (np.abs(s) < reach), beats + s, beats)
+    clash = np.flatnonzero(np.diff(moved) <= 0)  # never reorder beats
+    moved[clash] = beats[clash]
+    moved[clash + 1] = beats[clash + 1]
+    return moved
+
+
 def noise_ratio(beats, leads, fs: float, *, template) -> np.ndarray:
     """Noise power around each beat, per lead, over the lead's typical, shape (len(leads),
     len(beats)).
@@ -229,23 +327,33 @@ def _mean_square(cs, lo, hi):
     return np.where(n > 0, (cs[hi] - cs[lo]) / np.maximum(n, 1), np.nan)
 
 
-def noisy_leads(ratio, template) -> np.ndarray:
-    """Where a lead is too noisy to judge a beat's QRS, shape of ``ratio``: its noise
-    (:func:`noise_ratio`) is over NOISE_RATIO at the beat and at the nearest template beat
-    before or after it.
+def local_noise(ratio, template) -> np.ndarray:
+    """The noise of :func:`noise_ratio` that a stretch shares, shape of ``ratio``: at each beat
+    the smaller of its own and the larger at the nearest template beats before and after it.
 
-    The template beats' spread, the scale of :func:`template_distance`, is measured at the
-    lead's typical noise, and noise power is what widens it; at twice that power a sinus
-    beat's distance is no longer on that scale (on a clean record, mitdb 100, 90% of the
-    sinus beats are within 1.2 times the typical). A neighbour must agree because a wide
-    ventricular QRS and its T wave raise the slopes around that beat alone, while the noise
-    of a noisy stretch is around its sinus beats too."""
+    A wide ventricular QRS and its T wave raise the slopes around that beat alone, while the
+    noise of a noisy stretch is around its sinus beats too; so noise counts where a neighbour
+    agrees."""
     ti = np.flatnonzero(template)
     i = np.arange(ratio.shape[1])
     before = ti[np.clip(np.searchsorted(ti, i) - 1, 0, ti.size - 1)]
     after = ti[np.clip(np.searchsorted(ti, i, side="right"), 0, ti.size - 1)]
-    high = ratio > NOISE_RATIO
-    return high & (high[:, before] | high[:, after])
+    return np.minimum(ratio, np.maximum(ratio[:, before], ratio[:, after]))
+
+
+def noisy_leads(ratio, template) -> np.ndarray:
+    """Where a lead is too noisy to judge a beat's QRS, shape of ``ratio``: its noise
+    (:func:`noise_ratio`) is over NOISE_RATIO at the beat and at the nearest template beat
+    before or after it (:func:`local_noise`).
+
+    The template beats' spread, the scale of :func:`template_distance`, is measured at the
+    lead's typical noise, and noise power is what widens it; at twice that power a sinus
+    beat's distance is no longer on that scale (on a clean record, mitdb 100, 90% of the
+    sinus beats are within 1.2 times the typical). Below that, :func:`classify` divides the
+    distance by the local noise: additive noise of power P on a QRS of power S lowers its
+    correlation with the template by about P / 2S, so the deficit a sinus beat shows, and its
+    spread, grow in proportion to the noise power."""
+    return local_noise(ratio, template) > NOISE_RATIO
 
 
 def template_distance(corr, jitter, template) -> tuple[np.ndarray, int]:
@@ -257,10 +365,16 @@ def template_distance(corr, jitter, template) -> tuple[np.ndarray, int]:
     the template loses to one sample of fiducial jitter if larger. The scale follows each
     lead's spread: on a clean lead sinus beats correlate within a few thousandths and a
     ventricular beat falls tens of scales below; on a lead that is poor for the whole record
-    the spread is wide and the lead judges little."""
+    the spread is wide and the lead judges little.
+
+    The lead most alike is the one with the smallest interquartile range, not the smallest
+    scale: the jitter floor measures how sharp the template is, not how alike its beats
+    are, and it sets most leads' scale (mitdb 105: ranges 0.0031 and 0.0133, floored scales
+    0.0130 and 0.0133, so that moving 25 beats swapped the leads and added 23 sinus
+    intervals excluded by the far-out rule on the poorer lead)."""
     q1, q3 = np.quantile(corr[:, template], [0.25, 0.75], axis=1)
     scale = np.maximum(q3 - q1, jitter)
-    return (q1[:, None] - corr) / scale[:, None], int(np.argmin(scale))
+    return (q1[:, None] - corr) / scale[:, None], int(np.argmin(q3 - q1))
 
 
 def premature(beats) -> np.ndarray:
@@ -302,7 +416,9 @@ def classify(beats, fs: float, leads, *, noise=()):
         template = sinus_template_beats(beats, fs, timing_ectopic=masks["ectopic_beat"])
         corr, jitter = template_correlation(beats, leads, fs, template=template)
         z, best = template_distance(corr, jitter, template)
-        z[noisy_leads(noise_ratio(beats, leads, fs, template=template), template)] = -np.inf
+        ratio = noise_ratio(beats, leads, fs, template=template)
+        z /= np.maximum(local_noise(ratio, template), 1.0)
+        z[noisy_leads(ratio, template)] = -np.inf
         odd = ((z.max(axis=0) > FENCE_IQR) & premature(beats)) | (z[best] > STRONG_IQR)
         masks["morphology"] = odd[:-1] | odd[1:]
     nz = np.zeros(n_int, dtype=bool)
