@@ -153,7 +153,8 @@ def test_compiled_kernel_equals_direct_trigonometry(lik, rng):
 def test_rows_off_the_support_keep_the_compiled_kernel(monkeypatch):
     """A batch with rows off the support (their stand-in frequencies differ from the others')
     is still evaluated by the kernel, not the direct route (emcee and the mode search pass
-    such batches; the direct route made a fit 5x slower)."""
+    such batches: in a fit of nsr001's first 500 intervals 1371 of 20 886 calls went to the
+    direct route, 58 of the 145 s spent in the likelihood)."""
     m = _polar()
     data = m.simulate(TH, 200, rng=3, resolution=1 / 128)
     rows = np.tile(TH, (4, 1))
