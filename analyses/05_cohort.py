@@ -254,6 +254,9 @@ def record_job(job) -> dict:
         stale.append("feedback")  # compared with the window fit's pointwise LOO terms
     for part in stale:  # made by code whose change could alter it: recomputed
         del res[part]
+    loo = cache / f"{name}_constant_loo.npz"
+    if "window" in res and "feedback" not in res and "feedback" in parts and not loo.is_file():
+        del res["window"]  # its pointwise LOO terms (a cache, not committed) are gone: redone
     failed_before = res.pop("error", None) is not None  # an earlier run's failure: retried
     try:
         rec = cardiotone.load_record(name, download=False)
