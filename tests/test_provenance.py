@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -162,6 +163,44 @@ def test_a_resumed_analysis_recomputes_what_changed_code_made(tmp_path):
     assert "error" not in res, res.get("error")
     assert "marker" not in res["fractal"] and res["fractal"]["code"] == CURRENT
     assert res["window"]["marker"] == 2  # made by this code: reused, not refitted
+
+
+@in_git
+def test_a_resumed_window_part_without_its_loo_cache_is_redone(tmp_path, monkeypatch):
+    """05_cohort keeps the window fit's pointwise LOO terms in a cache that is not committed;
+    a record resumed on another machine, with its window part stamped but that cache gone,
+    redoes the window part before the feedback comparison reads it (chf216 failed on it).
+    The parts are stand-ins that record their calls: what is tested is the resume logic."""
+    run_all = _run_all()
+    cohort = run_all.load(REPO / "analyses" / "05_cohort.py")
+    common = sys.modules["_common"]
+    calls = []
+
+    def window(rec, seed, quick, cache):
+        calls.append("window")
+        np.savez(cache / f"{rec.record}_constant_loo.npz", interval=[0], elpd=[0.0])
+        return {"marker": 3}
+
+    def feedback(rec, seed, quick, cache):
+        calls.append("feedback")
+        assert (cache / f"{rec.record}_constant_loo.npz").is_file()
+        return {"marker": 4}
+
+    monkeypatch.setitem(cohort.PARTS, "window", window)
+    monkeypatch.setitem(cohort.PARTS, "feedback", feedback)
+    key = cohort.settings_key(True)
+    folder, cache = tmp_path / "records", tmp_path / "cache"
+    folder.mkdir()
+    stamped = {"settings": key, "window": {"marker": 2, "code": common.code_stamp()}}
+    common.write_json(folder / "nsr001.json", stamped)
+    job = ("nsr001", str(folder), key, ("window", "feedback"), str(cache))
+    res = cohort.record_job(job)
+    assert "error" not in res, res.get("error")
+    assert calls == ["window", "feedback"] and res["window"]["marker"] == 3
+    calls.clear()  # with the cache present, a stamped window part is reused
+    common.write_json(folder / "nsr001.json", stamped)
+    res = cohort.record_job(job)
+    assert calls == ["feedback"] and res["window"]["marker"] == 2
 
 
 @in_git
