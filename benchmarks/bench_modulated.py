@@ -2,7 +2,8 @@
 measured in the same run: one censored log-likelihood call for 64 theta rows (the compiled
 kernel of ``models._modulated_kernel`` against the direct per-row trigonometry), and a whole
 :func:`cardiotone.fit` to convergence of each model with the package defaults (4 ensembles,
-DE moves, 50 tau, R-hat < 1.01, bulk ESS >= 400). Target: the ModulatedRates fit within 6x the ConstantRates fit.
+DE moves, 50 tau, R-hat < 1.01, bulk ESS >= 400). Target: the ModulatedRates fit within 6x
+the ConstantRates fit.
 
 ``quick`` uses 200 intervals, 2 ensembles and at most 1000 steps (a smoke run; no target).
 """
