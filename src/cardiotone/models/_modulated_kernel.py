@@ -27,16 +27,18 @@ import math
 import numba
 import numpy as np
 
+from ._kernels import as_f64
+
 __all__ = ["modulated_terms"]
 
 
 @numba.njit(cache=True, nogil=True)
-def _node(u, lam_b, amp_om, om, s_ang, c_ang, cos_theta, lam_i, amp_i, i):
+def _node(u, lam_b, amp_b, amp_om, s_ang, c_ang, cos_theta, i):
     """Lambda(t0, u) and lambda_i(t0 + u), from sin/cos(theta_j + om_j u) (3,)."""
     big_lam = 0.0
     for j in range(3):
         big_lam += lam_b[j] * (u + amp_om[j] * (cos_theta[j] - c_ang[j]))
-    return big_lam, lam_i * (1.0 + amp_i * s_ang[i])
+    return big_lam, lam_b[i] * (1.0 + amp_b[i] * s_ang[i])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -86,7 +88,7 @@ def _kernel(r, ts, tc, s0, c0, lam, amp, phi, T, om, sB, cB, x, w, sC, cC, half,
                             c_ang[j] = c_bin[j] * cC[q, j] - s_bin[j] * sC[q, j]
                         u = r[k] - T[b, i] + half * x[q]
                         big_lam[n], rate = _node(
-                            u, lam[b], amp_om, om, s_ang, c_ang, cos_theta, lam[b, i], amp[b, i], i
+                            u, lam[b], amp[b], amp_om, s_ang, c_ang, cos_theta, i
                         )
                         own[n] = rate * (w[q] * half if half > 0.0 else 1.0)
                         n += 1
@@ -99,7 +101,7 @@ def _kernel(r, ts, tc, s0, c0, lam, amp, phi, T, om, sB, cB, x, w, sC, cC, half,
                             s_ang[j] = s0[k, j] * ca + c0[k, j] * sa
                             c_ang[j] = c0[k, j] * ca - s0[k, j] * sa
                         big_lam[n], rate = _node(
-                            u, lam[b], amp_om, om, s_ang, c_ang, cos_theta, lam[b, i], amp[b, i], i
+                            u, lam[b], amp[b], amp_om, s_ang, c_ang, cos_theta, i
                         )
                         own[n] = rate * w[q] * 0.5 * hi
                         n += 1
@@ -126,9 +128,8 @@ def modulated_terms(r, t, lam, amp, phi, T, omega, half: float, nodes) -> np.nda
     -------
     ndarray (B, K): log P(bin) or log p(RR_k); -inf where no channel can produce it.
     """
-    f64 = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
-    r, t, lam, amp, phi, T, om = map(f64, (r, t, lam, amp, phi, T, omega))
-    x, w = (f64(nodes[0]), f64(nodes[1])) if half > 0 else (np.zeros(1), np.ones(1))
+    r, t, lam, amp, phi, T, om = as_f64(r, t, lam, amp, phi, T, omega)
+    x, w = as_f64(*nodes) if half > 0 else (np.zeros(1), np.ones(1))
     t0 = t - r
     ang_t, ang_0 = t[:, None] * om, t0[:, None] * om  # (K, 3)
     ang_b = phi[:, None, :] - T[:, :, None] * om  # (B, 3 i, 3 j): phi_j - om_j T_i

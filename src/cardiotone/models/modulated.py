@@ -287,8 +287,7 @@ class ModulatedRates(PartialModel):
         evaluation of the trigonometric terms per row, node and interval."""
         if method not in ("auto", "direct"):
             raise BadInput(f"method={method!r}; choose 'auto' or 'direct'")
-        self.check_data(data)
-        _, half = self._kind(data)
+        _, half = self._kind(data)  # checks the data
         batch, p, ok = self._rows(theta)
         coef = self._coef(p)
         om = coef[2][ok, 0, :]  # rows off the support hold stand-in values; they get -inf

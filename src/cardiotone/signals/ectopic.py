@@ -80,7 +80,6 @@ __all__ = [
     "premature",
     "sinus_template_beats",
     "template_correlation",
-    "template_shift",
     "timing_classes",
     "template_distance",
 ]
@@ -199,42 +198,39 @@ def _unit(seg):
     return np.divide(seg, norm, out=np.zeros_like(seg), where=norm > 0)
 
 
+def _matches(beats, leads, fs: float, template, reach: int):
+    """One pass over the shifts of each beat's QRS window (+-QRS_S): per lead, the largest
+    correlation with the template's median QRS within +-QRS_S, the template's one-sample
+    jitter, and the shift within +-``reach`` samples where the correlation is largest."""
+    beats = np.asarray(beats, dtype=np.int64)
+    half = int(round(QRS_S * fs))
+    corr = np.full((len(leads), beats.size), -np.inf)
+    best = np.full((len(leads), beats.size), -np.inf)
+    shift = np.zeros((len(leads), beats.size), dtype=np.int64)
+    jitter = np.empty(len(leads))
+    for k, y in enumerate(leads):
+        tmpl = np.median(_unit(_segments(beats[template], y, half)), axis=0)
+        tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
+        for s in range(-max(half, reach), max(half, reach) + 1):
+            c = _unit(_segments(beats + s, y, half)) @ tmpl
+            if abs(s) <= half:
+                corr[k] = np.maximum(corr[k], c)
+            if abs(s) <= reach:
+                better = c > best[k]
+                best[k] = np.where(better, c, best[k])
+                shift[k] = np.where(better, s, shift[k])
+        a, b = tmpl[1:] - tmpl[1:].mean(), tmpl[:-1] - tmpl[:-1].mean()
+        jitter[k] = 1.0 - a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
+    return corr, jitter, shift
+
+
 def template_correlation(beats, leads, fs: float, *, template):
     """Correlation of each beat's QRS (+-60 ms, mean removed) with the median QRS of the
     ``template`` beats, per lead, at the shift of the beat's window within +-60 ms where it is
     largest, shape (len(leads), len(beats)); and per lead the correlation the template loses
     against itself one sample off (the fiducial's own resolution)."""
-    beats = np.asarray(beats, dtype=np.int64)
-    half = int(round(QRS_S * fs))
-    corr = np.full((len(leads), beats.size), -np.inf)
-    jitter = np.empty(len(leads))
-    for k, y in enumerate(leads):
-        tmpl = np.median(_unit(_segments(beats[template], y, half)), axis=0)
-        tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
-        for shift in range(-half, half + 1):
-            corr[k] = np.maximum(corr[k], _unit(_segments(beats + shift, y, half)) @ tmpl)
-        a, b = tmpl[1:] - tmpl[1:].mean(), tmpl[:-1] - tmpl[:-1].mean()
-        jitter[k] = 1.0 - a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12)
+    corr, jitter, _ = _matches(beats, leads, fs, template, 0)
     return corr, jitter
-
-
-def template_shift(beats, leads, fs: float, *, template, reach: int):
-    """Per lead, the shift of each beat's QRS window (+-QRS_S) within +-``reach`` samples
-    where it best matches the median QRS of the ``template`` beats, and the correlation
-    there, both shape (len(leads), len(beats))."""
-    beats = np.asarray(beats, dtype=np.int64)
-    half = int(round(QRS_S * fs))
-    best = np.full((len(leads), beats.size), -np.inf)
-    shift = np.zeros((len(leads), beats.size), dtype=np.int64)
-    for k, y in enumerate(leads):
-        tmpl = np.median(_unit(_segments(beats[template], y, half)), axis=0)
-        tmpl = tmpl / max(np.linalg.norm(tmpl), 1e-12)
-        for s in range(-reach, reach + 1):
-            c = _unit(_segments(beats + s, y, half)) @ tmpl
-            better = c > best[k]
-            best[k] = np.where(better, c, best[k])
-            shift[k] = np.where(better, s, shift[k])
-    return shift, best
 
 
 def fiducials(beats, fs: float, leads, *, reach_s: float = 0.15) -> np.ndarray:
@@ -282,11 +278,10 @@ def fiducials(beats, fs: float, leads, *, reach_s: float = 0.15) -> np.ndarray:
     template = sinus_template_beats(
         beats, fs, timing_ectopic=timing_classes(beats, fs)["ectopic_beat"]
     )
-    corr, jitter = template_correlation(beats, leads, fs, template=template)
-    best = template_distance(corr, jitter, template)[1]
     reach = int(round(reach_s * fs))
+    corr, jitter, shift = _matches(beats, leads, fs, template, reach)
+    best = template_distance(corr, jitter, template)[1]
     tol = int(round(FIDUCIAL_TOL_S * fs))
-    shift, _ = template_shift(beats, leads, fs, template=template, reach=reach)
     s = shift[best]
     agree = (np.abs(np.delete(shift, best, axis=0) - s) <= tol).any(axis=0)
     moved = np.where(agree & (np.abs(s) > tol) & (np.abs(s) < reach), beats + s, beats)
