@@ -183,8 +183,8 @@ def test_rhat_splits_in_time(rng, drift, fails):
 
 def test_ensembles_that_disagree_are_named(rng):
     """One ensemble offset by 0.5 sd fails the between-ensemble R-hat, and the message gives
-    each ensemble's median; one sitting in a minor mode 30 below the others in log density
-    fails it by that gap even where its draws overlap the rest."""
+    each ensemble's median; one in a mode of the same mass sitting 13 below the others in
+    log density fails it by that gap; one holding e^-30 of the mass is set aside."""
     from cardiotone import _mcmc
 
     pri = priors_mod.Priors(("a",), (st.norm(0, 10),))
@@ -197,11 +197,18 @@ def test_ensembles_that_disagree_are_named(rng):
     assert msg and "ensemble medians" in msg[0], d.failed
     assert d.ensemble_rhat[0] > 1.01 and d.ensemble_medians.shape == (4, 1)
     assert d.ensemble_medians[3, 0] - d.ensemble_medians[:3, 0].mean() > 0.4
+    # ensemble 2 in a mode of the same mass but 13 lower in log density (e^13 times wider)
+    broad, wide_lp = z.copy(), lp.copy()
+    broad[2] *= np.exp(13.0)
+    wide_lp[2] -= 13.0
+    d = _mcmc.diagnose(broad, wide_lp, pri, ["a"])
+    assert d.kept.all() and abs(d.log_mass[2]) < 0.3, d.log_mass
+    assert any("ensemble 2 is 13.0 below" in f for f in d.failed), d.failed
+    # the same draws 30 lower: a minor mode (mass e^-30), set aside; the other three agree
     low = lp.copy()
     low[2] -= 30.0
     d = _mcmc.diagnose(z, low, pri, ["a"])
-    assert d.ensemble_rhat[0] < 1.01
-    assert any("ensemble 2 is 30.0 below" in f for f in d.failed), d.failed
+    assert d.kept.tolist() == [True, True, False, True] and d.converged, d.failed
 
 
 def test_posterior_mean_rr_matches_sample_mean(small):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import emcee
@@ -42,6 +42,8 @@ RHAT_MAX = 1.01  # rank-normalised split R-hat (per walker, in time; and between
 ESS_MIN = 400  # bulk ESS
 LAG_TAIL = 1e-9  # a walker is "lagging" when its log density sits beyond this chi^2 tail
 LAG_WINDOW = 100  # steps over which a lagging walker's median log density is taken
+MINOR_MASS = 1e-3  # an ensemble with less than this share of the largest one's mass is set aside
+TOO_FEW = "ensembles too few"  # the failure when fewer than two ensembles are kept
 
 
 class LogPosterior:
@@ -280,7 +282,9 @@ class Diagnostics:
     chain per ensemble (its walkers pooled step by step, :func:`ensemble_pooled`): the
     ensembles start from independent mode searches, and it measures whether they agree.
     ``ensemble_medians`` (ensemble, parameter) and ``ensemble_lp`` (median log density per
-    ensemble) show where each one sits.
+    ensemble) show where each one sits. ``log_mass`` is each ensemble's estimated log posterior
+    mass relative to the largest (:func:`log_mass`) and ``kept`` which ensembles the other
+    figures and the posterior use (False: set aside in a minor mode, :data:`MINOR_MASS`).
     """
 
     n_steps: int
@@ -294,6 +298,8 @@ class Diagnostics:
     ensemble_medians: np.ndarray
     ensemble_lp: np.ndarray
     failed: tuple[str, ...]
+    log_mass: np.ndarray
+    kept: np.ndarray
 
     @property
     def converged(self) -> bool:
@@ -347,12 +353,77 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
     (:func:`_lag_burn`) and covers ``min_burn`` steps (walkers moved by
     :func:`replace_lagging` at that step).
 
-    The ensembles disagree when their R-hat (:attr:`Diagnostics.ensemble_rhat`) reaches
-    1.01, or when one's median log density lies more than half of :func:`lag_threshold`
-    below another's (a different mode); the message names both, and nothing is averaged."""
+    Ensembles in a minor mode are set aside: each ensemble's posterior mass is estimated from
+    its kept draws (:func:`log_mass`), and one holding less than ``MINOR_MASS`` of the
+    largest ensemble's mass is left out of every criterion and of the Fit's posterior
+    (:attr:`Diagnostics.kept` says which remain; the posterior quantiles it could move by at
+    most its share). The remaining ensembles disagree when their R-hat
+    (:attr:`Diagnostics.ensemble_rhat`) reaches 1.01, or when one's median log density lies
+    more than half of :func:`lag_threshold` below another's (a different mode of comparable
+    mass); the message names both, and nothing is averaged. Fewer than two ensembles kept
+    fail too (:data:`TOO_FEW`): their agreement cannot be checked."""
+    c = z.shape[0]
+    diag = _diagnose(z, lp, priors, names, min_burn)
+    mass = np.array([log_mass(z[k, diag.burn :], lp[k, diag.burn :]) for k in range(c)])
+    rel = mass - np.nanmax(mass) if np.isfinite(mass).any() else np.zeros(c)
+    kept = ~(rel < np.log(MINOR_MASS))  # NaN (no estimate) keeps the ensemble
+    if kept.all():
+        return replace(diag, log_mass=rel, kept=kept)
+    sub = _diagnose(z[kept], lp[kept], priors, names, min_burn, np.flatnonzero(kept))
+    med = np.full_like(diag.ensemble_medians, np.nan)
+    med[kept], med[~kept] = sub.ensemble_medians, diag.ensemble_medians[~kept]
+    ens_lp = np.where(kept, np.nan, diag.ensemble_lp)
+    ens_lp[kept] = sub.ensemble_lp
+    failed = sub.failed
+    if kept.sum() < 2:
+        failed += (
+            f"{TOO_FEW}: only ensemble {int(np.argmax(kept))} of {c} is outside a minor mode, "
+            "and the agreement of independent ensembles needs two; run more chains",
+        )
+    return replace(
+        sub, ensemble_medians=med, ensemble_lp=ens_lp, log_mass=rel, kept=kept, failed=failed
+    )
+
+
+def log_mass(z: np.ndarray, lp: np.ndarray) -> float:
+    """log of the posterior mass an ensemble explores, from its draws ``z`` (n, W, ndim) and
+    their log densities ``lp`` (n, W) (unnormalised, in the sampling parametrisation): the
+    Gelfand-Dey estimator with a normal density truncated to its 95% ellipsoid (DiCiccio,
+    Kass, Raftery and Wasserman 1997, JASA 92:903),
+
+        1 / Z = E_p[ q(z) / p~(z) ],   q = N(mean, cov) restricted to its 95% region / 0.95,
+
+    mean and covariance those of the draws. NaN when the draws do not span every dimension
+    (walkers that never moved)."""
+    d = z.shape[-1]
+    zs = z.reshape(-1, d)
+    lps = lp.reshape(-1)
+    ok = np.isfinite(lps)
+    zs, lps = zs[ok], lps[ok]
+    if zs.shape[0] <= 2 * d:
+        return float("nan")
+    mu = zs.mean(axis=0)
+    cov = np.atleast_2d(np.cov(zs, rowvar=False))
+    sign, logdet = np.linalg.slogdet(cov)
+    if sign <= 0 or not np.isfinite(logdet):
+        return float("nan")
+    dev = zs - mu
+    m = np.einsum("ij,ij->i", dev, np.linalg.solve(cov, dev.T).T)
+    inside = m <= chi2.ppf(0.95, d)
+    logq = -0.5 * (m + d * np.log(2 * np.pi) + logdet) - np.log(0.95)
+    terms = np.where(inside, logq - lps, -np.inf)
+    top = terms.max()
+    if not np.isfinite(top):
+        return float("nan")
+    return float(-(top + np.log(np.mean(np.exp(terms - top)))))
+
+
+def _diagnose(z, lp, priors, names, min_burn, labels=None):
+    """:func:`diagnose` on the ensembles given, none set aside; ``labels``: their numbers in
+    the messages (default 0, 1, ...)."""
     import arviz_stats as azs
 
-    n, ndim = z.shape[1], z.shape[-1]
+    c, n, ndim = z.shape[0], z.shape[1], z.shape[-1]
     tau_all = integrated_time(z)
     burn = min(max(_steps(tau_all, n, 2.0), _lag_burn(lp, ndim)), n // 2)
     tau = integrated_time(z[:, burn:]) if n - burn >= 8 else tau_all
@@ -383,7 +454,8 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
     j = int(np.nanargmin(np.where(np.isfinite(ess_b), ess_b, -np.inf)))
     if not ess_b[j] >= ESS_MIN:
         failed.append(f"bulk ESS: {ess_b[j]:.0f} for {names[j]}, not >= {ESS_MIN}")
-    disagree = _disagreement(ens_rhat, ens_med, ens_lp, names, ndim)
+    labels = np.arange(z.shape[0]) if labels is None else labels
+    disagree = _disagreement(ens_rhat, ens_med, ens_lp, names, ndim, labels) if c > 1 else ""
     if disagree:
         failed.append(disagree)
     lag = lagging_walkers(lp[:, burn:], ndim)
@@ -392,8 +464,9 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
             f"lagging walkers: {int(lag.sum())} walker(s) with median log density more than "
             f"{lag_threshold(ndim):.0f} below the others (stuck in a minor mode)"
         )
+    none = np.zeros(c), np.ones(c, dtype=bool)  # log_mass, kept: set by diagnose
     return Diagnostics(
-        n, burn, thin, tau, rhat, ess_b, ess_t, ens_rhat, ens_med, ens_lp, tuple(failed)
+        n, burn, thin, tau, rhat, ess_b, ess_t, ens_rhat, ens_med, ens_lp, tuple(failed), *none
     )
 
 
@@ -402,8 +475,9 @@ def _worst(rhat: np.ndarray, fill: float) -> int:
     return int(np.argmax(np.where(np.isfinite(rhat), rhat, fill)))
 
 
-def _disagreement(ens_rhat, ens_med, ens_lp, names, ndim) -> str:
-    """The 'ensembles disagree' criterion's message, or '' when they agree."""
+def _disagreement(ens_rhat, ens_med, ens_lp, names, ndim, labels) -> str:
+    """The 'ensembles disagree' criterion's message, or '' when they agree (ensembles named by
+    ``labels``)."""
     low, high = int(np.argmin(ens_lp)), int(np.argmax(ens_lp))
     gap = float(ens_lp[high] - ens_lp[low])
     j = _worst(ens_rhat, np.inf)
@@ -413,7 +487,7 @@ def _disagreement(ens_rhat, ens_med, ens_lp, names, ndim) -> str:
     return (
         f"ensembles disagree: R-hat between the {ens_med.shape[0]} ensembles "
         f"{ens_rhat[j]:.4f} for {names[j]} (ensemble medians {medians}); median log density "
-        f"of ensemble {low} is {gap:.1f} below ensemble {high}'s"
+        f"of ensemble {labels[low]} is {gap:.1f} below ensemble {labels[high]}'s"
     )
 
 

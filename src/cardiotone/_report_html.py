@@ -188,7 +188,10 @@ def _convergence(conv: Mapping[str, Any]) -> str:
                 "ESS bulk",
                 "ESS tail",
                 "tau (steps)",
-                *(f"median, ensemble {k}" for k in range(n_ens)),
+                *(
+                    f"median, ensemble {k}" + (" (set aside)" if k in ens["set_aside"] else "")
+                    for k in range(n_ens)
+                ),
             ),
             rows,
             conv["note"],

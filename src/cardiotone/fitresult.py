@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import warnings
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from importlib import import_module
 from pathlib import Path
 from typing import Any
@@ -68,7 +68,10 @@ class Convergence:
     R-hat with one chain per walker (draws in time order), ``ensemble_rhat`` the same with one
     chain per ensemble, ``ensemble_medians`` each ensemble's posterior median per parameter and
     ``ensemble_lp`` each ensemble's median log density: the ensembles start from independent
-    mode searches, and these show whether they found the same mode.
+    mode searches, and these show whether they found the same mode. ``ensemble_log_mass`` is
+    each ensemble's estimated posterior mass (log, relative to the largest) and ``set_aside``
+    the ensembles left out of the posterior and of every other figure because they hold less
+    than 1e-3 of the largest one's mass (a minor mode; ``cardiotone._mcmc.diagnose``).
     """
 
     converged: bool
@@ -88,15 +91,20 @@ class Convergence:
     ensemble_rhat: dict[str, float]
     ensemble_medians: dict[str, list[float]]
     ensemble_lp: list[float]
+    ensemble_log_mass: list[float] = field(default_factory=list)
+    set_aside: tuple[int, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["failed"] = list(self.failed)
+        d["set_aside"] = list(self.set_aside)
         return d
 
     @classmethod
     def from_dict(cls, d: Mapping) -> Convergence:
-        return cls(**{**d, "failed": tuple(d["failed"])})
+        return cls(
+            **{**d, "failed": tuple(d["failed"]), "set_aside": tuple(d.get("set_aside", ()))}
+        )
 
     def __str__(self) -> str:
         status = "converged" if self.converged else "NOT converged: " + "; ".join(self.failed)
@@ -106,7 +114,17 @@ class Convergence:
             f"max R-hat {max(self.rhat.values()):.4f} (between ensembles "
             f"{max(self.ensemble_rhat.values()):.4f}), min bulk ESS "
             f"{min(self.ess_bulk.values()):.0f}; {self.wall_time_s:.1f} s "
-            f"({self.ess_per_s:.0f} ESS/s)"
+            f"({self.ess_per_s:.0f} ESS/s)" + self.set_aside_note()
+        )
+
+    def set_aside_note(self) -> str:
+        """'' or a sentence naming the ensembles set aside in a minor mode and their mass."""
+        if not self.set_aside:
+            return ""
+        mass = ", ".join(f"{k}: e^{self.ensemble_log_mass[k]:.1f}" for k in self.set_aside)
+        return (
+            f"; ensemble(s) {', '.join(map(str, self.set_aside))} set aside in a minor mode "
+            f"(estimated mass relative to the largest ensemble's {mass})"
         )
 
 
@@ -235,6 +253,8 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
     import xarray as xr
 
     burn, thin = diag.burn, diag.thin
+    kept = np.flatnonzero(diag.kept)  # ensembles in a minor mode are left out
+    z, lp = z[kept], lp[kept]
     ensembles, _, nwalkers, _ = z.shape
     chains = ensembles * nwalkers  # one ArviZ chain per walker
     zk = z[:, burn::thin]
@@ -245,7 +265,7 @@ def _datatree(model, data, pri, z, lp, diag, max_loglik_bytes, provenance):
     coords = {
         "chain": np.arange(chains),
         "draw": np.arange(n_draws),
-        "ensemble": ("chain", np.repeat(np.arange(ensembles), nwalkers)),
+        "ensemble": ("chain", np.repeat(kept, nwalkers)),
         "walker": ("chain", np.tile(np.arange(nwalkers), ensembles)),
         "step": ("draw", steps),
     }

@@ -28,6 +28,13 @@ The procedure
    moved onto other walkers' positions and the burn-in then covers that step; the burn-in
    also lasts until every walker's log density has reached the bulk. The number moved is in
    the provenance (``sampler.lagging_walkers_moved``).
+4. Minor modes: an ensemble whose estimated posterior mass (Gelfand-Dey, from its own draws)
+   is below 1e-3 of the largest ensemble's sits in a minor mode. It is set aside: the
+   criteria of step 3 and the posterior use the other ensembles, and
+   ``Convergence.set_aside`` and ``ensemble_log_mass`` (and the report) say which and how
+   small. Leaving it out moves no posterior probability by more than its share. Ensembles in
+   modes of comparable mass are never set aside: they disagree, and the fit does not
+   converge.
 
 Chain layout of :attr:`Fit.posterior`
 --------------------------------------
@@ -241,6 +248,8 @@ def fit(
         ensemble_rhat=_named(names, diag.ensemble_rhat),
         ensemble_medians={p: diag.ensemble_medians[:, j].tolist() for j, p in enumerate(names)},
         ensemble_lp=diag.ensemble_lp.tolist(),
+        ensemble_log_mass=diag.log_mass.tolist(),
+        set_aside=tuple(int(k) for k in np.flatnonzero(~diag.kept)),
     )
     provenance = {
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _mcmc
 from ._io import atomic_write
 from ._report_pressure import pressure_section
 from ._validate import as_rng
@@ -54,9 +55,7 @@ class Report:
     content: Mapping
 
 
-# --------------------------------------------------------------------------------------------
-# numbers
-# --------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------ numbers
 
 
 def _num(x) -> float | None:
@@ -71,9 +70,7 @@ def _theta_draws(fit, m: int, rng) -> np.ndarray:
     return theta[np.sort(idx)]
 
 
-# --------------------------------------------------------------------------------------------
-# sections
-# --------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------------- sections
 
 
 def _record_section(data) -> dict[str, Any]:
@@ -186,17 +183,18 @@ def _convergence_section(fit) -> dict[str, Any]:
 
 
 def _ensembles(fit) -> dict[str, Any]:
-    """Where each independent ensemble sits: its median per parameter and median log
-    density, and the between-ensemble R-hat; ``agree`` False when they disagree (shown
-    ensemble by ensemble, not averaged)."""
+    """Where each ensemble sits (median per parameter, median log density, mass), which were
+    set aside, the between-ensemble R-hat; ``agree`` False when they disagree (not averaged)."""
     conv = fit.convergence
-    disagree = [f for f in conv.failed if f.startswith("ensembles disagree")]
+    disagree = [f for f in conv.failed if f.startswith(("ensembles disagree", _mcmc.TOO_FEW))]
     return {
         "agree": not disagree,
-        "verdict": disagree[0] if disagree else (
-            f"The {conv.chains} ensembles, started from independent mode searches, agree "
-            f"(between-ensemble R-hat at most {max(conv.ensemble_rhat.values()):.4f})."
-        ),
+        "verdict": (disagree[0] if disagree else (
+            f"The {conv.chains - len(conv.set_aside)} ensembles kept, started from independent "
+            f"mode searches, agree (between-ensemble R-hat at most "
+            f"{max(conv.ensemble_rhat.values()):.4f})")) + conv.set_aside_note() + ".",
+        "set_aside": list(conv.set_aside),
+        "log_mass": [_num(v) for v in conv.ensemble_log_mass],
         "rhat": {p: _num(conv.ensemble_rhat[p]) for p in fit.model.param_names},
         "medians": {p: [_num(v) for v in conv.ensemble_medians[p]] for p in fit.model.param_names},
         "median_log_density": [_num(v) for v in conv.ensemble_lp],
@@ -440,9 +438,7 @@ def _jsonable(x):
     return x
 
 
-# --------------------------------------------------------------------------------------------
-# figures
-# --------------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------------------- figures
 
 
 def _histogram_edges(rr: np.ndarray, resolution: float | None, bins: int = 60) -> np.ndarray:
@@ -502,9 +498,7 @@ def _figures(fit, probs, ppc, good, pressure, truth, rng) -> dict[str, Any]:
     return figs
 
 
-# --------------------------------------------------------------------------------------------
-# the public functions
-# --------------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------- the public functions
 
 
 def report_content(
