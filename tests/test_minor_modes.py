@@ -75,6 +75,19 @@ def test_a_minor_mode_is_set_aside_and_the_rest_converge(rng):
     assert any(f.startswith("ensembles disagree") for f in d.failed), d.failed
 
 
+def test_a_small_mass_at_the_same_height_is_not_set_aside(rng):
+    """An ensemble e^-8 as wide as the others, at the same log density (a small mass that
+    the estimate's noise could also produce): kept, since its median log density is not
+    below the heaviest ensemble's."""
+    pri = priors_mod.Priors(("a",), (st.norm(0, 10),))
+    z = rng.standard_normal((4, 600, 16, 1))
+    z[2] *= np.exp(-8.0)
+    lp = -0.5 * np.sum(z**2, axis=-1)
+    lp[2] = -0.5 * np.sum((z[2] * np.exp(8.0)) ** 2, axis=-1)
+    d = _mcmc.diagnose(z, lp, pri, ["a"])
+    assert d.log_mass[2] == pytest.approx(-8.0, abs=0.3) and d.kept.all()
+
+
 def test_messages_name_the_ensembles_by_their_own_number(rng):
     """With ensemble 0 set aside, a disagreement among the rest names ensembles 1-3."""
     pri = priors_mod.Priors(("a", "b"), (st.norm(0, 10), st.norm(0, 10)))
@@ -99,6 +112,7 @@ def test_set_aside_ensembles_leave_the_posterior(monkeypatch, tmp_path):
     from cardiotone.workflow import DEMO_TRUTH
 
     monkeypatch.setattr(_mcmc, "MINOR_MASS", 1.0 - 1e-12)
+    monkeypatch.setattr(_mcmc, "MINOR_GAP", -np.inf)
     model = ConstantRates()
     data = model.simulate(model.as_theta(DEMO_TRUTH), 300, rng=5, resolution=1 / 128)
     with warnings.catch_warnings():

@@ -43,6 +43,7 @@ ESS_MIN = 400  # bulk ESS
 LAG_TAIL = 1e-9  # a walker is "lagging" when its log density sits beyond this chi^2 tail
 LAG_WINDOW = 100  # steps over which a lagging walker's median log density is taken
 MINOR_MASS = 1e-3  # an ensemble with less than this share of the largest one's mass is set aside
+MINOR_GAP = 2.0  # ... and whose median log density is this far below the heaviest one's
 TOO_FEW = "ensembles too few"  # the failure when fewer than two ensembles are kept
 
 
@@ -355,7 +356,9 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
 
     Ensembles in a minor mode are set aside: each ensemble's posterior mass is estimated from
     its kept draws (:func:`log_mass`), and one holding less than ``MINOR_MASS`` of the
-    largest ensemble's mass is left out of every criterion and of the Fit's posterior
+    largest ensemble's mass, with its median log density more than ``MINOR_GAP`` below that
+    ensemble's (so that the noise of one estimate cannot set aside an ensemble sitting in the
+    same mode), is left out of every criterion and of the Fit's posterior
     (:attr:`Diagnostics.kept` says which remain; the posterior quantiles it could move by at
     most its share). The remaining ensembles disagree when their R-hat
     (:attr:`Diagnostics.ensemble_rhat`) reaches 1.01, or when one's median log density lies
@@ -366,7 +369,9 @@ def diagnose(z: np.ndarray, lp: np.ndarray, priors: Priors, names, min_burn: int
     diag = _diagnose(z, lp, priors, names, min_burn)
     mass = np.array([log_mass(z[k, diag.burn :], lp[k, diag.burn :]) for k in range(c)])
     rel = mass - np.nanmax(mass) if np.isfinite(mass).any() else np.zeros(c)
-    kept = ~(rel < np.log(MINOR_MASS))  # NaN (no estimate) keeps the ensemble
+    heaviest = int(np.nanargmax(mass)) if np.isfinite(mass).any() else 0
+    below = diag.ensemble_lp[heaviest] - diag.ensemble_lp > MINOR_GAP
+    kept = ~((rel < np.log(MINOR_MASS)) & below)  # NaN (no estimate) keeps the ensemble
     if kept.all():
         return replace(diag, log_mass=rel, kept=kept)
     sub = _diagnose(z[kept], lp[kept], priors, names, min_burn, np.flatnonzero(kept))
