@@ -257,6 +257,34 @@ def test_lipponen_tarvainen_floor_at_one_sample():
     assert not any(m[k].any() for k in ("ectopic", "missed", "extra", "longshort"))
 
 
+#: 120 detected intervals (samples at 360 Hz) of challenge2014/1003 from interval 740: three
+#: premature beats (at 44, 61, 70) in a rhythm steady to a sample or two.
+_RR_1003 = [
+    222, 221, 222, 221, 221, 222, 221, 220, 222, 221, 220, 221, 220, 219, 221, 222, 222, 220,
+    222, 220, 221, 220, 220, 220, 219, 220, 220, 219, 219, 218, 218, 220, 220, 220, 219, 220,
+    220, 220, 222, 219, 220, 221, 220, 220, 179, 261, 219, 220, 221, 222, 221, 220, 221, 220,
+    221, 220, 221, 220, 221, 220, 219, 181, 256, 218, 219, 220, 220, 220, 220, 219, 207, 232,
+    223, 220, 221, 220, 220, 220, 221, 218, 219, 220, 223, 220, 221, 221, 221, 222, 222, 221,
+    220, 219, 221, 220, 219, 219, 219, 218, 222, 221, 220, 221, 220, 220, 221, 220, 221, 219,
+    220, 219, 220, 219, 219, 219, 220, 221, 221, 219, 221, 219,
+]  # fmt: skip
+
+
+def test_lipponen_tarvainen_neighbours_of_a_premature_beat_stay_sinus():
+    """On a stretch of challenge2014/1003 NeuroKit2 also calls the sinus intervals beside each
+    premature pair "long or short" (46, 60, 63, 69, 72: their dRR is the pair's); they sit at
+    the local median and stay normal, and only the pairs are excluded. An isolated interval
+    40 ms longer than the rhythm is still flagged."""
+    d = np.array(_RR_1003)
+    m = ectopic.timing_classes(np.cumsum(np.r_[360, d]), 360.0)
+    flagged = set(np.flatnonzero(m["ectopic"] | m["longshort"] | m["missed"] | m["extra"]))
+    assert flagged == {44, 45, 61, 62, 70, 71}
+    long = d.copy()
+    long[100] += 15  # 42 ms
+    m = ectopic.timing_classes(np.cumsum(np.r_[360, long]), 360.0)
+    assert 100 in set(np.flatnonzero(m["longshort"] | m["missed"] | m["ectopic"]))
+
+
 def _ecg(rng, fs, n, odd, *, width=0.05, sign=-0.8, noise=0.01, beats=None):
     """A lead of Gaussian QRS complexes once a second (or at ``beats``); the beats in ``odd``
     wide and inverted, like ventricular beats."""

@@ -79,14 +79,17 @@ def test_gross_detection_goal():
         pytest.param(
             "mitdb/108",
             marks=_short(
-                "N-N wrongly excluded 3.99% > 1%: 45 of the 67 are timing flags on rhythm "
-                "jumps (the beats match the template where placed)"
+                "N-N wrongly excluded 3.93% > 1% (66 intervals): most are timing flags on "
+                "rhythm jumps (the beats match the template where placed)"
             ),
         ),
         "mitdb/208",
         pytest.param(
             "challenge2014/1003",
-            marks=_short("N-N wrongly excluded 1.57% > 1%: premature beats the reference calls N"),
+            marks=_short(
+                "N-N wrongly excluded 1.05% > 1%: the 10 intervals of 5 premature beats with "
+                "compensatory pauses (e.g. 561 then 731 ms) that the reference labels N"
+            ),
         ),
     ],
 )

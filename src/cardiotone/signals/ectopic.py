@@ -161,9 +161,16 @@ def timing_classes(beats, fs: float) -> dict[str, np.ndarray]:
         flag("extra", i - 1)
         flag("extra", i)
         out["ectopic_beat"][min(i, beats.size - 1)] = True
-    for key in ("missed", "longshort"):
-        for i in art[key]:
-            flag(key, i - 1)
+    for i in art["missed"]:
+        flag("missed", i - 1)
+    # A long or short interval differs from the rhythm around it, not only from the interval
+    # before it: next to an ectopic pair a sinus interval has a large dRR (the premature beat's
+    # or the pause's) while it sits at the local median. The flag stands where the interval's
+    # own distance from the running median is resolved (more than LT_ALPHA samples).
+    off = np.abs(d - _local_median(d)) > LT_ALPHA
+    for i in art["longshort"]:
+        if 1 <= i <= n_int and off[i - 1]:
+            flag("longshort", i - 1)
     return out
 
 
