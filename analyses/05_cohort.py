@@ -250,7 +250,7 @@ def record_job(job) -> dict:
     if res.get("settings") != key:
         res = {"settings": key}
     stale = [p for p in PARTS if p in res and not reusable(res[p].get("code"), __file__)]
-    if "window" in stale and "feedback" in res:
+    if "window" in stale and "feedback" in res and "feedback" not in stale:
         stale.append("feedback")  # compared with the window fit's pointwise LOO terms
     for part in stale:  # made by code whose change could alter it: recomputed
         del res[part]
@@ -277,7 +277,8 @@ def record_job(job) -> dict:
                 # merge into the file as it is now: other runners may have added parts
                 now = read_json(path) if path.is_file() else {}
                 now = now if now.get("settings") == key else {}
-                now.pop("error", None)
+                for k in ("error", *stale):  # not what this run found stale on the disk
+                    now.pop(k, None)
                 res = {**res, **now, part: value}
                 write_json(path, res)
             finally:

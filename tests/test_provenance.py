@@ -201,6 +201,12 @@ def test_a_resumed_window_part_without_its_loo_cache_is_redone(tmp_path, monkeyp
     common.write_json(folder / "nsr001.json", stamped)
     res = cohort.record_job(job)
     assert calls == ["feedback"] and res["window"]["marker"] == 2
+    calls.clear()  # both parts made by changed code: each redone once (it raised KeyError)
+    old = {"commit": "0" * 40, "src_tree": "t-old", "src_dirty": False}
+    both = {"settings": key, "window": {"code": old}, "feedback": {"code": old}}
+    common.write_json(folder / "nsr001.json", both)
+    res = cohort.record_job(job)
+    assert calls == ["window", "feedback"] and res["feedback"]["marker"] == 4, res
 
 
 @in_git
