@@ -2,8 +2,8 @@
 measured in the same run: one censored log-likelihood call for 64 theta rows (the compiled
 kernel of ``models._modulated_kernel`` against the direct per-row trigonometry), and a whole
 :func:`cardiotone.fit` to convergence of each model with the package defaults (4 ensembles,
-DE moves, 50 tau, R-hat < 1.01, bulk ESS >= 400). Target: the ModulatedRates fit within 6x
-the ConstantRates fit.
+DE moves, 50 tau, R-hat < 1.01, bulk ESS >= 400) at three seeds. Target: the median
+ModulatedRates fit within 6x the median ConstantRates fit.
 
 ``quick`` uses 200 intervals, 2 ensembles and at most 1000 steps (a smoke run; no target).
 """
@@ -16,6 +16,7 @@ import numpy as np
 from _harness import Figure, best_time
 
 TARGET_RATIO = 6.0
+SEEDS = (1, 2, 3)
 
 
 def _rows(m: int) -> np.ndarray:
@@ -77,23 +78,42 @@ def figures(quick: bool) -> list[Figure]:
             f"{t_const * 1e3:.2f} ms ({t_fast / t_const:.1f}x)",
         )
     ]
-    options = {"rng": 1, "progress": False}
+    options = {"progress": False}
     if quick:
         options |= {"chains": 2, "max_steps": 1000}
-    t_c, ok_c, note_c = _fit(ConstantRates(), data, options)
+    # the stopping step is sensitive to the chain's path (a last-digit change of the likelihood
+    # moved it from 12 277 to 7951 steps at one seed), so the default form is timed at SEEDS
+    # and judged by the medians; the polar form at the first seed only
     for phase in ("cartesian", "polar"):
-        t_m, ok_m, note_m = _fit(ModulatedRates(phase=phase), data, options)
+        seeds = SEEDS[:1] if quick or phase == "polar" else SEEDS
+        runs = []
+        for seed in seeds:
+            const = _fit(ConstantRates(), data, options | {"rng": seed})
+            runs.append((const, _fit(ModulatedRates(phase=phase), data, options | {"rng": seed})))
+        t_c = float(np.median([c[0] for c, _ in runs]))
+        t_m = float(np.median([m[0] for _, m in runs]))
+        ok = all(c[1] and m[1] for c, m in runs)
         ratio = t_m / t_c
+        per_seed = "; ".join(
+            f"seed {s}: {m[0]:.1f} s vs {c[0]:.1f} s ({m[0] / c[0]:.1f}x), modulated: {m[2]}; "
+            f"constant: {c[2]}"
+            for s, (c, m) in zip(seeds, runs, strict=True)
+        )
+        what = (
+            f"median of seeds {', '.join(map(str, seeds))}"
+            if len(seeds) > 1
+            else f"seed {seeds[0]}"
+        )
         figs.append(
             Figure(
                 name=f"fit ModulatedRates (phase={phase}) vs ConstantRates, nsr001 first {n}, "
-                "to convergence",
+                f"to convergence ({what})",
                 ours_s=t_m,
                 baseline="ConstantRates fit, same data and settings",
                 baseline_s=t_c,
                 target=f"<= {TARGET_RATIO:g}x the ConstantRates fit" if not quick else "smoke",
-                passed=(ratio <= TARGET_RATIO and ok_m and ok_c) if not quick else None,
-                note=f"{ratio:.1f}x; modulated: {note_m}; constant: {note_c}",
+                passed=(ratio <= TARGET_RATIO and ok) if not quick else None,
+                note=f"{ratio:.1f}x; {per_seed}",
             )
         )
     return figs

@@ -123,11 +123,13 @@ def test_vectorised_support_and_errors():
     assert m.config()["fixed"]["freq_vag"] == 0.25
 
 
+@pytest.mark.parametrize("int_amp", [0.0, 0.4])
 @pytest.mark.parametrize("lik", ["censored", "density"])
-def test_compiled_kernel_equals_direct_trigonometry(lik, rng):
+def test_compiled_kernel_equals_direct_trigonometry(lik, int_amp, rng):
     """The compiled kernel (frequencies shared by all rows) against the per-row sines,
-    with bins above, straddling and below each threshold."""
-    m = _polar(likelihood=lik)
+    with bins above, straddling and below each threshold, and with none, some or all of the
+    channels modulated (the kernel skips the trigonometry of an unmodulated channel)."""
+    m = _polar(likelihood=lik, fixed={"amp_int": int_amp, "phase_int": 1.0})
     data = m.simulate(TH, 400, rng=5, resolution=1 / 128, history=np.full(50, 0.7))
     rows = np.tile(TH, (7, 1))
     rows[:, 3] = data.rr.min() - rng.uniform(0.0, 0.004, 7)  # T_sym at the shortest RR
@@ -135,6 +137,7 @@ def test_compiled_kernel_equals_direct_trigonometry(lik, rng):
     rows[:, 4:6] += rng.uniform(-1 / 256, 1 / 256, (7, 2))  # thresholds inside the data
     rows[:, [6, 8]] = rng.uniform(0, 1, (7, 2))
     rows[:, [7, 9]] = rng.uniform(0, 2 * np.pi, (7, 2))
+    rows[0, 6] = rows[1, 8] = rows[2, 6] = rows[2, 8] = 0.0  # unmodulated channels
     fast = m.log_likelihood(rows, data, pointwise=True)
     direct = m.log_likelihood(rows, data, pointwise=True, method="direct")
     assert np.isfinite(fast).mean() > 0.9
@@ -142,10 +145,11 @@ def test_compiled_kernel_equals_direct_trigonometry(lik, rng):
     ok = np.isfinite(direct)
     np.testing.assert_allclose(fast[ok], direct[ok], rtol=1e-11, atol=1e-12)
     # free frequencies differ between rows: the direct route is taken
-    free = _polar(likelihood=lik, free=[*m.param_names, "freq_vag"])
+    fixed = {"amp_int": int_amp, "phase_int": 1.0}
+    free = _polar(likelihood=lik, free=[*m.param_names, "freq_vag"], fixed=fixed)
     freqs = np.linspace(0.2, 0.3, 7)
     theta = dict(zip(m.param_names, rows.T, strict=True)) | {"freq_vag": freqs}
-    ref = [_polar(likelihood=lik, fixed={"freq_vag": f}).log_likelihood(r, data)
+    ref = [_polar(likelihood=lik, fixed={"freq_vag": f} | fixed).log_likelihood(r, data)
            for r, f in zip(rows, freqs, strict=True)]  # fmt: skip
     np.testing.assert_allclose(free.log_likelihood(theta, data), ref, rtol=1e-11)
 

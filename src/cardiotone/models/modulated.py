@@ -162,14 +162,32 @@ class ModulatedRates(PartialModel):
 
     # ----------------------------------------------------------------- parameters
     def support(self, theta, data=None) -> np.ndarray:
-        p = self.full(theta)
-        lam = np.stack([p[f"lam_{c}"] for c in CHANNELS], -1)
+        return self._admissible(self.full(theta))
+
+    def _admissible(self, p) -> np.ndarray:
+        """The support mask from the full parameters ``p`` (see the class notes)."""
+
+        def get(k):
+            return np.stack([p[f"{k}_{c}"] for c in CHANNELS], -1)
+
+        lam, amp = get("lam"), get("amp")
         ok = np.all(lam >= 0, -1) & (lam.sum(-1) > 0)
         ok &= (p["T_sym"] > 0) & (p["T_sym"] < p["T_int"]) & (p["T_int"] < p["T_vag"])
-        for c in CHANNELS:
-            ok &= (p[f"amp_{c}"] >= 0) & (p[f"amp_{c}"] <= 1) & (p[f"freq_{c}"] > 0)
-            ok &= (p[f"phase_{c}"] >= 0) & (p[f"phase_{c}"] <= 2 * np.pi)
+        ok &= np.all((amp >= 0) & (amp <= 1) & (get("freq") > 0), -1)
+        if self.phase == "polar":  # the cartesian form's phases lie in [0, 2 pi) by design
+            phase = get("phase")
+            ok &= np.all((phase >= 0) & (phase <= 2 * np.pi), -1)
         return ok
+
+    def _rows(self, theta):
+        """As :meth:`PartialModel._rows`, with the full parameters formed once."""
+        arr = self.as_theta(theta)
+        flat = arr.reshape(-1, self.ndim)
+        p = self.full(flat)
+        ok = self._admissible(p)
+        if not ok.all():
+            p = {k: np.where(ok, v, self.safe_values.get(k, 0.0)) for k, v in p.items()}
+        return arr.shape[:-1], p, ok
 
     def _kind(self, data):
         """(likelihood used, half bin width): censored needs a known resolution."""
