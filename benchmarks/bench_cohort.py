@@ -1,13 +1,17 @@
-"""Cohort fitting: every record of nsr2db + chf2db (83), first 1000 cleaned intervals of each,
-constant model, as ``cardiotone cohort nsr2db chf2db --beats 1000 --chains 2`` runs them:
-sequential (``--jobs 1``, one record after another in one process) against ``--jobs 2`` (a
-process pool of two single-threaded workers), each into a fresh output folder, in the same run.
+"""Cohort fitting: the first RECORDS_PER_DB records of nsr2db and of chf2db, first 1000
+cleaned intervals of each, constant model, as ``cardiotone cohort nsr2db chf2db --beats 1000
+--chains 2`` runs them: sequential (``--jobs 1``, one record after another in one process)
+against ``--jobs 2`` (a process pool of two single-threaded workers), each into a fresh output
+folder, in the same run.
 
-Every record writes its full result folder (fit.nc, summary, report with figures), so the
-figure is the wall time of the product, not of the sampler alone. The fits use 2 ensembles
-(``CHAINS``) instead of the default 4 to halve the benchmark's length (about 45 minutes for
-both runs on 2 cores); quick mode fits two records. The note gives the 5-minute load average
-at the end of each run: the two-job run can only be faster if both cores are free for it.
+Every record writes its full result folder (fit.nc, summary, report with figures and its
+posterior-predictive checks), so the figure is the wall time of the product, not of the
+sampler alone. That costs about 45 s per record sequentially (nsr2db's 54 records took 41 min
+on 2026-12-17, 4 of them unconverged at the 20 000-step limit), so all 83 records twice would
+take about 100 minutes; the figure is a property of the executor, which 10 records measure.
+The fits use 2 ensembles (``CHAINS``) instead of the default 4; quick mode fits two records.
+The note gives the 5-minute load average at the end of each run: the two-job run can only be
+faster if both cores are free for it.
 """
 
 from __future__ import annotations
@@ -21,14 +25,16 @@ from _harness import Figure
 BEATS = 1000
 DBS = ("nsr2db", "chf2db")
 CHAINS = 2
+RECORDS_PER_DB = 5
 QUICK_RECORDS = 2
 
 
 def _records(quick: bool) -> list[str]:
     from cardiotone.cohort import cohort_records
 
-    names = cohort_records(DBS)
-    return names[:QUICK_RECORDS] if quick else names
+    if quick:
+        return cohort_records(DBS)[:QUICK_RECORDS]
+    return [r for db in DBS for r in cohort_records((db,))[:RECORDS_PER_DB]]
 
 
 def _run(records: list[str], jobs: int):
