@@ -9,11 +9,14 @@ calibrated posteriors where the per-interval bins (``censored``) do not?
   of T_sym against the shortest recorded RR.
 - ``nsr001``: the same two fits on nsr001's first 1000 intervals and on the whole cleaned
   record: posterior medians and 94% HDIs of the thresholds, and where T_sym sits against
-  min RR (the censored likelihood's symptom on the whole record: T_sym at min RR + d/2).
+  min RR (the censored likelihood's symptom on the whole record: T_sym at min RR + d/2);
+  and whether each fit sits at its likelihood's maximum (``search``: a local optimisation
+  from every fit's median), so that a fit in a local mode is not read as the likelihood's
+  answer.
 
 Per-replicate fits are appended to ``fits.csv`` as they finish, so an interrupted run resumes
 (not with --quick). Writes ``fits.csv``, ``coverage.csv/.md``, ``nsr001.csv/.md``,
-``coverage.png`` and ``summary.json``.
+``search.csv/.md``, ``coverage.png`` and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -55,6 +58,9 @@ BEATS = 1000
 #: package's convergence criteria (50 tau, R-hat < 1.01, bulk ESS >= 400); half the cohort's
 #: 32 walkers, which the 50-tau criterion, not the ESS, keeps running
 STUDY_FIT = {"nwalkers": 16, "chains": 2, "max_steps": 6000}
+#: nats by which a fit's own start may end below the best start's end before the fit is said
+#: to sit in a local mode (a posterior spans a few nats: on average ndim / 2 below its mode)
+LOCAL_GAP = 10.0
 
 
 def simulate_rounded(n: int, rng: np.random.Generator):
@@ -173,17 +179,22 @@ def coverage_table(fits: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out, columns=cols)
 
 
-def nsr001_part(args) -> pd.DataFrame:
-    """Both likelihoods on nsr001's first BEATS intervals and on the whole record."""
+def nsr001_parts(args) -> list[tuple[str, object]]:
+    """(label, RRSeries) of the nsr001 part: the first BEATS intervals and the whole record."""
     import cardiotone
 
     rec = cardiotone.load_record(RECORD, download=False)
-    parts = [("first 200 [QUICK]", rec.window(0, beats=200))] if args.quick else [
-        (f"first {BEATS}", rec.window(0, beats=BEATS)), ("whole record", rec)]  # fmt: skip
+    if args.quick:
+        return [("first 200 [QUICK]", rec.window(0, beats=200))]
+    return [(f"first {BEATS}", rec.window(0, beats=BEATS)), ("whole record", rec)]
+
+
+def nsr001_part(args) -> pd.DataFrame:
+    """Both likelihoods on nsr001's first BEATS intervals and on the whole record."""
     path = args.out / "nsr001_fits.csv"
     rows = stored_rows(path, args.quick)
     have = {(r["data"], r["likelihood"]) for r in rows}
-    for label, data in parts:
+    for label, data in nsr001_parts(args):
         if args.window_only and label == "whole record":
             continue
         for lik in LIKELIHOODS:
@@ -194,6 +205,59 @@ def nsr001_part(args) -> pd.DataFrame:
             pd.DataFrame(rows).to_csv(path, index=False)
             print(f"{RECORD} {label} {lik}: {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
     return pd.DataFrame(rows)
+
+
+def search_check(rec: pd.DataFrame, args) -> pd.DataFrame:
+    """Does each nsr001 fit sit at its likelihood's maximum, or in a local mode?
+
+    Per data part and likelihood, the sampler's target (the log posterior in its sampling
+    parametrisation, default priors) is maximised by Nelder-Mead from the posterior median of
+    every fit on those data; a median outside the likelihood's support (``censored`` ends
+    T_sym at min RR + d/2, ``rounded`` at min RR + d) first has T_sym moved down by eighths
+    of a sample until it is inside. A fit whose own start ends more than LOCAL_GAP nats below
+    the best end is flagged ``local_mode``: its medians describe a local mode, not the
+    likelihood's maximum.
+    """
+    from scipy.optimize import minimize
+
+    from cardiotone import _mcmc
+    from cardiotone.models import ConstantRates
+    from cardiotone.priors import resolve
+
+    names = ConstantRates().param_names
+    options = {"maxfev": 300 * len(names), "xatol": 1e-6, "fatol": 1e-3, "adaptive": True}
+    out = []
+    for label, data in nsr001_parts(args):
+        fits = rec[rec["data"] == label]
+        for lik in fits["likelihood"]:
+            model = ConstantRates(likelihood=lik)
+            post = _mcmc.LogPosterior(model, data, resolve(model))
+            for start in fits.itertuples():
+                x = np.array([getattr(start, f"{p}_median") for p in names])
+                for _ in range(16):
+                    z = post.priors.to_unconstrained(x)
+                    if np.isfinite(post(z[None])[0]):
+                        break
+                    x[names.index("T_sym")] -= RESOLUTION / 8
+                res = minimize(lambda v, f=post: -f(v[None])[0], z, method="Nelder-Mead",
+                               options=options)  # fmt: skip
+                best = post.priors.from_unconstrained(res.x)[0]
+                out.append({
+                    "data": label, "likelihood": lik, "start": start.likelihood,
+                    "log_post_start": float(post(z[None])[0]), "log_post_max": -float(res.fun),
+                    **{f"{p}_max": float(v) for p, v in zip(names, best, strict=True)},
+                })  # fmt: skip
+    table = pd.DataFrame(out)
+    if table.empty:
+        return table
+    table["gap_to_best"] = (
+        table.groupby(["data", "likelihood"])["log_post_max"].transform("max")
+        - table["log_post_max"]
+    )
+    table["local_mode"] = (table["start"] == table["likelihood"]) & (
+        table["gap_to_best"] > LOCAL_GAP
+    )
+    return table
 
 
 def plot_coverage(table: pd.DataFrame, out: Path) -> None:
@@ -277,6 +341,18 @@ def main(argv=None) -> int:
         f"{RECORD}: posterior medians and 94% HDIs (s) under both likelihoods; "
         "T_sym_above_min_rr = (median T_sym - min RR) / d in samples; sampler " + settings + ".",
     )
+    search = search_check(rec, args)
+    write_table(
+        search,
+        args.out,
+        "search",
+        f"{RECORD}: is each fit at its likelihood's maximum? The log posterior (the sampler's "
+        "target, default priors) maximised by Nelder-Mead from each fit's posterior median on "
+        "the same data (T_sym moved into the support where needed); gap_to_best = best end - "
+        f"this end (nats); local_mode: the fit's own start ends > {LOCAL_GAP:g} nats below "
+        "the best.",
+    )
+    local = search[search["local_mode"]] if not search.empty else search
     cov = {
         f"{r.likelihood}/{r.parameter}": {"coverage": r.coverage, "ci": [r.ci_lo, r.ci_hi]}
         for r in table.itertuples()
@@ -297,6 +373,10 @@ def main(argv=None) -> int:
             "coverage_wall_s": t_cov,
             "nsr001_wall_s": t_rec,
             "nsr001": rec[cols].to_dict(orient="records"),
+            "nsr001_local_modes": [
+                {"data": r.data, "likelihood": r.likelihood, "gap_nats": r.gap_to_best}
+                for r in local.itertuples()
+            ],
             "failed": [],
         },
     )
