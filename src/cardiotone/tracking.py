@@ -304,7 +304,10 @@ def track(
         eb_bar = _bar(progress, None, f"static parameters and walk sd of {data!r}", "pass")
         z_ends, _ = _mcmc.find_mode(post, np.random.default_rng([entropy, 0]), restarts=MODES)
         screened = []  # every distinct end of the searches, scored with sigma alone fitted
-        for z in np.unique(np.round(z_ends, 6), axis=0):
+        # distinct as rounded, used exact: rounding can merge two thresholds a search left a
+        # hair apart (T_int < T_vag by < 1e-6), which puts the end outside the support
+        _, first = np.unique(np.round(z_ends, 6), axis=0, return_index=True)
+        for z in z_ends[np.sort(first)]:
             start = pri.from_unconstrained(z[None])[0][0]
             g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
             eb = _empirical_bayes(model, pri, sub, start, cols, g, joint=False, tick=eb_bar.update)
