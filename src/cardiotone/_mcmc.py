@@ -44,9 +44,6 @@ LAG_TAIL = 1e-9  # a walker is "lagging" when its log density sits beyond this c
 LAG_WINDOW = 100  # steps over which a lagging walker's median log density is taken
 MINOR_MASS = 1e-3  # an ensemble with less than this share of the largest one's mass is set aside
 MINOR_GAP = 2.0  # ... and whose median log density is this far below the heaviest one's
-SEARCHES = 6  # independent mode searches before sampling (find_mode)
-#: differential-evolution strategies, taken in turn by the searches (find_mode: why these)
-STRATEGIES = ("currenttobest1bin", "rand1bin", "randtobest1bin")
 TOO_FEW = "ensembles too few"  # the failure when fewer than two ensembles are kept
 
 
@@ -81,7 +78,7 @@ def find_mode(
     *,
     candidates: int = 512,
     population: int = 64,
-    restarts: int = SEARCHES,
+    restarts: int = 3,
     max_generations: int = 400,
 ):
     """Posterior mode in ``z``: a global search by differential evolution, then Nelder-Mead.
@@ -90,20 +87,15 @@ def find_mode(
     (label switching under the ordering T_sym < T_int < T_vag) or fall silent with its
     threshold anywhere above the data, and every such arrangement is a local optimum. A local
     optimiser from a few prior draws settles in one of them (it did, on simulated data, 25 log
-    units below the truth). So each of ``restarts`` independent searches draws its own pool of
-    ``candidates`` prior draws inside the support and as many with the thresholds where the
-    data are (``_search_pool``), and evolves ``population`` of them with scipy's
-    vectorised differential evolution; the best end point is refined by Nelder-Mead.
-
-    The searches take the strategies of :data:`STRATEGIES` in turn: no one strategy finds
-    the best optimum everywhere. Share of single searches ending there (nsr001, 2026-12-22;
-    ``currenttobest1bin`` / ``rand1bin`` / ``randtobest1bin``): ConstantRates, first 1000
-    intervals 0.5 / 0 / 0.58, whole record 0.4 / 1.0 / 0.75; FeedbackRates(), first 1000
-    0.6 / 0.8 / 0.7. With two searches per strategy all six miss with probability ~4% on the
-    hardest of these. Searches sharing one pool fail together (three ``currenttobest1bin``
-    searches from one pool, the search before this one, missed on the whole record for 2 of
-    10 seeds; this one for 0 of 12). Ensemble k starts at end k (:func:`cardiotone.fit`), so
-    a search ending in another mode shows as ensembles that disagree.
+    units below the truth). So each of ``restarts`` independent searches starts a population
+    of ``population`` points drawn from the priors inside the support, with the thresholds
+    placed where the data are (``model.start_candidates``), and evolves it with scipy's
+    vectorised differential evolution (strategy ``currenttobest1bin``: it found the best
+    optimum in 8 of 8 seeds on nsr001's first 1000 intervals, where ``best1bin`` did in 5 and
+    ``rand1bin`` in 5); the best end point is refined by Nelder-Mead. The end points only
+    place the walkers (burn-in does the rest), and each independent ensemble starts at a
+    different one (:func:`cardiotone.fit`), so that a search ending in another mode shows as
+    ensembles that disagree instead of going unseen.
 
     Returns
     -------
@@ -112,49 +104,6 @@ def find_mode(
     lp_ends : ndarray (restarts,)
         Their log posterior densities.
     """
-
-    def energies(zt):  # (ndim, S) -> (S,), vectorised over the population
-        val = post(np.ascontiguousarray(zt.T))
-        return np.where(np.isfinite(val), -val, 1e300)
-
-    def objective(v):
-        return energies(v[:, None])[0]
-
-    ends = []
-    for k in range(restarts):
-        z = _search_pool(post, candidates, rng)
-        bounds = list(zip(z.min(axis=0) - 1.0, z.max(axis=0) + 1.0, strict=True))
-        init = z[rng.choice(z.shape[0], min(population, z.shape[0]), replace=False)]
-        res = differential_evolution(
-            energies,
-            bounds,
-            init=init,
-            vectorized=True,
-            updating="deferred",
-            strategy=STRATEGIES[k % len(STRATEGIES)],
-            mutation=(0.5, 1.0),
-            recombination=0.7,
-            maxiter=max_generations,
-            tol=0.0,
-            atol=0.01,
-            polish=False,
-            rng=rng,
-        )
-        ends.append(res)
-    ends.sort(key=lambda r: r.fun)
-    ndim = ends[0].x.size
-    opts = {"maxfev": 300 * ndim, "xatol": 1e-5, "fatol": 1e-4, "adaptive": True}
-    refined = minimize(objective, ends[0].x, method="Nelder-Mead", options=opts)
-    if refined.fun < ends[0].fun:
-        ends[0] = refined
-    z_ends = np.array([np.asarray(r.x, dtype=np.float64) for r in ends])
-    return z_ends, -np.array([float(r.fun) for r in ends])
-
-
-def _search_pool(post: LogPosterior, candidates: int, rng) -> np.ndarray:
-    """One search's starting pool in ``z``: ``candidates`` prior draws inside the support and
-    their data-informed copies (``model.start_candidates``) with a finite density; BadInput
-    when fewer than 5 (no prior mass where the likelihood is finite)."""
     x = draw_in_support(post.model, post.priors, post.data, candidates, rng)  # no mass: raises
     x = np.concatenate([x, post.model.start_candidates(x, post.data, rng)])
     z = post.priors.to_unconstrained(x[post.model.support(x, post.data)])
@@ -169,7 +118,42 @@ def _search_pool(post: LogPosterior, candidates: int, rng) -> np.ndarray:
             f"no prior draw inside the support of {post.model.name} has a finite likelihood "
             f"for {post.data!r}; check the data and priors ({post.priors.describe()})"
         )
-    return z
+    bounds = list(zip(z.min(axis=0) - 1.0, z.max(axis=0) + 1.0, strict=True))
+
+    def energies(zt):  # (ndim, S) -> (S,), vectorised over the population
+        val = post(np.ascontiguousarray(zt.T))
+        return np.where(np.isfinite(val), -val, 1e300)
+
+    def objective(v):
+        return energies(v[:, None])[0]
+
+    ends = []
+    for _ in range(restarts):
+        init = z[rng.choice(z.shape[0], min(population, z.shape[0]), replace=False)]
+        res = differential_evolution(
+            energies,
+            bounds,
+            init=init,
+            vectorized=True,
+            updating="deferred",
+            strategy="currenttobest1bin",
+            mutation=(0.5, 1.0),
+            recombination=0.7,
+            maxiter=max_generations,
+            tol=0.0,
+            atol=0.01,
+            polish=False,
+            rng=rng,
+        )
+        ends.append(res)
+    ends.sort(key=lambda r: r.fun)
+    ndim = z.shape[1]
+    opts = {"maxfev": 300 * ndim, "xatol": 1e-5, "fatol": 1e-4, "adaptive": True}
+    refined = minimize(objective, ends[0].x, method="Nelder-Mead", options=opts)
+    if refined.fun < ends[0].fun:
+        ends[0] = refined
+    z_ends = np.array([np.asarray(r.x, dtype=np.float64) for r in ends])
+    return z_ends, -np.array([float(r.fun) for r in ends])
 
 
 def initial_ball(post: LogPosterior, z_mode, nwalkers: int, rng, *, scale: float = 0.1):

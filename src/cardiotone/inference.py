@@ -5,11 +5,11 @@ The procedure
 -------------
 1. Priors (:mod:`cardiotone.priors`): the defaults, overridden by name; the sampling
    parametrisation maps each parameter to the real line through its prior's support.
-2. Start: ``max(6, chains)`` independent global searches for the posterior mode in that
+2. Start: ``max(3, chains)`` independent global searches for the posterior mode in that
    parametrisation (:func:`cardiotone._mcmc.find_mode`: scipy's differential evolution, each
-   from a population of 64 out of its own pool of 512 prior draws inside the support plus
-   the model's data-informed candidates ``model.start_candidates``; the best end point
-   refined by Nelder-Mead). Ensemble k starts at the end point of search k (best first), in a small
+   from a population of 64 of 512 prior draws inside the support plus the model's
+   data-informed candidates ``model.start_candidates``; the best end point refined by
+   Nelder-Mead). Ensemble k starts at the end point of search k (best first), in a small
    ball (a tenth of the conditional posterior width) with every walker inside the support:
    the ensembles start apart, so a search that ended in another mode shows up as ensembles
    that disagree (next step) instead of being averaged away. A search whose end lies more
@@ -192,7 +192,7 @@ def fit(
     else:
         entropy = _entropy(rng)
         mode_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(2**32,)))
-        z_ends, lp_ends = _mcmc.find_mode(post, mode_rng, restarts=max(_mcmc.SEARCHES, chains))
+        z_ends, lp_ends = _mcmc.find_mode(post, mode_rng, restarts=max(3, chains))
         # ensemble k starts at search k's end point, unless that end lies more than the lag
         # threshold below the best one: it is then known to be a minor mode (posterior mass
         # ~e^-25 of the best's at 6 parameters) that an ensemble started there cannot leave, and

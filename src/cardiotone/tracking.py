@@ -340,7 +340,8 @@ def track(
         u = np.einsum("kg,gk->k", pred, np.nan_to_num(lower)) + v * np.einsum(
             "kg,gk->k", pred, mass
         )
-        state.u[a:b] = np.where(np.isnan(lower[0]), np.nan, u)
+        # into [0, 1]: the sums over the grid can exceed 1 by roundoff (1 + 2e-16, nsrdb 16265)
+        state.u[a:b] = np.where(np.isnan(lower[0]), np.nan, np.clip(u, 0.0, 1.0))
         state.alpha.append(filt[-1].copy())
         state.logml += logml
         state.n_forward += 1
