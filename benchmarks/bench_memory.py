@@ -18,6 +18,10 @@ import sys
 
 from _harness import Figure
 
+# The fits run in subprocesses from the code below; importing the model classes here also
+# names their code among this benchmark's dependencies (tools/provenance.py reads imports).
+from cardiotone.models import ConstantRates, FeedbackRates
+
 GB = 1024**3
 
 _FIT = """
@@ -61,8 +65,8 @@ def figures(quick: bool) -> list[Figure]:
     """Peak RSS of the 24 h constant and feedback fits against their limits."""
     options = ", max_steps=100" if quick else ""
     runs = [
-        ("constant", "ConstantRates", options, 2),
-        ("feedback", "FeedbackRates", options, 4),
+        ("constant", ConstantRates.__name__, options, 2),
+        ("feedback", FeedbackRates.__name__, options, 4),
     ]
     figs = []
     for label, cls, options, limit_gb in runs:

@@ -120,14 +120,56 @@ def test_results_md_banner_matches_the_recorded_code():
 
 
 @in_git
-def test_benchmark_results_banner_matches_the_recorded_code():
-    text = (REPO / "benchmarks" / "results.md").read_text()
-    stale = not provenance.is_fresh(
-        provenance.read_stamp(text), CURRENT, provenance.bench_dependencies()
+def test_benchmark_results_banners_match_the_recorded_code():
+    """Each module's section of benchmarks/results.md has a STALE banner exactly when a src/
+    file that module uses changed since the code its section records."""
+    _, sections = provenance.split_sections((REPO / "benchmarks" / "results.md").read_text())
+    assert sections, "benchmarks/results.md has no module sections; run `make bench`"
+    hint = (
+        "run `python benchmarks/run.py --write --only NAME`, "
+        "or `python tools/provenance.py benchmarks/results.md`"
     )
-    has = any(ln.startswith(provenance.STALE_MARK) for ln in text.splitlines())
-    hint = "run `make bench`, or `python tools/provenance.py benchmarks/results.md`"
-    assert has == stale, ("stale" if stale else "fresh") + f" results.md, banner {has}; {hint}"
+    for name, body in sections.items():
+        stale = not provenance.is_fresh(
+            provenance.read_stamp(body), CURRENT, provenance.bench_dependencies(name)
+        )
+        has = any(ln.startswith(provenance.STALE_MARK) for ln in body.splitlines())
+        assert has == stale, (
+            f"{name}: " + ("stale" if stale else "fresh") + f", banner {has}; {hint}"
+        )
+
+
+def test_a_bench_run_replaces_only_its_own_section(tmp_path):
+    """``run.py --write --only NAME`` rewrites NAME's section and keeps the others with their
+    own stamps and banners; each section is judged by its own stamp."""
+    spec = importlib.util.spec_from_file_location("bench_run", REPO / "benchmarks" / "run.py")
+    run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(run)
+    from _harness import Figure
+
+    out = tmp_path / "results.md"
+    old = {"commit": "c" * 40, "src_tree": "t0", "src_dirty": False}
+    now = {"commit": "d" * 40, "src_tree": "t1", "src_dirty": False}
+    fig = Figure("a figure", 1.5, None, None, "none", None)
+    run.write_section(out, "bench_b", [fig], old, quick=False)
+    run.write_section(out, "bench_a", [Figure("other", 2.0, None, None, "none", None)], now, True)
+    _, sections = provenance.split_sections(out.read_text())
+    assert list(sections) == ["bench_a", "bench_b"]
+    assert provenance.read_stamp(sections["bench_b"]) == old and "a figure" in sections["bench_b"]
+    assert (
+        provenance.read_stamp(sections["bench_a"]) == now and "(quick sizes)" in sections["bench_a"]
+    )
+    marked = provenance.mark_sections(out, now, deps_of=lambda name: None)
+    assert marked == {"bench_a": False, "bench_b": True}
+    _, sections = provenance.split_sections(out.read_text())
+    assert provenance.STALE_MARK in sections["bench_b"] and "git cccccccccc" in sections["bench_b"]
+    assert provenance.STALE_MARK not in sections["bench_a"]
+    run.write_section(out, "bench_b", [fig], now, quick=False)  # refreshed: banner gone
+    assert provenance.mark_sections(out, now, deps_of=lambda name: None) == {
+        "bench_a": False,
+        "bench_b": False,
+    }
+    assert provenance.STALE_MARK not in out.read_text()
 
 
 def test_analysis_runs_record_their_code(tmp_path):

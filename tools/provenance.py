@@ -1,18 +1,19 @@
 """Which code produced a recorded output, and whether that output is stale.
 
-An output (an analysis folder, ``benchmarks/results.md``) records the code state it was made
-with: the commit, the git tree of ``src/`` at that commit, and whether ``src/`` had uncommitted
-changes. It is fresh when no file under ``src/`` that its scripts use has changed since that
-commit (committed or not): the scripts' :func:`dependencies`, the closure of their imports
-over the source tree. A change elsewhere in ``src/`` (a tracking module, for an analysis that
-never imports it) leaves it fresh; a missing record, a record made from uncommitted changes,
-or a commit git does not know makes it stale. A stale output file carries a banner starting
-with :data:`STALE_MARK` that names the code it came from and the files changed since;
-``tests/test_provenance.py`` fails when a stale output has no banner (or a fresh one has one).
+An output (an analysis folder, one benchmark module's section of ``benchmarks/results.md``)
+records the code state it was made with: the commit, the git tree of ``src/`` at that commit,
+and whether ``src/`` had uncommitted changes. It is fresh when no file under ``src/`` that its
+scripts use has changed since that commit (committed or not): the scripts'
+:func:`dependencies`, the closure of their imports over the source tree. A change elsewhere in
+``src/`` (a tracking module, for an analysis that never imports it) leaves it fresh; a missing
+record, a record made from uncommitted changes, or a commit git does not know makes it stale.
+A stale output file (or section) carries a banner starting with :data:`STALE_MARK` that names
+the code it came from and the files changed since; ``tests/test_provenance.py`` fails when a
+stale output has no banner (or a fresh one has one).
 
 Usage::
 
-    .venv/bin/python tools/provenance.py benchmarks/results.md   # add or drop its banner
+    .venv/bin/python tools/provenance.py benchmarks/results.md   # add or drop its banners
 """
 
 from __future__ import annotations
@@ -254,31 +255,68 @@ def banner(stale: dict[str, tuple[dict | None, str]], current: dict) -> str:
     )
 
 
+def _mark_lines(lines: list[str], name: str, current: dict, deps: set[str] | None) -> bool:
+    """Drop any stale banner from ``lines`` (a title line, then the body with one stamp) and
+    add a fresh one under the title when the stamp is stale; returns whether it is."""
+    lines[:] = [ln for ln in lines if not ln.startswith(STALE_MARK)]
+    recorded = read_stamp("\n".join(lines))
+    why = staleness(recorded, current, deps)
+    if why is not None:
+        lines[1:1] = ["", banner({name: (recorded, why)}, current)]
+    return why is not None
+
+
 def mark(path: Path, current: dict | None = None, deps: set[str] | None = None) -> bool:
     """Add (or drop) the stale banner of a Markdown output with one stamp line, right under
     its title; returns whether it is stale. ``deps``: the src/ files its code uses
     (:func:`dependencies`); None counts every change under src/."""
     current = code_state() if current is None else current
-    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith(STALE_MARK)]
-    text = "\n".join(lines)
-    recorded = read_stamp(text)
-    why = staleness(recorded, current, deps)
-    stale = why is not None
-    if stale:
-        lines.insert(1, "")
-        lines.insert(2, banner({path.name: (recorded, why)}, current))
-    text = re.sub(r"\n{3,}", "\n\n", "\n".join(lines)) + "\n"
-    path.write_text(text)
+    lines = path.read_text().splitlines()
+    stale = _mark_lines(lines, path.name, current, deps)
+    path.write_text(re.sub(r"\n{3,}", "\n\n", "\n".join(lines)) + "\n")
     return stale
 
 
-def bench_dependencies() -> set[str]:
-    """The src/ files the benchmarks use (every ``benchmarks/*.py``)."""
-    return dependencies(sorted((REPO / "benchmarks").glob("*.py")))
+def split_sections(text: str) -> tuple[str, dict[str, str]]:
+    """``text``'s head (before the first ``## `` heading) and its sections by heading name
+    (each section's text starts with its heading line)."""
+    parts = re.split(r"^(?=## )", text, flags=re.MULTILINE)
+    head, sections = parts[0], {}
+    for part in parts[1:]:
+        sections[part.splitlines()[0][3:].strip()] = part
+    return head, sections
+
+
+def mark_sections(path: Path, current: dict | None = None, deps_of=None) -> dict[str, bool]:
+    """:func:`mark` for each ``## name`` section of ``path`` on its own (each with its own
+    stamp, made by its own run); ``deps_of(name)`` gives the src/ files a section's code
+    uses (default :func:`bench_dependencies` of module ``name``). Returns
+    ``{name: stale}``."""
+    current = code_state() if current is None else current
+    deps_of = bench_dependencies if deps_of is None else deps_of
+    head, sections = split_sections(path.read_text())
+    stale, out = {}, [head.rstrip("\n") + "\n"]
+    for name, body in sections.items():
+        lines = body.rstrip("\n").splitlines()
+        stale[name] = _mark_lines(lines, name, current, deps_of(name))
+        out.append(re.sub(r"\n{3,}", "\n\n", "\n".join(lines)) + "\n")
+    path.write_text("\n".join(out))
+    return stale
+
+
+def bench_dependencies(module: str | None = None) -> set[str]:
+    """The src/ files benchmark ``module`` (``bench_fit``; None: every benchmark) uses,
+    with the shared ``benchmarks/_harness.py`` and ``run.py``."""
+    bench = REPO / "benchmarks"
+    files = sorted(bench.glob("*.py")) if module is None else [bench / f"{module}.py"]
+    return dependencies(files + [bench / "_harness.py", bench / "run.py"])
 
 
 if __name__ == "__main__":
     for arg in sys.argv[1:]:
         path = Path(arg).resolve()
-        deps = bench_dependencies() if path.parent == REPO / "benchmarks" else None
-        print(f"{arg}: {'stale (banner added)' if mark(path, deps=deps) else 'fresh'}")
+        if path.parent == REPO / "benchmarks":
+            for name, stale in mark_sections(path).items():
+                print(f"{arg} {name}: {'stale (banner added)' if stale else 'fresh'}")
+        else:
+            print(f"{arg}: {'stale (banner added)' if mark(path) else 'fresh'}")
