@@ -40,6 +40,7 @@ def machine_facts() -> str:
     return (
         f"cores: {os.cpu_count()}, python {platform.python_version()}, numpy {np.__version__} "
         f"(BLAS: {blas}), {platform.machine()}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}"
+        f", load average {os.getloadavg()[1]:.1f} (5 min, at the end of the run)"
     )
 
 
