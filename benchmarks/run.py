@@ -88,7 +88,9 @@ def main(argv=None) -> int:
         figs = mod.figures(quick=args.quick)
         print(f"## {path.stem}\n\n{format_table(figs)}\n", flush=True)
         if args.write:  # written module by module: a killed run keeps what it finished
-            state = start if provenance.code_state() == start else dict(start, src_dirty=True)
+            now = provenance.code_state()  # src/ edited during the run: not what it ran
+            same = all(now[k] == start[k] for k in ("src_tree", "src_dirty"))
+            state = start if same else dict(start, src_dirty=True)
             write_section(args.out, path.stem, figs, state, args.quick)
             provenance.mark_sections(args.out)
     return 0
