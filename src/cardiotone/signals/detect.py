@@ -51,6 +51,7 @@ import numpy as np
 
 from ..errors import BadInput
 from ..records import CleaningReport, RRSeries
+from . import _fastpaths
 from . import ectopic as _ectopic
 from .formats import Signal, choose_channels, read_signal
 from .vote import (
@@ -75,6 +76,7 @@ __all__ = ["DETECTORS", "BeatDetection", "detect_beats"]
 #: The detectors run on every lead: wfdb's XQRS and NeuroKit2's methods.
 DETECTORS = ("xqrs", "neurokit", "pantompkins1985", "kalidas2017", "hamilton2002", "elgendi2010")
 _NK_CLEAN = {"pantompkins1985", "hamilton2002", "elgendi2010"}  # own cleaning in NeuroKit2
+_FAST = {"hamilton2002": _fastpaths.hamilton, "elgendi2010": _fastpaths.elgendi}
 WINDOW_S = 10.0
 APEX_S = 0.075
 CLUSTER_S = 0.06
@@ -247,7 +249,8 @@ def _xqrs(x, fs):
 
     def run():
         xq = processing.XQRS(sig=x, fs=fs)
-        xq.detect(verbose=False)
+        with _fastpaths.xqrs_speedup():  # the same beats, 20-45x faster (see _fastpaths)
+            xq.detect(verbose=False)
         return np.asarray(xq.qrs_inds, dtype=np.int64)
 
     return _quietly(run)
@@ -260,6 +263,8 @@ def _neurokit(x, fs, method):
         clean = nk.ecg_clean(
             x, sampling_rate=fs, method=method if method in _NK_CLEAN else "neurokit"
         )
+        if method in _FAST:  # NeuroKit2's own method, its loop visiting fewer samples
+            return _FAST[method](nk.signal_sanitize(clean), fs)
         return np.asarray(nk.ecg_findpeaks(clean, sampling_rate=fs, method=method)["ECG_R_Peaks"])
 
     return _quietly(run).astype(np.int64)
