@@ -1,6 +1,7 @@
-"""The issue's goals on every given annotated record (slow: XQRS and NeuroKit2 on 2 leads of
-30 min each). Records below a goal are strict xfails naming the measured figure, so that the
-suite turns red the day they pass without the marker being removed."""
+"""The issue's goals on every given annotated record (the detection of all eight, 2 leads of
+30 min each, takes about 30 s; the constant-model fits of the end-to-end check are slow).
+Records below a goal are strict xfails naming the measured figure, so that the suite turns
+red the day they pass without the marker being removed."""
 
 from __future__ import annotations
 
@@ -9,8 +10,6 @@ import pytest
 from cardiotone import detect_beats
 from cardiotone.signals.evaluate import interval_labels, reference_beats, score_beats
 from cardiotone.signals.formats import read_signal
-
-pytestmark = pytest.mark.slow
 
 _CACHE: dict = {}
 
@@ -135,6 +134,7 @@ def test_end_to_end_nn_agreement(name):
     assert abs(rr.std(ddof=1) / ann.std(ddof=1) - 1) <= 0.02
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name",
     [
