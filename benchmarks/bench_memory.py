@@ -18,8 +18,9 @@ import sys
 
 from _harness import Figure
 
-# The fits run in subprocesses from the code below; importing the model classes here also
-# names their code among this benchmark's dependencies (tools/provenance.py reads imports).
+# The fits run in subprocesses from the code below; importing what they use here also names
+# that code among this benchmark's dependencies (tools/provenance.py reads imports).
+from cardiotone.inference import fit  # noqa: F401
 from cardiotone.models import ConstantRates, FeedbackRates
 
 GB = 1024**3

@@ -29,6 +29,10 @@ from pathlib import Path
 import numpy as np
 from _harness import Figure, compare_times
 
+# The fits run in subprocesses (the code below); importing fit here also names its code among
+# this benchmark's dependencies (tools/provenance.py reads imports).
+from cardiotone.inference import fit  # noqa: F401
+
 RESOLUTION = 1.0 / 128
 THETA_CONSTANT = np.array([1.2, 1.6, 0.6, 0.52, 0.64, 0.80])
 # FeedbackRates (beats delays, the paper's tau_vag = 2, tau_sym = 8): sym, lam_int, parasym, T's
