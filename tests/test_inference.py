@@ -542,3 +542,21 @@ def test_no_walker_left_in_a_minor_mode_on_nsr001():
     lp = f.posterior["sample_stats"]["lp"].values
     assert f.convergence.converged
     assert lp.min() > np.median(lp) - _mcmc.lag_threshold(6)
+
+
+def test_the_second_opinion_finds_the_basin_every_first_search_missed():
+    """nsr001's whole record (ConstantRates): with seeds 1 and 6 all three currenttobest1bin
+    searches of find_mode end in basins 229 and 533 nats below the best (log posterior
+    -468 914 and -469 218 against -468 685), where seed 0's reach it; the rand1bin check finds
+    it. Where the first searches found the best basin (seed 0), the check changes no end."""
+    from cardiotone import _mcmc
+
+    data = cardiotone.load_record("nsr001", download=False)
+    model = ConstantRates().bind(data)
+    post = _mcmc.LogPosterior(model, data, priors_mod.resolve(model, None))
+    best = {s: _mcmc.find_mode(post, np.random.default_rng(s))[1][0] for s in (0, 1, 6)}
+    assert best[1] > best[0] - 1.0 and best[6] > best[0] - 1.0, best
+    with pytest.MonkeyPatch.context() as mp:  # no check: seed 0's ends are the same
+        mp.setattr(_mcmc, "CHECK_SEARCHES", 0)
+        assert _mcmc.find_mode(post, np.random.default_rng(0))[1][0] == best[0]
+        assert _mcmc.find_mode(post, np.random.default_rng(1))[1][0] < best[0] - 100

@@ -45,6 +45,10 @@ LAG_WINDOW = 100  # steps over which a lagging walker's median log density is ta
 MINOR_MASS = 1e-3  # an ensemble with less than this share of the largest one's mass is set aside
 MINOR_GAP = 2.0  # ... and whose median log density is this far below the heaviest one's
 TOO_FEW = "ensembles too few"  # the failure when fewer than two ensembles are kept
+#: Searches of find_mode by its second strategy, and how much better (log density) one of
+#: their ends must be than the first searches' best to be used.
+CHECK_SEARCHES = 1
+CHECK_GAIN = 1.0
 
 
 class LogPosterior:
@@ -92,10 +96,19 @@ def find_mode(
     placed where the data are (``model.start_candidates``), and evolves it with scipy's
     vectorised differential evolution (strategy ``currenttobest1bin``: it found the best
     optimum in 8 of 8 seeds on nsr001's first 1000 intervals, where ``best1bin`` did in 5 and
-    ``rand1bin`` in 5); the best end point is refined by Nelder-Mead. The end points only
-    place the walkers (burn-in does the rest), and each independent ensemble starts at a
-    different one (:func:`cardiotone.fit`), so that a search ending in another mode shows as
-    ensembles that disagree instead of going unseen.
+    ``rand1bin`` in 5). Which basin a search reaches depends on its strategy, and none wins
+    everywhere (single searches from fresh pools reaching the best, ``currenttobest1bin`` /
+    ``rand1bin``: nsr001 whole record 5/12, 12/12; its first 1000 intervals 7/14, 0/12; the
+    HistoryRates(2) recovery series of tests/test_history.py 4/10, 0/10). So CHECK_SEARCHES
+    ``rand1bin`` search(es) give a second opinion, from a stream spawned off ``rng`` (the
+    draws that follow from ``rng`` stay those without them), and an end of theirs replaces
+    the first searches' worst only where it beats their best by CHECK_GAIN: where the first
+    searches found the best basin nothing changes, and where they all missed it the check
+    can still find it (nsr001 whole record, seed 1: every one of six ``currenttobest1bin``
+    searches ended 229 nats below it). The best end point is refined by Nelder-Mead. The end
+    points only place the walkers (burn-in does the rest), and each independent ensemble
+    starts at a different one (:func:`cardiotone.fit`), so that a search ending in another
+    mode shows as ensembles that disagree instead of going unseen.
 
     Returns
     -------
@@ -127,26 +140,34 @@ def find_mode(
     def objective(v):
         return energies(v[:, None])[0]
 
-    ends = []
-    for _ in range(restarts):
-        init = z[rng.choice(z.shape[0], min(population, z.shape[0]), replace=False)]
-        res = differential_evolution(
+    def search(strategy, gen):
+        init = z[gen.choice(z.shape[0], min(population, z.shape[0]), replace=False)]
+        return differential_evolution(
             energies,
             bounds,
             init=init,
             vectorized=True,
             updating="deferred",
-            strategy="currenttobest1bin",
+            strategy=strategy,
             mutation=(0.5, 1.0),
             recombination=0.7,
             maxiter=max_generations,
             tol=0.0,
             atol=0.01,
             polish=False,
-            rng=rng,
+            rng=gen,
         )
-        ends.append(res)
-    ends.sort(key=lambda r: r.fun)
+
+    ends = sorted((search("currenttobest1bin", rng) for _ in range(restarts)), key=_fun)
+    # the second opinion: its own stream (spawned, so rng's later draws are unchanged), and
+    # its ends used only where they beat the first searches' best by CHECK_GAIN
+    (check,) = rng.spawn(1)
+    better = [
+        r
+        for r in (search("rand1bin", check) for _ in range(CHECK_SEARCHES))
+        if r.fun < ends[0].fun - CHECK_GAIN
+    ]
+    ends = sorted(better + ends, key=_fun)[:restarts]
     ndim = z.shape[1]
     opts = {"maxfev": 300 * ndim, "xatol": 1e-5, "fatol": 1e-4, "adaptive": True}
     refined = minimize(objective, ends[0].x, method="Nelder-Mead", options=opts)
@@ -154,6 +175,10 @@ def find_mode(
         ends[0] = refined
     z_ends = np.array([np.asarray(r.x, dtype=np.float64) for r in ends])
     return z_ends, -np.array([float(r.fun) for r in ends])
+
+
+def _fun(res) -> float:
+    return float(res.fun)
 
 
 def initial_ball(post: LogPosterior, z_mode, nwalkers: int, rng, *, scale: float = 0.1):
