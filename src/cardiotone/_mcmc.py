@@ -45,8 +45,7 @@ LAG_WINDOW = 100  # steps over which a lagging walker's median log density is ta
 MINOR_MASS = 1e-3  # an ensemble with less than this share of the largest one's mass is set aside
 MINOR_GAP = 2.0  # ... and whose median log density is this far below the heaviest one's
 TOO_FEW = "ensembles too few"  # the failure when fewer than two ensembles are kept
-#: Searches of find_mode by its second strategy, and how much better (log density) one of
-#: their ends must be than the first searches' best to be used.
+#: find_mode's second-opinion searches, and the log density by which one must win to count.
 CHECK_SEARCHES = 1
 CHECK_GAIN = 1.0
 
@@ -96,19 +95,12 @@ def find_mode(
     placed where the data are (``model.start_candidates``), and evolves it with scipy's
     vectorised differential evolution (strategy ``currenttobest1bin``: it found the best
     optimum in 8 of 8 seeds on nsr001's first 1000 intervals, where ``best1bin`` did in 5 and
-    ``rand1bin`` in 5). Which basin a search reaches depends on its strategy, and none wins
-    everywhere (single searches from fresh pools reaching the best, ``currenttobest1bin`` /
-    ``rand1bin``: nsr001 whole record 5/12, 12/12; its first 1000 intervals 7/14, 0/12; the
-    HistoryRates(2) recovery series of tests/test_history.py 4/10, 0/10). So CHECK_SEARCHES
-    ``rand1bin`` search(es) give a second opinion, from a stream spawned off ``rng`` (the
-    draws that follow from ``rng`` stay those without them), and an end of theirs replaces
-    the first searches' worst only where it beats their best by CHECK_GAIN: where the first
-    searches found the best basin nothing changes, and where they all missed it the check
-    can still find it (nsr001 whole record, seed 1: every one of six ``currenttobest1bin``
-    searches ended 229 nats below it). The best end point is refined by Nelder-Mead. The end
-    points only place the walkers (burn-in does the rest), and each independent ensemble
-    starts at a different one (:func:`cardiotone.fit`), so that a search ending in another
-    mode shows as ensembles that disagree instead of going unseen.
+    ``rand1bin`` in 5). No strategy wins everywhere, so CHECK_SEARCHES ``rand1bin`` searches,
+    on a stream spawned off ``rng``, give a second opinion used only where it beats the first
+    searches' best by CHECK_GAIN (nsr001 whole record, seed 1: every first end was 229 nats
+    below the best). The best end is refined by Nelder-Mead. The ends place the walkers, each
+    ensemble at a different one (:func:`cardiotone.fit`): a search ending in another mode
+    shows as ensembles that disagree.
 
     Returns
     -------
