@@ -78,13 +78,40 @@ def test_dependencies_follow_imports_and_nothing_else(tmp_path):
     assert "src/cardiotone/models/history.py" in provenance.dependencies([script])
 
 
+def test_docstrings_and_comments_are_not_code():
+    """A change to docstrings, comments or layout leaves an output fresh; a change to any
+    statement, a string a statement uses included, does not."""
+    src = '"""Module."""\nX = 1\n\n\ndef f(a):\n    """Doc."""\n    return a + X  # sum\n'
+    same = [
+        src.replace('"""Doc."""', '"""Another doc,\n    on two lines."""'),
+        src.replace("# sum", "# the sum").replace('"""Module."""', ""),
+        src.replace("return a + X", "return (a\n            + X)"),
+    ]
+    assert all(provenance.code_of(s) == provenance.code_of(src) for s in same)
+    changed = [
+        src.replace("X = 1", "X = 2"),
+        src.replace("return a + X", "return X + a"),
+        src.replace('    """Doc."""\n', '    """Doc."""\n    print("Doc.")\n'),
+        src.replace('"""Module."""', 'NAME = "Module."'),
+    ]
+    assert all(provenance.code_of(s) != provenance.code_of(src) for s in changed)
+    assert provenance.code_of('def f():\n    """Only a docstring."""\n') == provenance.code_of(
+        "def f():\n    pass\n"
+    )
+    assert provenance.code_of(None) is None
+
+
 @in_git
 def test_fresh_unless_a_used_file_changed_since_the_recorded_commit():
-    """An output made at the parent of the last src/ commit is stale for a dependency that
-    commit changed and fresh for a file it did not."""
-    last = provenance._git("log", "-1", "--format=%H", "--", "src")
-    parent = provenance._git("rev-parse", f"{last}^") if last else None
-    changed = provenance.changed_since(parent)
+    """An output made before the last src/ commit that changed code is stale for a dependency
+    changed since and fresh for a file that was not."""
+    commits = (provenance._git("log", "-20", "--format=%H", "--", "src") or "").split()
+    parent, changed = None, None
+    for commit in commits:
+        parent = provenance._git("rev-parse", f"{commit}^")
+        changed = provenance.changed_since(parent)
+        if changed:
+            break
     if not changed:
         pytest.skip("no src/ history in this clone")
     untouched = sorted(

@@ -3,8 +3,8 @@
 An output (an analysis folder, one benchmark module's section of ``benchmarks/results.md``)
 records the code state it was made with: the commit, the git tree of ``src/`` at that commit,
 and whether ``src/`` had uncommitted changes. It is fresh when no file under ``src/`` that its
-scripts use has changed since that commit (committed or not): the scripts'
-:func:`dependencies`, the closure of their imports over the source tree. A change elsewhere in
+scripts use has changed its code since that commit (committed or not; docstrings and
+comments are not code, :func:`code_of`): the scripts' :func:`dependencies`, the closure of their imports over the source tree. A change elsewhere in
 ``src/`` (a tracking module, for an analysis that never imports it) leaves it fresh; a missing
 record, a record made from uncommitted changes, or a commit git does not know makes it stale.
 A stale output file (or section) carries a banner starting with :data:`STALE_MARK` that names
@@ -184,16 +184,54 @@ def dependencies(scripts: Iterable[Path]) -> set[str]:
     return out
 
 
+def code_of(text: str | None) -> str | None:
+    """What a Python source does, without what it says: its syntax tree with every module,
+    class and function docstring removed (comments and layout never reach the tree); None
+    for a missing file, the text itself for one that does not parse. Nothing under src/
+    reads a docstring at run time, so two sources with the same code give the same
+    outputs."""
+    if text is None:
+        return None
+    try:
+        tree = ast.parse(text)
+    except SyntaxError:
+        return text
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
+def _code_changed(commit: str, path: str) -> bool:
+    """Whether ``path``'s code (:func:`code_of`; any change for a file that is not Python)
+    differs between ``commit`` and the working tree."""
+    old = _git("show", f"{commit}:{path}")
+    f = REPO / path
+    new = f.read_text() if f.is_file() else None
+    if not path.endswith(".py"):
+        return old != (None if new is None else new.strip())
+    return code_of(old) != code_of(new)
+
+
 def changed_since(commit: str | None) -> set[str] | None:
-    """Files under src/ that differ between ``commit`` and the working tree (committed or
-    not, untracked included); None when git does not know the commit."""
+    """Files under src/ whose code differs between ``commit`` and the working tree (committed
+    or not, untracked included; a change to docstrings or comments alone does not count,
+    :func:`code_of`); None when git does not know the commit."""
     if not commit:
         return None
     diff = _git("diff", "--name-only", commit, "--", "src")
     if diff is None:
         return None
     untracked = _git("ls-files", "--others", "--exclude-standard", "--", "src") or ""
-    return {ln for ln in (diff + "\n" + untracked).splitlines() if ln}
+    files = {ln for ln in (diff + "\n" + untracked).splitlines() if ln}
+    return {f for f in files if _code_changed(commit, f)}
 
 
 def staleness(recorded: dict | None, current: dict, deps: set[str] | None = None) -> str | None:
