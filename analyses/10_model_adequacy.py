@@ -196,6 +196,14 @@ def pointprocess_reference(win) -> dict:
     }
 
 
+def fresh(results: dict) -> dict:
+    """A record's results without the models made by code that has changed since (their
+    src/ files, :func:`_common.reusable`): a resumed run recomputes them, and the summary
+    leaves them out, so every figure it gives is this code's."""
+    names = set(make_models()) | {"pointprocess"}
+    return {k: v for k, v in results.items() if k not in names or reusable(v.get("code"), __file__)}
+
+
 def record_job(job) -> dict:
     """Compute (or resume) one record's models; never raises (errors are recorded)."""
     name, folder, models, quick = job
@@ -207,13 +215,6 @@ def record_job(job) -> dict:
     if res.get("settings") != key:
         res = {"settings": key}
     built = make_models()
-    names = set(built) | {"pointprocess"}
-
-    def fresh(results: dict) -> dict:  # without the models made by code since changed
-        return {
-            k: v for k, v in results.items() if k not in names or reusable(v.get("code"), __file__)
-        }
-
     res = fresh(res)  # a stale model is recomputed
     rec = cardiotone.load_record(name, download=False)
     win, k = window_of(rec, quick)
@@ -509,7 +510,9 @@ def main(argv=None):
         else:
             for j in jobs:
                 record_job(j)
-    records = [read_json(folder / f"{n}.json") for n in names if (folder / f"{n}.json").is_file()]
+    records = [
+        fresh(read_json(folder / f"{n}.json")) for n in names if (folder / f"{n}.json").is_file()
+    ]
     failed = {
         r["record"]: {m: r[m]["error"] for m in models if m in r and "error" in r[m]}
         for r in records

@@ -69,11 +69,12 @@ def load(path: Path):
 PROVENANCE = "provenance.json"  # in each output folder: the code that wrote it
 
 
-def run(path: Path, out: Path, quick: bool) -> dict:
-    """Run one script's ``main``; never raises (the failure is recorded). After a successful
-    run, ``out/provenance.json`` records the code state it ran with
-    (:func:`provenance.code_state`: commit, src/ tree, uncommitted src/ changes)."""
-    argv = ["--out", str(out)] + (["--quick"] if quick else [])
+def run(path: Path, out: Path, quick: bool, extra: tuple[str, ...] = ()) -> dict:
+    """Run one script's ``main`` (with the arguments ``extra`` besides ``--out``); never
+    raises (the failure is recorded). After a successful run, ``out/provenance.json``
+    records the code state it ran with (:func:`provenance.code_state`: commit, src/ tree,
+    uncommitted src/ changes)."""
+    argv = ["--out", str(out)] + (["--quick"] if quick else []) + list(extra)
     state = provenance.code_state()
     t0 = time.perf_counter()
     try:
@@ -88,6 +89,7 @@ def run(path: Path, out: Path, quick: bool) -> dict:
         "error": error,
         "wall_s": round(time.perf_counter() - t0, 2),
         "quick": quick,
+        "args": list(extra),
         "finished": datetime.now(UTC).isoformat(timespec="seconds"),
     }
     if status == "ok":
@@ -518,7 +520,7 @@ def write_results(root: Path, results: Path, log: list[dict]) -> str:
         ]
         for r in log:
             err = f" ({r['error']})" if r["error"] else ""
-            mode = "quick" if r["quick"] else "full"
+            mode = ("quick" if r["quick"] else "full") + "".join(f" {a}" for a in r.get("args", ()))
             lines.append(
                 f"| {r['script']} | {r['status']}{err} | {r['wall_s']} | {mode} | {r['finished']} |"
             )
@@ -567,6 +569,12 @@ def main(argv=None):
     p.add_argument("--only", nargs="*", help="script numbers or stems to run (e.g. 01 03)")
     p.add_argument("--out-root", type=Path, default=OUTPUT, help="folder of <stem>/ outputs")
     p.add_argument("--results", type=Path, default=HERE / "RESULTS.md", help="file to write")
+    p.add_argument(
+        "--script-args",
+        default="",
+        help="further arguments for the scripts run, e.g. --only 10 --script-args=--summary-only "
+        "(summarise a resumable analysis' cached results without computing more)",
+    )
     args = p.parse_args(argv)
     root = args.out_root
     root.mkdir(parents=True, exist_ok=True)
@@ -577,7 +585,7 @@ def main(argv=None):
             if args.only and not any(path.stem.startswith(o) for o in args.only):
                 continue
             print(f"== {path.name}", flush=True)
-            entry = run(path, root / path.stem, args.quick)
+            entry = run(path, root / path.stem, args.quick, tuple(args.script_args.split()))
             print(f"   {entry['status']} in {entry['wall_s']} s", flush=True)
             # re-read before writing: another run_all (--only other scripts) may share the log
             log = read_log(log_path) | {path.name: entry}

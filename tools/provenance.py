@@ -3,10 +3,11 @@
 An output (an analysis folder, one benchmark module's section of ``benchmarks/results.md``)
 records the code state it was made with: the commit, the git tree of ``src/`` at that commit,
 and whether ``src/`` had uncommitted changes. It is fresh when no file under ``src/`` that its
-scripts use has changed its code since that commit (committed or not; docstrings and
-comments are not code, :func:`code_of`): the scripts' :func:`dependencies`, the closure of their imports over the source tree. A change elsewhere in
-``src/`` (a tracking module, for an analysis that never imports it) leaves it fresh; a missing
-record, a record made from uncommitted changes, or a commit git does not know makes it stale.
+scripts use has changed its code since that commit (committed or not; docstrings and comments
+are not code, :func:`code_of`): the scripts' :func:`dependencies`, the closure of their
+imports over the source tree. A change elsewhere in ``src/`` (a tracking module, for an
+analysis that never imports it) leaves it fresh; a missing record, a record made from
+uncommitted changes, or a commit git does not know makes it stale.
 A stale output file (or section) carries a banner starting with :data:`STALE_MARK` that names
 the code it came from and the files changed since; ``tests/test_provenance.py`` fails when a
 stale output has no banner (or a fresh one has one).
