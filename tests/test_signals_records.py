@@ -47,7 +47,7 @@ def test_detection_goal(name, goal):
 
 def test_gross_detection_goal():
     """Gross Se and +P over every given annotated record and challenge2014/1003 >= 99.7%
-    (measured 99.80% and 99.74%: 33 FN and 43 FP against 16,292 reference beats)."""
+    (measured 99.85% and 99.74%: 25 FN and 43 FP against 16,292 reference beats)."""
     tp = fn = fp = 0
     for name in ("100", "101", "103", "105", "106", "108", "208"):
         sig, det = _detected(f"mitdb/{name}")
@@ -59,6 +59,64 @@ def test_gross_detection_goal():
     s = score_beats(ref, det.samples, sig.fs, sig.n_samples)
     tp, fn, fp = tp + s.tp, fn + s.fn, fp + s.fp
     assert tp / (tp + fn) >= 0.997 and tp / (tp + fp) >= 0.997, (tp, fn, fp)
+
+
+#: The issue's anchors (Se, +P in %, first lead): wfdb XQRS and NeuroKit2 0.3's default.
+ANCHORS = {
+    "mitdb/100": ((100.0, 100.0), (99.96, 100.0)),
+    "mitdb/105": ((99.84, 98.72), (98.98, 99.41)),
+    "mitdb/106": ((95.61, 100.0), (99.75, 99.55)),
+    "mitdb/108": ((94.54, 86.77), (89.26, 90.03)),
+    "mitdb/208": ((92.44, 99.78), (99.69, 99.86)),
+}
+
+
+@pytest.mark.parametrize(
+    ("name", "which"),
+    [
+        (n, w)
+        if (n, w) not in {("mitdb/106", "+P"), ("mitdb/208", "+P")}
+        else pytest.param(
+            n,
+            w,
+            marks=_short(
+                "106: 1 FP (XQRS 0); 208: 5 FP (NeuroKit2 4), an isolated QRS-like artifact "
+                "the expert marks '|' at 905 s and three detections in 1272-1274 s, a stretch "
+                "the expert marks as noise"
+            ),
+        )
+        for n in ANCHORS
+        for w in ("Se", "+P")
+    ],
+)
+def test_no_worse_than_either_anchor(name, which):
+    """The consensus is at least as good as each anchor, record by record."""
+    sig, det = _detected(name)
+    ref, _ = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
+    s = score_beats(ref, det.samples, sig.fs, sig.n_samples)
+    k = 0 if which == "Se" else 1
+    ours = round(100 * (s.se, s.ppv)[k], 2)
+    assert all(ours >= a[k] for a in ANCHORS[name]), (ours, ANCHORS[name])
+
+
+def test_sinus_beats_after_tall_ventricular_beats_are_searched_back():
+    """mitdb 208, 205-213 s: after tall V beats, the narrow sinus beats a third of the usual
+    height on MLII were taken by two of its six detectors and rejected by the vote (0 of the
+    6 found before the shape-confirmed search-back, 3 with it); in 106's compensatory pauses,
+    flat on MLII, nothing is added (the baseline at 1670.5 s, and 1724.0 and 1768.7 s, a
+    shape within the sinus beats' fence on one lead only or an apex 0.02-0.08 of theirs)."""
+    import numpy as np
+
+    sig, det = _detected("mitdb/208")
+    ref, sym = reference_beats(sig.annotations["sample"], sig.annotations["symbol"])
+    tol = 0.15 * sig.fs
+    missed = (207.21, 208.92, 209.46, 210.6, 211.14, 211.68)  # by the vote's search-back
+    run = [r for r in ref[sym == "N"] if min(abs(r / sig.fs - t) for t in missed) < 0.02]
+    found = [np.abs(det.samples - r).min() <= tol for r in run]
+    assert len(run) == 6 and sum(found) >= 3, found
+    sig, det = _detected("mitdb/106")
+    for t in (1670.54, 1723.97, 1768.7):
+        assert np.abs(det.times - t).min() > 0.15, t
 
 
 @pytest.mark.parametrize(

@@ -29,7 +29,10 @@ finder), moved back by their median delay after the R wave. Then:
    artifact that took the detectors hides the beat 250-300 ms after it behind their own
    refractory periods; once the search-back has found that beat, the artifact splits a
    normal interval (mitdb 105's noise);
-8. each beat moves to where the sinus template matches its QRS, where two leads' matches
+8. an interval still over 1.3 local medians is searched for a rejected cluster whose QRS is
+   like the sinus beats' on every lead, in shape and size (``_sinus_search_back``: small
+   sinus beats after tall ventricular ones, which the detectors' adaptive thresholds miss);
+9. each beat moves to where the sinus template matches its QRS, where two leads' matches
    agree on a place over 10 ms from its apex (on mitdb 105, sinus beats whose apex noise
    had moved; see ``ectopic.fiducials``), before the intervals are classed.
 
@@ -58,6 +61,7 @@ from .vote import (
     RIVAL_RHYTHM,
     RIVAL_S,
     RIVAL_VOTE,
+    SEARCH_BACK_LONG,
     VOTE_POWER,
     _drop_extra,
     _lead_votes,
@@ -83,6 +87,9 @@ CLUSTER_S = 0.06
 MATCH_S = 0.15
 REFRACTORY_S = 0.25
 SEARCH_BACK_PASSES = 8
+#: A beat searched back by its shape has an apex at least this share of the sinus beats' on
+#: every lead (:func:`_sinus_search_back`).
+SINUS_SEARCH_BACK_SIZE = 0.12
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,6 +334,57 @@ def _apex_size(leads, at, beats, half):
     return out
 
 
+def _sinus_search_back(beats, frac, clusters, own, spare, fs, leads, half):
+    """Add back, into an interval over SEARCH_BACK_LONG local medians (at least 0.3 of the
+    median from both ends), a rejected cluster some detector took (of ``clusters``, where
+    ``spare``; its vote the best lead's, of ``own``, :func:`vote._lead_votes`) whose QRS is
+    like the sinus beats' on every lead: its template distance (``ectopic.template_distance``)
+    under FENCE_IQR on each lead, and its apex (largest |y| within +-``half``) at least
+    SINUS_SEARCH_BACK_SIZE of the sinus beats' on each; per interval and pass the candidate
+    most like them, one pass after another while beats are added.
+
+    The vote's search-back (``vote._search_back``) asks most of one lead's detectors to have
+    taken the cluster. After a tall ventricular beat, detectors with adaptive thresholds miss
+    the small sinus beats that follow (mitdb 208, 207-212 s: six narrow N beats a third the
+    height of the usual on MLII, taken by two of its six detectors). Their shape is what
+    tells them from T waves, noise and baseline, which a detector's vote does not: a T wave
+    or a flat stretch in a pause is unlike the sinus QRS on some lead, or far smaller on one
+    (mitdb 106's compensatory pauses, 0.02-0.08 of the sinus apex on MLII)."""
+    beats = np.asarray(beats, dtype=np.int64)
+    for _ in range(SEARCH_BACK_PASSES):
+        if beats.size < 5:
+            break
+        rr = np.diff(beats)
+        med = _ectopic._local_median(rr.astype(float))
+        c = clusters[spare & ~np.isin(clusters, beats)]
+        j = np.searchsorted(beats, c) - 1
+        ok = (j >= 0) & (j < rr.size)
+        j, c = j[ok], c[ok]
+        m = med[j]
+        fit = (rr[j] > SEARCH_BACK_LONG * m) & (c - beats[j] > 0.3 * m)
+        fit &= beats[j + 1] - c > 0.3 * m
+        if not fit.any():
+            break
+        j, c = j[fit], c[fit]
+        timing = _ectopic.timing_classes(beats, fs)["ectopic_beat"]
+        sinus = beats[_ectopic.sinus_template_beats(beats, fs, timing_ectopic=timing)]
+        at = np.union1d(beats, c)
+        t_at = np.isin(at, sinus)
+        corr, jitter = _ectopic.template_correlation(at, leads, fs, template=t_at)
+        z = _ectopic.template_distance(corr, jitter, t_at)[0][:, np.searchsorted(at, c)]
+        size = _apex_size(leads, at, sinus, half)[np.searchsorted(at, c)]
+        like = (z < _ectopic.FENCE_IQR).all(axis=0) & (size >= SINUS_SEARCH_BACK_SIZE).all(axis=1)
+        score = np.where(like, z.max(axis=0), np.inf)
+        add = [c[i][np.argmin(score[i])] for i in (j == jj for jj in np.unique(j[like]))]
+        if not add:
+            break
+        votes = own[np.searchsorted(clusters, add)].max(axis=1)
+        beats, frac = np.r_[beats, add], np.r_[frac, votes]
+        o = np.argsort(beats, kind="stable")
+        beats, frac = beats[o], frac[o]
+    return beats, frac
+
+
 # --------------------------------------------------------------------------------------------
 # consensus
 # --------------------------------------------------------------------------------------------
@@ -460,6 +518,10 @@ def detect_beats(
         if beats.size == n_before:
             break
     beats, frac = _drop_extra(beats, frac, _lone(beats, clusters, own))
+    spare = ~noisy_win[np.minimum(clusters // win, n_win - 1)]
+    beats, frac = _sinus_search_back(
+        beats, frac, clusters, own, spare, fs_, [cleaned[i] for i in leads], half
+    )
     noise = _segments(noisy_win, win, n, fs_)
     beats = _ectopic.fiducials(beats, fs_, [cleaned[i] for i in leads], reach_s=MATCH_S)
     classes, reasons = _ectopic.classify(beats, fs_, [cleaned[i] for i in leads], noise=noise)
