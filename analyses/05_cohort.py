@@ -238,6 +238,17 @@ def claim(lock: Path) -> bool:
     return True
 
 
+def without_stale(res: dict) -> dict:
+    """A record's results without the parts made by code that has changed since (their src/
+    files, :func:`_common.reusable`), and without the feedback part where the window fit it
+    is compared with (by its pointwise LOO terms) is stale: a resumed run recomputes them,
+    and the summary leaves them out, so every figure it gives is this code's."""
+    stale = {p for p in PARTS if p in res and not reusable(res[p].get("code"), __file__)}
+    if "window" in stale:
+        stale.add("feedback")
+    return {k: v for k, v in res.items() if k not in stale}
+
+
 def record_job(job) -> dict:
     """Compute (or resume) one record's results; never raises."""
     name, folder, key, parts, cache = job
@@ -249,11 +260,7 @@ def record_job(job) -> dict:
     res = read_json(path) if path.is_file() else {}
     if res.get("settings") != key:
         res = {"settings": key}
-    stale = [p for p in PARTS if p in res and not reusable(res[p].get("code"), __file__)]
-    if "window" in stale and "feedback" in res and "feedback" not in stale:
-        stale.append("feedback")  # compared with the window fit's pointwise LOO terms
-    for part in stale:  # made by code whose change could alter it: recomputed
-        del res[part]
+    res = without_stale(res)  # parts made by code whose change could alter them: recomputed
     loo = cache / f"{name}_constant_loo.npz"
     if "window" in res and "feedback" not in res and "feedback" in parts and not loo.is_file():
         del res["window"]  # its pointwise LOO terms (a cache, not committed) are gone: redone
@@ -276,9 +283,8 @@ def record_job(job) -> dict:
                 value["code"] = code_stamp()
                 # merge into the file as it is now: other runners may have added parts
                 now = read_json(path) if path.is_file() else {}
-                now = now if now.get("settings") == key else {}
-                for k in ("error", *stale):  # not what this run found stale on the disk
-                    now.pop(k, None)
+                now = without_stale(now) if now.get("settings") == key else {}
+                now.pop("error", None)
                 res = {**res, **now, part: value}
                 write_json(path, res)
             finally:
@@ -493,7 +499,7 @@ def main(argv=None):
     wall = time.perf_counter() - t0
     # re-read: concurrent runs of this script may have added parts to the same records
     results = [read_json(folder / f"{n}.json") for n in names if (folder / f"{n}.json").is_file()]
-    results = [r for r in results if r.get("settings") == key]  # not other settings' leftovers
+    results = [without_stale(r) for r in results if r.get("settings") == key]  # not leftovers
     if not args.no_summary:
         summarise(results, args, wall)
 
@@ -513,7 +519,9 @@ def summarise(results, args, wall):
             # wall_s: the constant fit's
             row.update({k: v for k, v in fb.items() if k not in ("wall_s", "code")})
             rows.append(row)
-        if not rows:
+        if not rows:  # no table from an earlier run's (other code's) results is left behind
+            for ext in (".csv", ".md"):
+                (args.out / f"records_{part}{ext}").unlink(missing_ok=True)
             continue
         df = pd.DataFrame(rows).sort_values("record")
         rows_by_window[part] = df
@@ -531,6 +539,8 @@ def summarise(results, args, wall):
         )
         effects += group_effects(df, part, n_boot)
     etab = pd.DataFrame(effects)
+    for stale in ("group_effects.csv", "group_effects.md", "groups.png"):
+        (args.out / stale).unlink(missing_ok=True)  # rewritten below where there are effects
     if len(etab):
         write_table(
             etab.drop(columns=["label"]),
