@@ -136,7 +136,7 @@ def test_sinus_beats_after_tall_ventricular_beats_are_searched_back():
         pytest.param(
             "mitdb/108",
             marks=_short(
-                "N-N wrongly excluded 3.93% > 1% (66 intervals): most are timing flags on "
+                "N-N wrongly excluded 3.92% > 1% (66 intervals): most are timing flags on "
                 "rhythm jumps (the beats match the template where placed)"
             ),
         ),
