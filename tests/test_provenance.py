@@ -208,6 +208,50 @@ def test_analysis_runs_record_their_code(tmp_path):
     assert {k: rec[k] for k in CURRENT} == CURRENT and rec["quick"] is True
 
 
+def test_run_passes_script_args_and_logs_them(tmp_path):
+    """``run_all --script-args`` reaches the script's argv after ``--out`` and is logged."""
+    run_all = _run_all()
+    script = tmp_path / "99_probe.py"
+    script.write_text(
+        "import json, pathlib\n"
+        "def main(argv):\n"
+        "    pathlib.Path(argv[1] + '.argv.json').write_text(json.dumps(argv))\n"
+    )
+    out = tmp_path / "out"
+    out.mkdir()
+    entry = run_all.run(script, out, quick=False, extra=("--summary-only",))
+    assert entry["status"] == "ok" and entry["args"] == ["--summary-only"]
+    assert json.loads((tmp_path / "out.argv.json").read_text()) == [
+        "--out",
+        str(out),
+        "--summary-only",
+    ]
+
+
+@in_git
+def test_summaries_leave_out_what_changed_code_made():
+    """The summaries of 05 and 10 count only the cached results made by the code now (as a
+    resumed run recomputes the others): a part or model stamped by unknown code is left out,
+    and 05's feedback part goes with a stale window fit (it is compared by its LOO terms)."""
+    run_all = _run_all()
+    cohort = run_all.load(REPO / "analyses" / "05_cohort.py")
+    common = sys.modules["_common"]
+    old = {"commit": "0" * 40, "src_tree": "t-old", "src_dirty": False}
+    now = common.code_stamp()
+    res = {
+        "record": "x",
+        "fractal": {"code": now},
+        "window": {"code": old},
+        "feedback": {"code": now},
+    }
+    assert set(cohort.without_stale(res)) == {"record", "fractal"}
+    res["window"] = {"code": now}
+    assert set(cohort.without_stale(res)) == set(res)
+    adequacy = run_all.load(REPO / "analyses" / "10_model_adequacy.py")
+    res = {"record": "x", "constant": {"code": now}, "igar9": {"code": old}, "pointprocess": {}}
+    assert set(adequacy.fresh(res)) == {"record", "constant"}
+
+
 @in_git
 def test_a_resumed_analysis_recomputes_what_changed_code_made(tmp_path):
     """05_cohort's resume keeps a cached part made by the current src/ and recomputes one
