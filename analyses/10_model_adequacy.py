@@ -513,6 +513,8 @@ def main(argv=None):
     records = [
         fresh(read_json(folder / f"{n}.json")) for n in names if (folder / f"{n}.json").is_file()
     ]
+    fitted = set(make_models()) | {"pointprocess"}
+    records = [r for r in records if fitted & set(r)]  # windows with a model of this code
     failed = {
         r["record"]: {m: r[m]["error"] for m in models if m in r and "error" in r[m]}
         for r in records
