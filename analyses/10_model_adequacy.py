@@ -36,6 +36,7 @@ run covers both groups. The summary states how many windows each figure covers.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import time
@@ -196,12 +197,18 @@ def pointprocess_reference(win) -> dict:
     }
 
 
+@functools.cache
+def result_keys() -> frozenset[str]:
+    """The keys of a record's results that are models' (the study's and pointprocess)."""
+    return frozenset(make_models()) | {"pointprocess"}
+
+
 def fresh(results: dict) -> dict:
     """A record's results without the models made by code that has changed since (their
     src/ files, :func:`_common.reusable`): a resumed run recomputes them, and the summary
     leaves them out, so every figure it gives is this code's."""
-    names = set(make_models()) | {"pointprocess"}
-    return {k: v for k, v in results.items() if k not in names or reusable(v.get("code"), __file__)}
+    keys = result_keys()
+    return {k: v for k, v in results.items() if k not in keys or reusable(v.get("code"), __file__)}
 
 
 def record_job(job) -> dict:
@@ -513,8 +520,7 @@ def main(argv=None):
     records = [
         fresh(read_json(folder / f"{n}.json")) for n in names if (folder / f"{n}.json").is_file()
     ]
-    fitted = set(make_models()) | {"pointprocess"}
-    records = [r for r in records if fitted & set(r)]  # windows with a model of this code
+    records = [r for r in records if result_keys() & set(r)]  # windows with a model of this code
     failed = {
         r["record"]: {m: r[m]["error"] for m in models if m in r and "error" in r[m]}
         for r in records

@@ -61,9 +61,10 @@ from .vote import (
     RIVAL_RHYTHM,
     RIVAL_S,
     RIVAL_VOTE,
-    SEARCH_BACK_LONG,
     VOTE_POWER,
     _drop_extra,
+    _in_long_intervals,
+    _insert,
     _lead_votes,
     _lone,
     _placing,
@@ -335,8 +336,8 @@ def _apex_size(leads, at, beats, half):
 
 
 def _sinus_search_back(beats, frac, clusters, own, spare, fs, leads, half):
-    """Add back, into an interval over SEARCH_BACK_LONG local medians (at least 0.3 of the
-    median from both ends), a rejected cluster some detector took (of ``clusters``, where
+    """Add back, into an interval too long for the rhythm (``vote._in_long_intervals``, as
+    the vote's search-back), a rejected cluster some detector took (of ``clusters``, where
     ``spare``; its vote the best lead's, of ``own``, :func:`vote._lead_votes`) whose QRS is
     like the sinus beats' on every lead: its template distance (``ectopic.template_distance``)
     under FENCE_IQR on each lead, and its apex (largest |y| within +-``half``) at least
@@ -351,37 +352,27 @@ def _sinus_search_back(beats, frac, clusters, own, spare, fs, leads, half):
     or a flat stretch in a pause is unlike the sinus QRS on some lead, or far smaller on one
     (mitdb 106's compensatory pauses, 0.02-0.08 of the sinus apex on MLII)."""
     beats = np.asarray(beats, dtype=np.int64)
+    cands = clusters[spare]
     for _ in range(SEARCH_BACK_PASSES):
         if beats.size < 5:
             break
-        rr = np.diff(beats)
-        med = _ectopic._local_median(rr.astype(float))
-        c = clusters[spare & ~np.isin(clusters, beats)]
-        j = np.searchsorted(beats, c) - 1
-        ok = (j >= 0) & (j < rr.size)
-        j, c = j[ok], c[ok]
-        m = med[j]
-        fit = (rr[j] > SEARCH_BACK_LONG * m) & (c - beats[j] > 0.3 * m)
-        fit &= beats[j + 1] - c > 0.3 * m
-        if not fit.any():
+        idx, j = _in_long_intervals(beats, cands)
+        if not idx.size:
             break
-        j, c = j[fit], c[fit]
+        c = cands[idx]
         timing = _ectopic.timing_classes(beats, fs)["ectopic_beat"]
         sinus = beats[_ectopic.sinus_template_beats(beats, fs, timing_ectopic=timing)]
         at = np.union1d(beats, c)
-        t_at = np.isin(at, sinus)
+        t_at, at_c = np.isin(at, sinus), np.searchsorted(at, c)
         corr, jitter = _ectopic.template_correlation(at, leads, fs, template=t_at)
-        z = _ectopic.template_distance(corr, jitter, t_at)[0][:, np.searchsorted(at, c)]
-        size = _apex_size(leads, at, sinus, half)[np.searchsorted(at, c)]
+        z = _ectopic.template_distance(corr, jitter, t_at)[0][:, at_c]
+        size = _apex_size(leads, at, sinus, half)[at_c]
         like = (z < _ectopic.FENCE_IQR).all(axis=0) & (size >= SINUS_SEARCH_BACK_SIZE).all(axis=1)
         score = np.where(like, z.max(axis=0), np.inf)
         add = [c[i][np.argmin(score[i])] for i in (j == jj for jj in np.unique(j[like]))]
         if not add:
             break
-        votes = own[np.searchsorted(clusters, add)].max(axis=1)
-        beats, frac = np.r_[beats, add], np.r_[frac, votes]
-        o = np.argsort(beats, kind="stable")
-        beats, frac = beats[o], frac[o]
+        beats, frac = _insert(beats, frac, add, own[np.searchsorted(clusters, add)].max(axis=1))
     return beats, frac
 
 

@@ -276,6 +276,27 @@ def _rivals(beats, frac, clusters, own, size, eligible, fs):
     return b[o], f[o]
 
 
+def _in_long_intervals(beats, cands):
+    """The candidates (indices into ``cands``, in order; beats already taken left out) that lie
+    inside an interval of ``beats`` over SEARCH_BACK_LONG times the local median, at least 0.3
+    of the median from both ends, and the index j of that interval (beats[j], beats[j + 1])."""
+    idx = np.flatnonzero(~np.isin(cands, beats))
+    j = np.searchsorted(beats, cands[idx]) - 1
+    ok = (j >= 0) & (j < beats.size - 1)
+    idx, j = idx[ok], j[ok]
+    c, m = cands[idx], _local_median(beats)[j]
+    fit = (beats[j + 1] - beats[j] > SEARCH_BACK_LONG * m) & (c - beats[j] > 0.3 * m)
+    fit &= beats[j + 1] - c > 0.3 * m
+    return idx[fit], j[fit]
+
+
+def _insert(beats, frac, add, add_frac):
+    """``beats`` and their votes with the beats ``add`` (votes ``add_frac``) put in order."""
+    b, f = np.r_[beats, add], np.r_[frac, add_frac]
+    o = np.argsort(b, kind="stable")
+    return b[o], f[o]
+
+
 def _search_back(beats, frac, spare, spare_frac):
     """Add back a rejected cluster of :func:`_vote_rest` lying inside an interval over
     SEARCH_BACK_LONG times the local median, at least 0.3 of the median from both ends (a
@@ -283,30 +304,15 @@ def _search_back(beats, frac, spare, spare_frac):
     best-voted first."""
     if beats.size < 5 or spare.size == 0:
         return beats, frac
-    fresh = ~np.isin(spare, beats)
-    spare, spare_frac = spare[fresh], spare_frac[fresh]
-    med = _local_median(beats)
-    j = np.searchsorted(beats, spare) - 1
-    ok = (j >= 0) & (j < beats.size - 1)
-    j, spare, spare_frac = j[ok], spare[ok], spare_frac[ok]
-    rr = beats[j + 1] - beats[j]
-    m = med[j]
-    fit = (
-        (rr > SEARCH_BACK_LONG * m)
-        & (spare - beats[j] > 0.3 * m)
-        & (beats[j + 1] - spare > 0.3 * m)
-    )
-    if not fit.any():
+    idx, j = _in_long_intervals(beats, spare)
+    if not idx.size:
         return beats, frac
-    order = np.argsort(-spare_frac[fit], kind="stable")
+    order = np.argsort(-spare_frac[idx], kind="stable")
     add, add_f, used = [], [], set()
-    for s_, f_, jj in zip(spare[fit][order], spare_frac[fit][order], j[fit][order], strict=True):
+    for s_, f_, jj in zip(spare[idx][order], spare_frac[idx][order], j[order], strict=True):
         if jj in used:
             continue
         used.add(jj)
         add.append(s_)
         add_f.append(f_)
-    b = np.r_[beats, add]
-    f = np.r_[frac, add_f]
-    o = np.argsort(b, kind="stable")
-    return b[o], f[o]
+    return _insert(beats, frac, add, add_f)
