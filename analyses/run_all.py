@@ -45,11 +45,8 @@ def scripts() -> list[Path]:
 def run_order(paths: list[Path]) -> list[Path]:
     """Numeric order, except that a script declaring ``RUN_AFTER = "<stem>"`` (a module-level
     line) runs right after that script, whose outputs it reads."""
-    after = {}
-    for p in paths:
-        for line in p.read_text().splitlines():
-            if line.startswith("RUN_AFTER = "):
-                after[p] = line.split("=", 1)[1].strip().strip("\"'")
+    after = {p: provenance.run_after(p) for p in paths}
+    after = {p: stem for p, stem in after.items() if stem is not None}
     order = [p for p in paths if p not in after]
     for p, stem in after.items():
         idx = next((i for i, q in enumerate(order) if q.stem == stem), len(order) - 1)

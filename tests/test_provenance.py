@@ -76,6 +76,13 @@ def test_dependencies_follow_imports_and_nothing_else(tmp_path):
     assert "src/cardiotone/models/history.py" in provenance.dependencies([script])
     script.write_text("from cardiotone import models\nm = models.HistoryRates()\n")
     assert "src/cardiotone/models/history.py" in provenance.dependencies([script])
+    # a script that uses another's code or outputs (RUN_AFTER, loaded by path) depends on it
+    (tmp_path / "10_other.py").write_text("import cardiotone.tracking\n")
+    script.write_text('RUN_AFTER = "10_other"\nimport cardiotone.signals.detect\n')
+    deps = provenance.dependencies([script])
+    assert {"src/cardiotone/tracking.py", "src/cardiotone/signals/detect.py"} <= deps
+    script.write_text("import cardiotone.signals.detect\n")
+    assert "src/cardiotone/tracking.py" not in provenance.dependencies([script])
 
 
 def test_docstrings_and_comments_are_not_code():

@@ -147,10 +147,20 @@ def _imports(path: Path, module: str | None, lazy: dict[str, dict[str, str]]) ->
     return names
 
 
+def run_after(path: Path) -> str | None:
+    """The stem a script declares with a module-level ``RUN_AFTER = "<stem>"`` line: the
+    script in its folder whose outputs (or code, loaded by path) it uses; None without one."""
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("RUN_AFTER = "):
+            return line.split("=", 1)[1].strip().strip("\"'")
+    return None
+
+
 def dependencies(scripts: Iterable[Path]) -> set[str]:
     """The files under src/ (repo-relative posix paths) that ``scripts`` use: the closure of
     their imports over the source tree, following the scripts' own helper modules in their
-    folder (``_common``, ``_harness``) and every package ``__init__`` on the way (a file under
+    folder (``_common``, ``_harness``), the script named by their ``RUN_AFTER`` (:func:`run_after`:
+    its outputs are made by its code) and every package ``__init__`` on the way (a file under
     src/ given as a script counts with its imports). Static, so it over-counts a little (an
     import in a branch never taken), never under-counts a static import."""
     lazy = _lazy_tables()
@@ -169,6 +179,9 @@ def dependencies(scripts: Iterable[Path]) -> set[str]:
         if path.is_relative_to(SRC):
             out.add(path.relative_to(REPO).as_posix())
         found = _imports(path, module, lazy)
+        before = run_after(path) if module is None and path.suffix == ".py" else None
+        if before is not None and (path.parent / f"{before}.py").is_file():
+            todo.append((path.parent / f"{before}.py", None))
         for name in found:
             parts = name.split(".")
             if parts[0] != "cardiotone":
