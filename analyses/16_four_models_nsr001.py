@@ -10,8 +10,9 @@ FeedbackRates, the default race with history HistoryRates() and InverseGaussianA
   emcee run of the default race on it is beyond the budget of an analysis (its kernel costs
   about 0.3 us per interval and row, so ~1e6 posterior evaluations take ~10 CPU-h), so this
   part is a maximum a posteriori (MAP) fit under the default priors, not a posterior: a local
-  search (Nelder-Mead, then BFGS on central differences from its end, then a Nelder-Mead
-  restart from the better end, whose gain is recorded as the search's convergence check)
+  search (Nelder-Mead, then BFGS on central differences from its end, then Nelder-Mead
+  restarts from the best end until one gains less than RESTART_TOL nats, at most MAX_RESTARTS;
+  the last gain is recorded as the search's convergence check)
   in the priors' unconstrained coordinates, started from the window's posterior medians (for
   HistoryRates the thresholds moved by sum(a) times the change of center, which gives the same
   shifted thresholds). At the MAP: log-likelihood on the intervals every model models, AIC and
@@ -66,6 +67,8 @@ LABEL = {
 PPC_STATS = ("sdnn", "rmssd", "hurst_rs", "dfa_alpha1", "dfa_alpha2")
 REPLICATES = 20
 TONES = ("lam_sym", "lam_int", "lam_vag", "P_vag", "jitter", "a_sum")
+RESTART_TOL = 1.0  # nats: Nelder-Mead restarts until the last one gains less
+MAX_RESTARTS = 20
 QUICK_BEATS = 3000  # quick: the "whole record" is the first 3000 intervals
 
 
@@ -105,7 +108,7 @@ def start_point(model, medians: dict, window_center) -> np.ndarray:
 
 
 def map_fit(model, data, theta0, quick: bool) -> dict:
-    """The MAP by Nelder-Mead, BFGS and a Nelder-Mead restart, in unconstrained coordinates."""
+    """The MAP by Nelder-Mead, BFGS and Nelder-Mead restarts, in unconstrained coordinates."""
     from scipy.optimize import minimize
 
     from cardiotone._mcmc import LogPosterior
@@ -139,12 +142,13 @@ def map_fit(model, data, theta0, quick: bool) -> dict:
     )
     bfgs = minimize(energy, first.x, method="BFGS", jac="3-point",
                     options={"maxiter": 10 if quick else 500})  # fmt: skip
-    ends = [first, bfgs]
-    last = min(ends, key=lambda r: r.fun)
-    again = minimize(
-        energy, last.x, method="Nelder-Mead", options={**nm, "maxfev": (10 if quick else 100) * nd}
-    )
-    best = min([*ends, again], key=lambda r: r.fun)
+    best = min((first, bfgs), key=lambda r: r.fun)
+    gain, rounds = np.inf, 0
+    while gain > RESTART_TOL and rounds < (1 if quick else MAX_RESTARTS):  # NM restarts
+        again = minimize(energy, best.x, method="Nelder-Mead",
+                         options={**nm, "maxfev": (10 if quick else 100) * nd})  # fmt: skip
+        gain, rounds = max(best.fun - again.fun, 0.0), rounds + 1
+        best = again if again.fun < best.fun else best
     theta = pri.from_unconstrained(np.asarray(best.x)[None])[0][0]
     return {
         "theta": dict(zip(model.param_names, map(float, theta), strict=True)),
@@ -153,7 +157,8 @@ def map_fit(model, data, theta0, quick: bool) -> dict:
         "nelder_mead": float(-first.fun),
         "bfgs": float(-bfgs.fun),
         "bfgs_message": str(bfgs.message),
-        "restart_gain": float(last.fun - again.fun),
+        "restarts": rounds,
+        "restart_gain": float(gain),
         "evaluations": int(evals[0]),
     }
 
@@ -312,9 +317,9 @@ def main(argv=None) -> int:
         args.out,
         "map24h",
         f"{RECORD}, whole cleaned record ({n_common} intervals that every model models): MAP "
-        "under the default priors (Nelder-Mead, BFGS, Nelder-Mead restart, from the window's "
-        "posterior medians; a local optimum, not a posterior; restart_gain: what the restart "
-        "still gained, nats). loglik on the common intervals; AIC = 2k "
+        "under the default priors (Nelder-Mead, BFGS, Nelder-Mead restarts, from the window's "
+        "posterior medians; a local optimum, not a posterior; restart_gain: what the last "
+        "Nelder-Mead restart still gained, nats). loglik on the common intervals; AIC = 2k "
         "- 2 loglik, BIC = k log M - 2 loglik; KS distance of the randomised PIT at the MAP "
         "against 1.36/sqrt(M); lag-1 ACF of Phi^-1(u) against 1.96/sqrt(M) and the number of "
         f"lags 1-20 outside it; plug-in predictive two-sided mid-p over {REPLICATES} records "
