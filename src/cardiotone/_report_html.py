@@ -354,7 +354,18 @@ def page(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
         ("figures", "Figures", _figures(images)),
         ("repro", "Reproducibility", _repro(content["reproducibility"])),
     ]
-    nav = " ".join(f'<a href="#{sid}">{_e(title)}</a>' for sid, title, _ in sections)
+    return document(
+        content["title"],
+        content["created"],
+        "Rates (tones) in spikes/s, times in ms unless stated.",
+        sections,
+    )
+
+
+def document(title: str, created: str, units: str, sections) -> str:
+    """An HTML page: title, creation note with ``units``, a navigation bar and one
+    ``<section>`` per (id, heading, body HTML) of ``sections``."""
+    nav = " ".join(f'<a href="#{sid}">{_e(head)}</a>' for sid, head, _ in sections)
     body = "\n".join(
         f'<section id="{sid}"><h2>{_e(t)}</h2>\n{b}</section>' for sid, t, b in sections
     )
@@ -362,8 +373,7 @@ def page(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         '<link rel="icon" href="data:,">'
-        f"<title>{_e(content['title'])}</title><style>{_CSS}</style></head><body>\n"
-        f'<h1>{_e(content["title"])}</h1>\n<p class="note">Created {_e(content["created"])} '
-        "by cardiotone. Rates (tones) in spikes/s, times in ms unless stated.</p>\n"
-        f"<nav>{nav}</nav>\n{body}\n</body></html>\n"
+        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>\n"
+        f'<h1>{_e(title)}</h1>\n<p class="note">Created {_e(created)} by cardiotone. {units}'
+        f"</p>\n<nav>{nav}</nav>\n{body}\n</body></html>\n"
     )

@@ -355,7 +355,7 @@ _CAPTIONS = {
 
 
 def _html(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
-    from ._report_html import _CSS, _e, _table
+    from ._report_html import _e, _table, document
 
     night, seg, ident = content["night_band"], content["segment_ks"], content["identification"]
     fill = {
@@ -450,18 +450,11 @@ def _html(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
             f"{_e(content['cardiotone'])}; {_e(versions)}.</p>",
         ),
     ]
-    nav = " ".join(f'<a href="#{sid}">{_e(title)}</a>' for sid, title, _ in sections)
-    body = "\n".join(
-        f'<section id="{sid}"><h2>{_e(t)}</h2>\n{b}</section>' for sid, t, b in sections
-    )
-    return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        '<link rel="icon" href="data:,">'
-        f"<title>{_e(content['title'])}</title><style>{_CSS}</style></head><body>\n"
-        f'<h1>{_e(content["title"])}</h1>\n<p class="note">Created {_e(content["created"])} '
-        "by cardiotone. Rates in spikes/s, times in ms, time axis in hours since the series "
-        f"start.</p>\n<nav>{nav}</nav>\n{body}\n</body></html>\n"
+    return document(
+        content["title"],
+        content["created"],
+        "Rates in spikes/s, times in ms, time axis in hours since the series start.",
+        sections,
     )
 
 
