@@ -9,19 +9,24 @@ FeedbackRates, the default race with history HistoryRates() and InverseGaussianA
 - ``24h``: every model on the whole cleaned record (about 106 000 intervals). A converged
   emcee run of the default race on it is beyond the budget of an analysis (its kernel costs
   about 0.3 us per interval and row, so ~1e6 posterior evaluations take ~10 CPU-h), so this
-  part is a maximum a posteriori (MAP) fit under the default priors, not a posterior: a local
-  search (Nelder-Mead, then BFGS on central differences from its end, then Nelder-Mead
-  restarts from the best end until one gains less than RESTART_TOL nats, at most MAX_RESTARTS;
-  the last gain is recorded as the search's convergence check)
-  in the priors' unconstrained coordinates, started from the window's posterior medians (for
-  HistoryRates the thresholds moved by sum(a) times the change of center, which gives the same
-  shifted thresholds). At the MAP: log-likelihood on the intervals every model models, AIC and
-  BIC, the KS distance of the randomised PIT against 1.36/sqrt(M), the ACF of Phi^-1(u) at
-  lags 1-20 against 1.96/sqrt(M), and plug-in predictive p-values (two-sided mid-p) of SDNN,
-  RMSSD, R/S Hurst, DFA alpha_1 and alpha_2 over ``REPLICATES`` records simulated at the MAP
-  (each continuing the observed record, rounded to 1/128 s). Plug-in p-values ignore the
-  parameters' uncertainty, which over 106 000 intervals is small beside the predictive spread.
-  For constant and feedback, analysis 09 has the 24 h posteriors.
+  part is a maximum a posteriori (MAP) fit under the default priors, not a posterior. The
+  race's likelihood is multimodal, so the search starts from several points: the window's
+  posterior medians (for HistoryRates the thresholds moved by sum(a) times the change of
+  center, which gives the same shifted thresholds) and the posterior modes
+  (``_mcmc.find_mode``) of START_WINDOWS windows of 1000 intervals spread over the record,
+  and for the models of WHOLE_SEARCH the mode search over the whole record itself. A
+  Nelder-Mead screening from each (SCREEN_EVALS evaluations per parameter); from the POLISHED
+  best ends BFGS on central differences, then Nelder-Mead restarts until one gains less than
+  RESTART_TOL nats (at most MAX_RESTARTS; the last gain is recorded as the search's
+  convergence check); the best end is the MAP. All in the priors' unconstrained coordinates.
+  For ConstantRates and FeedbackRates analysis 09 has the 24 h posteriors; the MAP's log
+  posterior can be compared with theirs. At the MAP: log-likelihood on the intervals every
+  model models, AIC and BIC, the KS distance of the randomised PIT against 1.36/sqrt(M), the
+  ACF of Phi^-1(u) at lags 1-20 against 1.96/sqrt(M), and plug-in predictive p-values
+  (two-sided mid-p) of SDNN, RMSSD, R/S Hurst, DFA alpha_1 and alpha_2 over ``REPLICATES``
+  records simulated at the MAP (each continuing the observed record, rounded to 1/128 s).
+  Plug-in p-values ignore the parameters' uncertainty, which over 106 000 intervals is small
+  beside the predictive spread.
 
 The MAP fits are cached in ``map24h/<model>.json`` with the code that made them, so a run
 resumes. Writes ``window.csv/.md``, ``map24h.csv/.md``, ``tones.csv/.md``, ``acf24h.png`` and
@@ -67,6 +72,13 @@ LABEL = {
 PPC_STATS = ("sdnn", "rmssd", "hurst_rs", "dfa_alpha1", "dfa_alpha2")
 REPLICATES = 20
 TONES = ("lam_sym", "lam_int", "lam_vag", "P_vag", "jitter", "a_sum")
+START_WINDOWS = 4  # windows over the record whose posterior modes start the 24 h search
+#: Models whose whole-record mode search (differential evolution over ~25 000 posterior
+#: evaluations) is affordable: a grouped (constant) or 3 ms per-row (feedback) likelihood;
+#: the race with history and IG-AR cost 34 and 15 ms per row on 106 000 intervals (4 and 2 h).
+WHOLE_SEARCH = ("constant", "feedback")
+SCREEN_EVALS = 50  # Nelder-Mead evaluations per parameter from every start
+POLISHED = 2  # best screened ends that BFGS and the restarts polish
 RESTART_TOL = 1.0  # nats: Nelder-Mead restarts until the last one gains less
 MAX_RESTARTS = 20
 QUICK_BEATS = 3000  # quick: the "whole record" is the first 3000 intervals
@@ -107,8 +119,38 @@ def start_point(model, medians: dict, window_center) -> np.ndarray:
     return theta
 
 
-def map_fit(model, data, theta0, quick: bool) -> dict:
-    """The MAP by Nelder-Mead, BFGS and Nelder-Mead restarts, in unconstrained coordinates."""
+def window_starts(model, pri, rec, quick: bool) -> list[tuple[str, np.ndarray]]:
+    """Posterior modes (``_mcmc.find_mode``: differential evolution from prior draws) of
+    START_WINDOWS windows of 1000 intervals spread over the record: starts for the 24 h search
+    from the regimes of the day (the race's likelihood is multimodal: one local search from a
+    single start ended 956 nats below analysis 09's 24 h posterior for ConstantRates)."""
+    from cardiotone._mcmc import LogPosterior, find_mode
+
+    n, count = (300, 1) if quick else (1000, START_WINDOWS)
+    out = []
+    for i, k in enumerate(np.linspace(0, len(rec) - n, count).astype(int)):
+        win = rec.window(int(k), beats=n)
+        post = LogPosterior(model, win, pri)
+        z = find_mode(post, np.random.default_rng([SEED, i]), restarts=1 if quick else 3)[0][0]
+        hours = (win.times[0] - win.rr[0] - (rec.times[0] - rec.rr[0])) / 3600
+        out.append((f"mode of the window at {hours:.1f} h", pri.from_unconstrained(z[None])[0][0]))
+    return out
+
+
+def whole_mode(model, pri, data, quick: bool) -> np.ndarray:
+    """The posterior mode of the whole record by ``_mcmc.find_mode`` (as ``cardiotone.fit``
+    starts its walkers), for the models of WHOLE_SEARCH."""
+    from cardiotone._mcmc import LogPosterior, find_mode
+
+    post = LogPosterior(model, data, pri)
+    z = find_mode(post, np.random.default_rng([SEED, 99]), restarts=1 if quick else 3)[0][0]
+    return pri.from_unconstrained(z[None])[0][0]
+
+
+def map_fit(model, data, starts, quick: bool) -> dict:
+    """The MAP over ``data`` from ``starts`` ((label, theta) pairs): a screening Nelder-Mead
+    from each, then from the POLISHED best ends BFGS on central differences and Nelder-Mead
+    restarts until one gains less than RESTART_TOL nats, in unconstrained coordinates."""
     from scipy.optimize import minimize
 
     from cardiotone._mcmc import LogPosterior
@@ -116,7 +158,6 @@ def map_fit(model, data, theta0, quick: bool) -> dict:
 
     pri = resolve(model, None)
     post = LogPosterior(model, data, pri)
-    z0 = pri.to_unconstrained(theta0[None])[0]
     evals = [0]
 
     def energy(z):
@@ -124,41 +165,50 @@ def map_fit(model, data, theta0, quick: bool) -> dict:
         v = post(z[None])[0]
         return -v if np.isfinite(v) else 1e300
 
-    e0 = energy(z0)
     ts = [j for j, n in enumerate(model.param_names) if n in ("T_sym", "T_int", "T_vag")]
-    for f in np.linspace(0.99, 0.5, 50) if ts else ():  # the record's shortest RR can be
-        if e0 < 1e300:  # shorter than the window's: lower the thresholds into the support
-            break
-        theta = theta0.copy()
-        theta[ts] *= f
-        z0 = pri.to_unconstrained(theta[None])[0]
-        e0 = energy(z0)
-    if not e0 < 1e300:
-        raise ValueError(f"{model.name}: the window's medians are outside the support on 24 h")
-    nd = z0.size
     nm = {"xatol": 1e-5, "fatol": 1e-4, "adaptive": True}
-    first = minimize(
-        energy, z0, method="Nelder-Mead", options={**nm, "maxfev": (20 if quick else 300) * nd}
-    )
-    bfgs = minimize(energy, first.x, method="BFGS", jac="3-point",
-                    options={"maxiter": 10 if quick else 500})  # fmt: skip
-    best = min((first, bfgs), key=lambda r: r.fun)
-    gain, rounds = np.inf, 0
-    while gain > RESTART_TOL and rounds < (1 if quick else MAX_RESTARTS):  # NM restarts
-        again = minimize(energy, best.x, method="Nelder-Mead",
-                         options={**nm, "maxfev": (10 if quick else 100) * nd})  # fmt: skip
-        gain, rounds = max(best.fun - again.fun, 0.0), rounds + 1
-        best = again if again.fun < best.fun else best
-    theta = pri.from_unconstrained(np.asarray(best.x)[None])[0][0]
+    nd = model.ndim
+    screened = []
+    for label, theta0 in starts:
+        for f in np.linspace(1.0, 0.5, 51) if ts else (1.0,):  # the record's shortest RR can
+            theta = theta0.copy()  # be shorter than a window's: thresholds into the support
+            theta[ts] *= f
+            z0 = pri.to_unconstrained(theta[None])[0]
+            e0 = energy(z0)
+            if e0 < 1e300:
+                break
+        if not e0 < 1e300:
+            screened.append({"start": label, "log_posterior_start": None})
+            continue
+        r = minimize(energy, z0, method="Nelder-Mead",
+                     options={**nm, "maxfev": (20 if quick else SCREEN_EVALS) * nd})  # fmt: skip
+        screened.append({"start": label, "log_posterior_start": -e0,
+                         "log_posterior_screened": -r.fun, "z": r.x})  # fmt: skip
+    ok = sorted((s for s in screened if "z" in s), key=lambda s: -s["log_posterior_screened"])
+    if not ok:
+        raise ValueError(f"{model.name}: no start is inside the support on the whole record")
+    ends = []
+    for s in ok[:POLISHED]:
+        bfgs = minimize(energy, s["z"], method="BFGS", jac="3-point",
+                        options={"maxiter": 10 if quick else 500})  # fmt: skip
+        best = bfgs if bfgs.fun < -s["log_posterior_screened"] else None
+        z, fun = (bfgs.x, bfgs.fun) if best is not None else (s["z"], -s["log_posterior_screened"])
+        gain, rounds = np.inf, 0
+        while gain > RESTART_TOL and rounds < (1 if quick else MAX_RESTARTS):
+            again = minimize(energy, z, method="Nelder-Mead",
+                             options={**nm, "maxfev": (10 if quick else 100) * nd})  # fmt: skip
+            gain, rounds = max(fun - again.fun, 0.0), rounds + 1
+            z, fun = (again.x, again.fun) if again.fun < fun else (z, fun)
+        s.update(log_posterior=-fun, bfgs=-bfgs.fun, restarts=rounds, restart_gain=gain)
+        ends.append((fun, z, s))
+    fun, z, won = min(ends, key=lambda e: e[0])
+    theta = pri.from_unconstrained(np.asarray(z)[None])[0][0]
     return {
         "theta": dict(zip(model.param_names, map(float, theta), strict=True)),
-        "log_posterior": float(-best.fun),
-        "log_posterior_start": float(-e0),
-        "nelder_mead": float(-first.fun),
-        "bfgs": float(-bfgs.fun),
-        "bfgs_message": str(bfgs.message),
-        "restarts": rounds,
-        "restart_gain": float(gain),
+        "log_posterior": float(-fun),
+        "start": won["start"],
+        "restart_gain": float(won["restart_gain"]),
+        "starts": [{k: v for k, v in s.items() if k != "z"} for s in screened],
         "evaluations": int(evals[0]),
     }
 
@@ -220,6 +270,7 @@ def common_intervals(models: dict, data) -> np.ndarray:
 def whole_record(a10, window: dict, models: list, out: Path, quick: bool) -> dict:
     """The MAP fits and their checks over the whole record (cached per model)."""
     import cardiotone
+    from cardiotone.priors import resolve
 
     rec = cardiotone.load_record(RECORD, download=False)
     data = rec.window(0, beats=QUICK_BEATS) if quick else rec
@@ -238,7 +289,12 @@ def whole_record(a10, window: dict, models: list, out: Path, quick: bool) -> dic
         t0 = time.perf_counter()
         win = window[name]
         theta0 = start_point(model, win["medians"], win.get("config", {}).get("center"))
-        res = map_fit(model, data, theta0, quick)
+        pri = resolve(model, None)
+        starts = [("median of the window at 2 h (analysis 10)", theta0)]
+        starts += window_starts(model, pri, data, quick)
+        if name in WHOLE_SEARCH:
+            starts.append(("mode of the whole record", whole_mode(model, pri, data, quick)))
+        res = map_fit(model, data, starts, quick)
         theta = np.array([res["theta"][n] for n in model.param_names])
         res.update(checks_at(model, data, theta, common))
         res.update(k=int(model.ndim), n_common=int(common.size), data=data.sha256,
@@ -306,6 +362,7 @@ def main(argv=None) -> int:
                 **{f"{s}_p": r[f"{s}_p"] for s in PPC_STATS},
                 "evaluations": r["evaluations"],
                 "restart_gain": r["restart_gain"],
+                "start": r["start"],
                 "seconds": r["seconds"],
             }
             for m, r in results.items()
@@ -317,13 +374,14 @@ def main(argv=None) -> int:
         args.out,
         "map24h",
         f"{RECORD}, whole cleaned record ({n_common} intervals that every model models): MAP "
-        "under the default priors (Nelder-Mead, BFGS, Nelder-Mead restarts, from the window's "
-        "posterior medians; a local optimum, not a posterior; restart_gain: what the last "
-        "Nelder-Mead restart still gained, nats). loglik on the common intervals; AIC = 2k "
-        "- 2 loglik, BIC = k log M - 2 loglik; KS distance of the randomised PIT at the MAP "
-        "against 1.36/sqrt(M); lag-1 ACF of Phi^-1(u) against 1.96/sqrt(M) and the number of "
-        f"lags 1-20 outside it; plug-in predictive two-sided mid-p over {REPLICATES} records "
-        "simulated at the MAP.",
+        f"under the default priors (a multi-start local search: the window's posterior medians"
+        f" and the modes of {START_WINDOWS} windows over the record, Nelder-Mead screening, "
+        f"BFGS and Nelder-Mead restarts on the best; not a posterior; restart_gain: what the "
+        f"last Nelder-Mead restart still gained, nats; start: where the MAP's search began). "
+        f"loglik on the common intervals; AIC = 2k - 2 loglik, BIC = k log M - 2 loglik; KS "
+        f"distance of the randomised PIT at the MAP against 1.36/sqrt(M); lag-1 ACF of "
+        f"Phi^-1(u) against 1.96/sqrt(M) and the number of lags 1-20 outside it; plug-in "
+        f"predictive two-sided mid-p over {REPLICATES} records simulated at the MAP.",
     )
     tones = [
         {"model": LABEL.get(m, m), "part": part, "tone": t, "value": src[t]}
