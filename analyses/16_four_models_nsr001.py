@@ -306,17 +306,22 @@ def whole_record(a10, window: dict, models: list, out: Path, quick: bool) -> dic
 
 
 def plot_acf(results: dict, out: Path) -> None:
-    fig, axes = figure(size=(6.4, 3.6))
-    ax = axes.ravel()[0]
-    for name, res in results.items():
-        ax.plot(np.arange(1, 21), res["acf"], marker="o", ms=3, label=name)
+    """ACF of Phi^-1(u) at the MAP, lags 1-20: every model, and the two with history on the
+    scale of the white-noise band."""
+    fig, axes = figure(1, 2, size=(10.0, 3.6))
     band = next(iter(results.values()))["acf_band"]
-    ax.axhspan(-band, band, color="0.85")
-    ax.axhline(0, color="k", lw=0.5)
-    ax.set_xlabel("lag (intervals)")
-    ax.set_ylabel("ACF of Phi^-1(u) at the MAP")
-    ax.set_title(f"{RECORD}, whole record: rescaled intervals' autocorrelation", fontsize=9)
-    ax.legend(fontsize=7)
+    history = [m for m in results if m not in ("constant", "feedback")]
+    color = {name: f"C{i}" for i, name in enumerate(results)}  # the same in both panels
+    for ax, names in zip(axes.ravel(), (list(results), history), strict=True):
+        for name in names:
+            ax.plot(np.arange(1, 21), results[name]["acf"], marker="o", ms=3, label=name,
+                    color=color[name])  # fmt: skip
+        ax.axhspan(-band, band, color="0.85", label="95% band")
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_xlabel("lag (intervals)")
+        ax.legend(fontsize=7)
+    axes.ravel()[0].set_ylabel("ACF of Phi^-1(u) at the MAP")
+    fig.suptitle(f"{RECORD}, whole record: autocorrelation of the rescaled intervals", fontsize=9)
     save_figure(fig, out, "acf24h")
 
 
