@@ -35,7 +35,6 @@ resumes. Writes ``window.csv/.md``, ``map24h.csv/.md``, ``tones.csv/.md``, ``acf
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
 import sys
 import time
@@ -86,12 +85,9 @@ QUICK_BEATS = 3000  # quick: the "whole record" is the first 3000 intervals
 
 def adequacy():
     """Analysis 10 as a module (its models, window fits and checks)."""
-    path = Path(__file__).resolve().parent / "10_model_adequacy.py"
-    spec = importlib.util.spec_from_file_location("analysis_10_model_adequacy", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # so that its functions pickle
-    spec.loader.exec_module(module)
-    return module
+    from run_all import load
+
+    return load(Path(__file__).resolve().parent / "10_model_adequacy.py")
 
 
 def window_results(a10, out: Path, quick: bool) -> dict:
@@ -191,8 +187,8 @@ def map_fit(model, data, starts, quick: bool) -> dict:
     for s in ok[:POLISHED]:
         bfgs = minimize(energy, s["z"], method="BFGS", jac="3-point",
                         options={"maxiter": 10 if quick else 500})  # fmt: skip
-        best = bfgs if bfgs.fun < -s["log_posterior_screened"] else None
-        z, fun = (bfgs.x, bfgs.fun) if best is not None else (s["z"], -s["log_posterior_screened"])
+        screened_fun = -s["log_posterior_screened"]
+        z, fun = (bfgs.x, bfgs.fun) if bfgs.fun < screened_fun else (s["z"], screened_fun)
         gain, rounds = np.inf, 0
         while gain > RESTART_TOL and rounds < (1 if quick else MAX_RESTARTS):
             again = minimize(energy, z, method="Nelder-Mead",
