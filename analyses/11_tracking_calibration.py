@@ -10,9 +10,9 @@ time in one of three shapes, every other parameter fixed:
 
 Beat times are rounded to 1/128 s as sample-index annotations are. Each series is tracked with
 the simulating configuration (:func:`tracking_model`: ``cardiotone track --model
-history-fixed``, tracked lam_sym and lam_vag; the package default follows lam_int and the
-jitter of the jittered race instead) and the package's default settings (phi and sigma by
-empirical Bayes on a subsample), and per run the share of intervals whose true lam_vag,
+history-fixed``, tracked lam_sym and lam_vag; the package default follows lam_int, the
+jitter and T_int of the jittered race instead) and the package's default settings (phi and
+sigma by empirical Bayes on a subsample), and per run the share of intervals whose true lam_vag,
 lam_sym (constant) and P_vag lie inside their 90% bands is recorded, with the segment-KS share
 of the one-step PIT.
 Runs are appended to ``runs.csv`` as they finish, so an interrupted run resumes (not with

@@ -2,13 +2,13 @@
 
 Vagal tone dominates in sleep. Per record of nsr2db, nsrdb (healthy) and chf2db (heart
 failure), the whole cleaned record is tracked with :func:`cardiotone.track` (package defaults:
-``HistoryRates()``, order 8 with jittered thresholds, lam_int and the jitter tracked on a
-40 x 40 grid, phi and sigma by empirical Bayes; lam_sym and lam_vag are static, since the
-window fits do not identify them) and the night band is taken as the tracking report takes it
-(:func:`cardiotone.track_report.tracking_night_band`: 00:00-06:00 by the header's clock where
-it gives a start time (nsrdb), else the 4-h window of lowest mean HR). Per record and per
-quantity (the tracked lam_int and jitter, P_vag, which moves only through lam_int, and the
-mean RR as the sanity check), the night value is the median over the night band's intervals
+``HistoryRates()``, order 8 with jittered thresholds, lam_int, the jitter and T_int tracked on
+a 12 x 12 x 12 grid, phi and sigma by empirical Bayes; lam_sym and lam_vag are static, since
+the window fits do not identify them) and the night band is taken as the tracking report takes
+it (:func:`cardiotone.track_report.tracking_night_band`: 00:00-06:00 by the header's clock
+where it gives a start time (nsrdb), else the 4-h window of lowest mean HR). Per record and per
+quantity (the tracked lam_int, jitter and T_int, P_vag, which moves only through lam_int, and
+the mean RR as the sanity check), the night value is the median over the night band's intervals
 of the posterior median, the day value the same over the rest of the record. Reported per
 database: the share of records with night > day, an exact two-sided sign test, the median log
 ratio night / day, and per record whether each tracked parameter was identified (its band off
@@ -51,7 +51,7 @@ from _common import (
 STEM = "12_night_day"
 SEED = 20261216
 DATABASES = ("nsrdb", "chf2db", "nsr2db")
-TRACKED = ("lam_int", "jitter")  # cardiotone.tracking.default_tracked(default_model())
+TRACKED = ("lam_int", "jitter", "T_int")  # tracking.default_tracked(default_model())
 QUANTITIES = (*TRACKED, "P_vag", "RR")
 
 
@@ -144,8 +144,8 @@ def night_day_table(records: pd.DataFrame) -> pd.DataFrame:
 
 
 def plot(records: pd.DataFrame, out: Path) -> None:
-    fig, axes = figure(1, 3, size=(10.0, 3.4))
-    for ax, q in zip(axes[0], ("jitter", "lam_int", "P_vag"), strict=True):
+    fig, axes = figure(1, 4, size=(12.0, 3.4))
+    for ax, q in zip(axes[0], ("jitter", "lam_int", "T_int", "P_vag"), strict=True):
         for j, (_, g) in enumerate(records.groupby("db", sort=False)):
             r = np.log(g[f"{q}_night"] / g[f"{q}_day"])
             ax.plot(np.full(r.size, j) + np.linspace(-0.15, 0.15, r.size), r, "o", ms=3)

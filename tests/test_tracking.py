@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cardiotone as ct
-from cardiotone import _gridfilter, _gridterms, tracking
+from cardiotone import _gridfilter, _gridterms, priors, tracking
 from cardiotone.errors import BadInput, TooFewIntervals
 from cardiotone.models import ConstantRates, HistoryRates, InverseGaussianAR
 from cardiotone.records import RRSeries
@@ -35,20 +35,28 @@ def _path(n, shape="sine", period_s=1800.0, rr_mean=0.9):
     return theta
 
 
-def test_forward_backward_equal_brute_force_enumeration():
-    # 3 x 2 grid, 4 steps: the smoothed laws and the marginal likelihood by summing over all
-    # 6^4 state paths of the discretised walk
+@pytest.mark.parametrize(
+    "axes, sigma, n",
+    [
+        ([[-0.5, 0.0, 0.4], [0.1, 0.6]], [0.3, 0.5], 4),
+        ([[-0.5, 0.0, 0.4], [0.1, 0.6], [-1.0, -0.8]], [0.3, 0.5, 0.2], 3),
+        ([[-0.5, 0.1, 0.4, 0.9]], [0.4], 4),
+    ],
+    ids=["2d", "3d", "1d"],
+)
+def test_forward_backward_equal_brute_force_enumeration(axes, sigma, n):
+    # 3 x 2 (x 2) grids, a few steps: the smoothed laws and the marginal likelihood by summing
+    # over all G^n state paths of the discretised walk
     rng = np.random.default_rng(3)
-    axes = [np.array([-0.5, 0.0, 0.4]), np.array([0.1, 0.6])]
-    K1, K2 = _gridfilter.walk_kernels(axes, [0.3, 0.5])
-    G, n = 6, 4
+    K = _gridfilter.walk_kernels([np.array(a) for a in axes], sigma)
+    G = int(np.prod([len(a) for a in axes]))
     L = rng.normal(size=(G, n))
     init = rng.random(G)
     init /= init.sum()
-    # the joint transition on the flattened grid
-    T = np.einsum("ac,bd->abcd", K1, K2).reshape(G, G)  # T[new, old]
-    pred, filt, logml = _gridfilter.forward(init, L, K1, K2)
-    gamma, _ = _gridfilter.backward(np.ones(G), L, filt, K1, K2)
+    # the joint transition on the flattened grid (C order over the axes), T[new, old]
+    T = np.einsum("ad,be,cf->abcdef", *K).reshape(G, G)
+    pred, filt, logml = _gridfilter.forward(init, L, K)
+    gamma, _ = _gridfilter.backward(np.ones(G), L, filt, K)
     post = np.zeros((n, G))
     total = 0.0
     for path in itertools.product(range(G), repeat=n):
@@ -104,7 +112,6 @@ def test_grid_stays_inside_the_model_support():
     """A tracked jitter is cut where it would reach T_sym / 6 (HistoryRates' support with
     Gaussian thresholds), the rates' axes are not cut, and two tracked parameters that
     constrain each other are refused."""
-    from cardiotone import priors
 
     model = HistoryRates(2, thresholds="gaussian", center=0.8)
     pri = priors.resolve(model)
@@ -120,6 +127,25 @@ def test_grid_stays_inside_the_model_support():
     both = [names.index("T_sym"), names.index("jitter")]
     with pytest.raises(BadInput, match="leaves the model's support"):
         _gridfilter.make_grid(model, pri, static, both, ("T_sym", "jitter"), 15, 2.5)
+
+
+def test_axis_scales_are_what_one_interval_resolves():
+    # lam_int large (waits of 0.1 ms) and silent nerves: RR_k - s_k ~ N(T_int, jitter^2), whose
+    # Fisher information per interval is T_int^2 / jitter^2 for log T_int and 2 for log jitter;
+    # lam_int is barely resolved (scale 1, the rates' +-span log units)
+    model = HistoryRates(2, thresholds="gaussian", likelihood="density", center=0.8)
+    values = {"lam_sym": 1e-3, "lam_int": 1e4, "lam_vag": 1e-3, "T_sym": 0.5, "T_int": 0.8,
+              "T_vag": 1.2, "a_1": 0.3, "a_2": 0.1, "jitter": 0.02}  # fmt: skip
+    theta = np.array([values[n] for n in model.param_names])
+    data = tracking.simulate_path(model, np.tile(theta, (20000, 1)), rng=6)
+    names = list(model.param_names)
+    cols = [names.index(n) for n in ("lam_int", "jitter", "T_int")]
+    scales = _gridfilter.axis_scales(model.bind(data), data, theta, cols)
+    np.testing.assert_allclose(scales, [1.0, 2**-0.5, 0.02 / 0.8], rtol=0.03)
+    g = _gridfilter.make_grid(model, priors.resolve(model), theta, cols,
+                              ("lam_int", "jitter", "T_int"), 9, 2.5, scales)  # fmt: skip
+    np.testing.assert_allclose(np.ptp(g.axes[2]), 2 * 2.5 * 0.02 / 0.8, rtol=0.03)
+    assert g.rows.shape == (9**3, model.ndim) and np.all(model.support(g.rows))
 
 
 @pytest.fixture(scope="module")
@@ -224,6 +250,10 @@ def test_bad_input():
         ct.track(data, InverseGaussianAR(order=2), progress=False)
     with pytest.raises(BadInput, match="grid="):
         ct.track(data, grid=3, progress=False)
+    with pytest.raises(BadInput, match="at most 6400 points over the 3"):
+        ct.track(data, tracked=("lam_sym", "lam_int", "lam_vag"), grid=40, progress=False)
+    with pytest.raises(BadInput, match="one to three"):
+        ct.track(data, tracked=("lam_sym", "lam_int", "lam_vag", "T_sym"), progress=False)
     with pytest.raises(BadInput, match="RRSeries"):
         ct.track(data.rr, progress=False)
 
@@ -233,7 +263,7 @@ def test_default_tracking_model_and_parameters():
     model = tracking.default_model()
     assert model.config() == HistoryRates().config()
     assert (model.order, model.thresholds) == (8, "gaussian")
-    assert tracking.default_tracked(model) == ("lam_int", "jitter")
+    assert tracking.default_tracked(model) == ("lam_int", "jitter", "T_int")
     assert tracking.default_tracked(HistoryRates(2, thresholds="fixed")) == ("lam_sym", "lam_vag")
     from cardiotone.workflow import TRACK_MODEL_NAMES, make_track_model
 

@@ -148,7 +148,7 @@ TRACK_MODEL = option(
     choices=TRACK_MODEL_NAMES,
     default="history",
     help="tracking model: history (HistoryRates(), order 8 with jittered thresholds, tracking "
-    "lam_int and the jitter; default) or history-fixed (order 2, fixed thresholds, tracking "
+    "lam_int, the jitter and T_int; default) or history-fixed (order 2, fixed thresholds, tracking "
     "lam_sym and lam_vag; faster, fails time rescaling on real records)",
 )
 LIKELIHOOD = option(
@@ -185,8 +185,9 @@ QUIET = option(
 GRID = option(
     "--grid",
     type=positive_int,
-    default=40,
-    help="tracking grid points per tracked parameter, 10-80 (default 40)",
+    default=None,
+    help="tracking grid points per tracked parameter, 8-80 (default: 40 with one or two "
+    "tracked parameters, 12 with three)",
 )
 #: The seed and the ensemble sampler's settings.
 SAMPLER = (SEED, *ENSEMBLE)

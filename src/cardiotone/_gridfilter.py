@@ -1,10 +1,11 @@
 """The point-mass grid filter of :func:`cardiotone.track`: the state grid, the walk as
 diffusion on it, compiled forward filtering and backward smoothing, and posterior quantiles.
 
-The forward and backward recursions run per interval over a (n1, n2) grid (n2 = 1 with one
-tracked parameter); they are compiled with numba (a per-step numpy loop spent ~45 us per
-interval in interpreter overhead on a 20 x 20 grid, which the marginal-likelihood search
-repeats hundreds of times). Tests hold them equal to enumeration over all state paths.
+The forward and backward recursions run per interval over a (n1, n2, n3) grid (unit axes for
+fewer tracked parameters; the walk is one matrix product per axis); they are compiled with
+numba (a per-step numpy loop spent ~45 us per interval in interpreter overhead on a 20 x 20
+grid, which the marginal-likelihood search repeats hundreds of times). Tests hold them equal to
+enumeration over all state paths.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ import numpy as np
 from .errors import BadInput
 from .trackresult import QUANTILES
 
-__all__ = ["Grid", "backward", "edge_mass", "forward", "initial_law", "make_grid", "quantiles",
-           "walk_kernels"]  # fmt: skip
+__all__ = ["Grid", "axis_scales", "backward", "edge_mass", "forward", "initial_law", "make_grid",
+           "quantiles", "walk_kernels"]  # fmt: skip
 
 
 @dataclass
@@ -31,7 +32,7 @@ class Grid:
 
     @property
     def shape(self) -> tuple:
-        return tuple(a.size for a in self.axes) + (1,) * (2 - len(self.axes))
+        return tuple(a.size for a in self.axes) + (1,) * (3 - len(self.axes))
 
 
 def walk_kernels(axes, sigma):
@@ -39,7 +40,7 @@ def walk_kernels(axes, sigma):
     walk of variance sigma^2 per beat as diffusion on the grid, K = expm(sigma^2 / 2 * D2)
     with D2 the second-difference operator (spacing h, reflecting ends). It keeps the
     variance sigma^2 per step however small sigma is against h (a sampled Gaussian kernel
-    would round a walk narrower than a cell to standing still). Identity padding to two
+    would round a walk narrower than a cell to standing still). Identity padding to three
     axes."""
     out = []
     for ax, s in zip(axes, sigma, strict=True):
@@ -52,22 +53,35 @@ def walk_kernels(axes, sigma):
         K = (V * np.exp(0.5 * s**2 * lam)) @ V.T
         K = np.clip(K, 0.0, None)
         out.append(K / K.sum(axis=0, keepdims=True))
-    while len(out) < 2:
+    while len(out) < 3:
         out.append(np.ones((1, 1)))
     return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _forward_nb(alpha, Lt, K1, K2T):
+def _walk(a, A1, A2, A2T, A3T):
+    """new[i, j, l] = sum A1[i, i'] A2[j, j'] A3[l, l'] a[i', j', l'] on the (n1, n2, n3) grid
+    (``a`` flat; A2T, A3T the transposes): one matrix product per axis, none on a unit axis."""
+    n1, n2, n3 = A1.shape[0], A2.shape[0], A3T.shape[0]
+    t = A1 @ a.reshape(n1, n2 * n3)
+    if n3 == 1:
+        return (t @ A2T).ravel()
+    t = t.reshape(n1, n2, n3)
+    out = np.empty((n1, n2, n3))
+    for i in range(n1):
+        out[i] = A2 @ np.ascontiguousarray(t[i])
+    return (out.reshape(n1 * n2, n3) @ A3T).ravel()
+
+
+@numba.njit(cache=True, nogil=True)
+def _forward_nb(alpha, Lt, K1, K2, K2T, K3T):
     n, G = Lt.shape
-    n1, n2 = K1.shape[0], K2T.shape[0]
     pred = np.empty((n, G))
     filt = np.empty((n, G))
-    a = alpha.reshape(n1, n2).copy()
+    a = alpha.copy()
     logml = 0.0
     for k in range(n):
-        p = np.ascontiguousarray(K1 @ a) @ K2T
-        pf = p.ravel()
+        pf = _walk(a, K1, K2, K2T, K3T)
         m = -np.inf
         for g in range(G):
             m = max(m, Lt[k, g])
@@ -84,28 +98,27 @@ def _forward_nb(alpha, Lt, K1, K2T):
         logml += m + np.log(tot)
         for g in range(G):
             filt[k, g] /= tot
-        a = filt[k].reshape(n1, n2).copy()
+        a = filt[k].copy()
     return pred, filt, logml
 
 
-def forward(alpha, L, K1, K2):
+def _contiguous(*arrays):
+    return tuple(np.ascontiguousarray(x, dtype=np.float64) for x in arrays)
+
+
+def forward(alpha, L, K):
     """Filter through a block: alpha (G,) the filtered law before the block, L (G, n) the
-    log-likelihood terms (0 where conditioned on). Returns the predictive laws (n, G), the
-    filtered laws (n, G) and the block's log marginal likelihood (-inf, with the laws left
-    partly unset, once an interval has probability 0 at every grid point)."""
-    f64 = np.float64
-    return _forward_nb(
-        np.ascontiguousarray(alpha, dtype=f64),
-        np.ascontiguousarray(L.T, dtype=f64),
-        np.ascontiguousarray(K1, dtype=f64),
-        np.ascontiguousarray(K2.T, dtype=f64),
-    )
+    log-likelihood terms (0 where conditioned on), K the three walk matrices of
+    :func:`walk_kernels`. Returns the predictive laws (n, G), the filtered laws (n, G) and the
+    block's log marginal likelihood (-inf, with the laws left partly unset, once an interval
+    has probability 0 at every grid point)."""
+    K1, K2, K3 = K
+    return _forward_nb(*_contiguous(alpha, L.T, K1, K2, K2.T, K3.T))
 
 
 @numba.njit(cache=True, nogil=True)
-def _backward_nb(beta, Lt, filt, K1T, K2):
+def _backward_nb(beta, Lt, filt, K1T, K2T, K2, K3):
     n, G = Lt.shape
-    n1, n2 = K1T.shape[0], K2.shape[0]
     gamma = np.empty((n, G))
     b = beta.copy()
     w = np.empty(G)
@@ -121,23 +134,17 @@ def _backward_nb(beta, Lt, filt, K1T, K2):
             m = max(m, Lt[k, g])
         for g in range(G):
             w[g] = np.exp(Lt[k, g] - m) * b[g]
-        bb = np.ascontiguousarray(K1T @ w.reshape(n1, n2)) @ K2
-        b = bb.ravel() / bb.max()
+        bb = _walk(w, K1T, K2T, K2, K3)
+        b = bb / bb.max()
     return gamma, b
 
 
-def backward(beta, L, filt, K1, K2):
+def backward(beta, L, filt, K):
     """Smooth a block backwards: beta (G,) the backward message after the block's last
-    interval, L (G, n), filt (n, G) from :func:`forward`. Returns the smoothed laws (n, G)
-    and the message before the block."""
-    f64 = np.float64
-    return _backward_nb(
-        np.ascontiguousarray(beta, dtype=f64),
-        np.ascontiguousarray(L.T, dtype=f64),
-        np.ascontiguousarray(filt, dtype=f64),
-        np.ascontiguousarray(K1.T, dtype=f64),
-        np.ascontiguousarray(K2, dtype=f64),
-    )
+    interval, L (G, n), filt (n, G) from :func:`forward`, K as there. Returns the smoothed
+    laws (n, G) and the message before the block."""
+    K1, K2, K3 = K
+    return _backward_nb(*_contiguous(beta, L.T, filt, K1.T, K2.T, K2, K3))
 
 
 def quantiles(gamma, grid: Grid, names):
@@ -148,8 +155,8 @@ def quantiles(gamma, grid: Grid, names):
     for j, name in enumerate(names):
         if j < len(grid.axes):  # a tracked axis: interpolate the marginal CDF between cells
             ax = grid.axes[j]
-            marg = gamma.reshape(n, *grid.shape).sum(axis=2 - j if len(grid.axes) == 2 else 2)
-            marg = marg.reshape(n, ax.size)
+            others = tuple(1 + i for i in range(3) if i != j)
+            marg = gamma.reshape(n, *grid.shape).sum(axis=others)
             h = np.diff(ax).mean() if ax.size > 1 else 1.0
             edges = np.concatenate([[ax[0] - h / 2], ax + h / 2])
             cdf = np.concatenate([np.zeros((n, 1)), np.cumsum(marg, axis=1)], axis=1)
@@ -189,17 +196,48 @@ def _support_cut(model, static, c, a, b):
     return z[below[-1] + 1 if below.size else 0], z[above[0] - 1 if above.size else -1]
 
 
-def make_grid(model, pri, static, cols, tracked, n, span) -> Grid:
-    """The grid: per tracked parameter, ``n`` log-spaced points over +-``span`` around its
-    static value, cut to its prior's support and to the model's support along that axis
-    (the other parameters static). A grid point the cut axes still leave outside the support
-    (two tracked parameters constraining each other) is refused."""
+#: Step in log units of the second differences of :func:`axis_scales`.
+SCALE_STEP = 0.01
+
+
+def axis_scales(model, data, static, cols) -> np.ndarray:
+    """Width scale of each tracked axis: min(1, s_j), with s_j = 1 / sqrt(I_j) the sd of
+    log theta_j that one interval tells apart (I_j the observed Fisher information of log
+    theta_j per modelled interval of ``data`` at ``static``, by a central second difference).
+
+    Why: a grid must be fine against what one interval resolves, since the one-step
+    predictive law is a mixture over the grid points. A rate's log is barely resolved by one
+    interval (s_j >= 1: the axis keeps +-span log units), a threshold's to about jitter / T
+    (nsr001: 0.02, so +-2.5 log units would put the points 30 ms apart against a 16 ms jitter
+    and leave the threshold's movement between two of them). A parameter whose second
+    difference is not finite or not negative keeps scale 1."""
+    n = max(int(np.sum(model.modelled(data))), 1)
+    out = np.ones(len(cols))
+    for j, c in enumerate(cols):
+        rows = np.tile(static, (3, 1))
+        rows[:, c] = static[c] * np.exp(np.array([-SCALE_STEP, 0.0, SCALE_STEP]))
+        if not np.all(model.support(rows)):
+            continue
+        ll = np.asarray(model.log_likelihood(rows, data), dtype=np.float64)
+        info = -(ll[0] - 2 * ll[1] + ll[2]) / SCALE_STEP**2 / n
+        if np.isfinite(info) and info > 1.0:
+            out[j] = 1.0 / np.sqrt(info)
+    return out
+
+
+def make_grid(model, pri, static, cols, tracked, n, span, scales=None) -> Grid:
+    """The grid: per tracked parameter, ``n`` log-spaced points over +-``span`` times its
+    axis scale (:func:`axis_scales`; None: 1) around its static value, cut to its prior's
+    support and to the model's support along that axis (the other parameters static). A grid
+    point the cut axes still leave outside the support (tracked parameters constraining each
+    other) is refused."""
     axes = []
-    for c, name in zip(cols, tracked, strict=True):
+    scales = np.ones(len(cols)) if scales is None else scales
+    for c, name, w in zip(cols, tracked, scales, strict=True):
         lo, hi = (float(v) for v in pri[name].support())
         centre = np.log(static[c])
-        a = max(centre - span, np.log(max(lo, 1e-12)))
-        b = min(centre + span, np.log(hi) if np.isfinite(hi) else np.inf)
+        a = max(centre - span * w, np.log(max(lo, 1e-12)))
+        b = min(centre + span * w, np.log(hi) if np.isfinite(hi) else np.inf)
         axes.append(np.linspace(*_support_cut(model, static, c, a, b), n))
     mesh = np.meshgrid(*axes, indexing="ij")
     rows = np.tile(static, (mesh[0].size, 1))
@@ -207,7 +245,8 @@ def make_grid(model, pri, static, cols, tracked, n, span) -> Grid:
         rows[:, c] = np.exp(m.ravel())
     if not np.all(model.support(rows)):
         raise BadInput(
-            f"the grid of {' x '.join(tracked)} leaves the model's support where both move; "
+            f"the grid of {' x '.join(tracked)} leaves the model's support where they move "
+            "together; "
             "track one of them, or a narrower span"
         )
     der = {}

@@ -516,7 +516,7 @@ def _demo(args: argparse.Namespace) -> int:
             action="store_true",
             help="track each record's tones as 'cardiotone track' does instead of fitting",
         ),
-        GRID.but(help="with --track: grid points per tracked parameter, 10-80 (default 40)"),
+        GRID.but(help="with --track: grid points per tracked parameter (default as for track)"),
     ),
 )
 def _cohort(args: argparse.Namespace) -> int:

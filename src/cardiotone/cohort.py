@@ -228,9 +228,8 @@ def _write_track(task: _Task, folder: Path) -> None:
 
     s = task.settings
     seed = _record_seed(s["seed"], task.source)
-    command = (
-        f"cardiotone track {task.source} --model {s['model']} --grid {s['grid']} --seed {seed}"
-        + "".join(f" --{k} {s[k]}" for k in ("start", "beats") if s[k])
+    command = f"cardiotone track {task.source} --model {s['model']} --seed {seed}" + "".join(
+        f" --{k} {s[k]}" for k in ("grid", "start", "beats") if s[k]
     )
     run_track(_load(task), folder, seed=seed, grid=s["grid"], model=s["model"], force=True,
               progress=False, command=command)  # fmt: skip
@@ -460,7 +459,7 @@ def fit_cohort(
     scheduler: str | None = None,
     progress: bool = True,
     track: bool = False,
-    grid: int = 40,
+    grid: int | None = None,
 ) -> CohortResult:
     """Fit every record and write one result folder per record plus the cohort table.
 
@@ -491,8 +490,8 @@ def fit_cohort(
     track : bool
         Track every record (:func:`cardiotone.track` on the window, as ``cardiotone track``
         does) instead of fitting it; ``likelihood`` and the sampler settings are then unused.
-    grid : int
-        Tracking grid points per tracked parameter (``track`` only).
+    grid : int, optional
+        Tracking grid points per tracked parameter (``track`` only; None: track's default).
 
     Returns
     -------
@@ -540,7 +539,7 @@ def fit_cohort(
     }
     if track:  # the settings a track depends on (a fit cohort's marker stays as it was)
         settings = {k: settings[k] for k in ("model", "start", "beats", "seed")}
-        settings |= {"mode": "track", "grid": int(grid)}
+        settings |= {"mode": "track", "grid": None if grid is None else int(grid)}
     rows: dict[str, dict[str, Any]] = {}  # by source, in the order given
     tasks = []
     for source in records:

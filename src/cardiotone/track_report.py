@@ -188,7 +188,8 @@ def _identified(track) -> dict[str, Any]:
                 lines.append(
                     f"{name}: for {share:.0%} of the tracked intervals the 90% band is pressed "
                     f"against the {side} edge of the grid ({bound * f:.4g} {unit}; the grid "
-                    "spans the static estimate +-span in log, cut to the prior's support), so "
+                    "spans the static estimate +-span times the axis scale in log, cut to the "
+                    "prior's and the model's support), so "
                     f"{name} is not identified there: the data only bound it from one side."
                 )
         if not any(s > EDGE_THRESHOLD for s in edge.values()):
@@ -244,7 +245,12 @@ def _settings(track, night: Mapping[str, Any], stride: int) -> list[tuple[str, A
     return [
         ("method", track.meta.get("method"), "estimator of the trajectories"),
         ("grid", s["grid"], "grid points per tracked parameter"),
-        ("span", s["span"], "half-width of the grid, log units around the static estimate"),
+        (
+            "span",
+            s["span"],
+            "half-width of each grid axis around the static estimate, log "
+            "units times the axis scale",
+        ),
         ("fit_beats", s["fit_beats"], "subsample intervals for the static parameters and sigma"),
         ("max_gap", s["max_gap"], "s; a longer cleaning gap splits the trajectory"),
         ("min_segment", s["min_segment"], "segments with fewer intervals are not tracked"),
@@ -346,7 +352,7 @@ def track_report_content(
 
 _CAPTIONS = {
     "track": "Top: heart rate (60/RR, {beats}-beat running median). Below: the posterior "
-    "median (line) and 90% band (q05-q95, shaded) of each tracked rate and of P_vag, the "
+    "median (line) and 90% band (q05-q95, shaded) of each tracked parameter and of P_vag, the "
     "vagal share of the total rate, given the whole record (smoothed). Drawn: {drawn}. Grey: the "
     "night band ({rule} rule). Breaks are untracked stretches.",
     "segment_ks": "KS distance of the one-step-ahead PIT per {size}-interval segment (dots; "
@@ -432,7 +438,9 @@ def _html(content: Mapping[str, Any], images: Mapping[str, str]) -> str:
                 "grid",
                 ("tracked", "grid low", "grid high", "points"),
                 grid,
-                "grid range in the parameter's stored units (1/s)",
+                "grid range in the parameter's stored units (rates 1/s; thresholds and jitter "
+                "s); axis scale 1 for a rate, about jitter / T for a threshold "
+                "(tracking.axis_scales)",
             ),
         ),  # fmt: skip
         (

@@ -1,25 +1,26 @@
-"""Tone trajectories: a model's rates as random walks through a whole record.
+"""Tone trajectories: a model's parameters as random walks through a whole record.
 
 Method: a point-mass (grid) state-space filter and smoother
 -------------------------------------------------------------
-The tracked parameters (by default the total intrinsic rate and the threshold jitter of the
-race with history, :class:`~cardiotone.models.HistoryRates`, see :func:`default_tracked`) are
-the state z_k = log(theta_k) of interval k; every other parameter phi (thresholds, the history
-filter, the other rates) is static::
+The tracked parameters (by default the intrinsic rate, the threshold jitter and the intrinsic
+threshold of the race with history, :class:`~cardiotone.models.HistoryRates`, see
+:func:`default_tracked`) are the state z_k = log(theta_k) of interval k; every other parameter
+phi (the other thresholds, the history filter, the nerve rates) is static::
 
     z_k = z_{k-1} + sigma * eps_k,  eps_k ~ N(0, I)          (independent walks, per beat)
     RR_k | past, z_k ~ the model's conditional law at (z_k, phi)
 
 The state lives on a regular grid of ``grid`` points per tracked parameter (a log range of
-+-``span`` around the static estimate, cut to the prior's support), the walk is the Gaussian
-kernel restricted to the grid, and the observation term is the model's own exact (censored)
-pointwise likelihood. Forward filtering and backward smoothing on the grid then give the
-posterior of z_k given the whole record exactly, up to the grid (Kitagawa 1987, JASA 82:1032;
-the point-mass filter): no particle degeneracy, no Gaussian approximation, and bands that are
-posterior quantiles, not point estimates. With two tracked parameters the joint posterior is
-kept, so functions of both (P_vag = lam_vag / Lam) get their own quantiles.
++-``span`` times the axis' scale around the static estimate, cut to the prior's and the model's
+support; the scale is what one interval resolves, :func:`._gridfilter.axis_scales`), the walk
+is the Gaussian kernel as diffusion on the grid, and the observation term is the model's own
+exact (censored) pointwise likelihood. Forward filtering and backward smoothing on the grid
+then give the posterior of z_k given the whole record exactly, up to the grid (Kitagawa 1987,
+JASA 82:1032; the point-mass filter): no particle degeneracy, no Gaussian approximation, and
+bands that are posterior quantiles, not point estimates. With several tracked parameters the
+joint posterior is kept, so functions of them (P_vag = lam_vag / Lam) get their own quantiles.
 
-Why this route: the tones move slowly and the state is low-dimensional (1-2), so a grid is
+Why this route: the tones move slowly and the state is low-dimensional (1-3), so a grid is
 exact where a particle filter would need thousands of particles per beat and a Laplace step
 would miss the skewed, bounded posteriors of rates near a prior edge. The pointwise likelihood
 of HistoryRates is a compiled kernel, so the grid costs (grid points) x (intervals) kernel
@@ -27,18 +28,20 @@ evaluations per pass.
 
 Hyperparameters (empirical Bayes): phi and sigma maximise the filter's marginal likelihood
 times phi's prior density on a subsample of the record (``fit_beats`` intervals in blocks
-spread over it), on a coarser grid (20 points per axis). The search starts from each distinct
-end of three global searches for the posterior mode of the model with constant parameters on
-the same subsample (those of :func:`cardiotone.fit`) whose objective, with sigma alone
-fitted, is highest, and phi and sigma are then searched together from there: the race's
-likelihood is multimodal (a channel can fall silent, its threshold above the data, while
-another takes its role), and on simulated data with a step in lam_vag the best constant mode
-was such a silent-vagal arrangement, under which lam_vag cannot be tracked at all. A mode of
-constant parameters alone would also be biased: with the tones moving, the pooled intervals
-are a mixture that the static parameters would have to absorb. phi and sigma are plug-in:
-the bands are the posterior of the trajectory given them and do not carry their uncertainty,
-which shows where a reported function depends on a static parameter (P_vag on lam_int:
-under-covered in analyses/11).
+spread over it), on a coarser grid (20 points per axis, 8 with three tracked parameters). The
+search starts from each distinct end of three global searches for the posterior mode of the
+model with constant parameters on the same subsample (those of :func:`cardiotone.fit`) whose
+objective, with sigma alone fitted, is highest, and phi and sigma are then searched together
+from there: the race's likelihood is multimodal (a channel can fall silent, its threshold above
+the data, while another takes its role), and on simulated data with a step in lam_vag the best
+constant mode was such a silent-vagal arrangement, under which lam_vag cannot be tracked at
+all. A mode of constant parameters alone would also be biased: with the tones moving, the
+pooled intervals are a mixture that the static parameters would have to absorb. The walk sd is
+then set once more, phi fixed, on ``SIGMA_BEATS`` intervals in pieces of ``SIGMA_PIECE``: a
+walk slower than the subsample's short pieces is not seen in them (:func:`_empirical_bayes`).
+phi and sigma are plug-in: the bands are the posterior of the trajectory given them and do not
+carry their uncertainty, which shows where a reported function depends on a static parameter
+(P_vag on lam_int: under-covered in analyses/11).
 
 One-step-ahead PIT: u_k = sum_g w_k(g) F_g(lower_k) + V_k sum_g w_k(g) mass_g,k with the
 predictive weights w_k (the filter before interval k), V_k ~ U(0, 1): the randomised PIT of
@@ -64,6 +67,7 @@ from scipy.optimize import minimize
 from . import _mcmc
 from ._gridfilter import (
     Grid,
+    axis_scales,
     backward,
     edge_mass,
     forward,
@@ -85,7 +89,11 @@ __all__ = ["default_model", "default_tracked", "simulate_path", "track"]
 
 SIGMA_RANGE = (1e-4, 0.5)  # per-beat walk sd in log units searched by the marginal likelihood
 BLOCK = 1000  # intervals per likelihood block
-EB_GRID = 20  # grid points per tracked parameter while phi and sigma are estimated
+GRID = {1: 40, 2: 40, 3: 12}  # default grid points per axis, by the number of tracked parameters
+EB_GRID = {1: 20, 2: 20, 3: 8}  # the same while phi and sigma are estimated
+MAX_GRID_POINTS = 6400  # grid points in all (80 x 80 or 18 x 18 x 18)
+SIGMA_BEATS = 30000  # intervals, in pieces of SIGMA_PIECE, on which sigma is set last (phi fixed)
+SIGMA_PIECE = 10000
 MODES = 3  # searches for the constant-parameter mode; each distinct end starts an EB search
 EB_EVALS = 20  # filter passes per searched coordinate in the joint search of phi and sigma
 CHECKPOINT_EVERY = 20.0  # s between checkpoint writes
@@ -106,7 +114,7 @@ def default_model():
     return HistoryRates()
 
 
-def default_tracked(model) -> tuple[str, str]:
+def default_tracked(model) -> tuple[str, ...]:
     """The parameters tracked when ``track(tracked=None)``: ``("lam_int", "jitter")`` for a
     model with jittered thresholds, else ``("lam_sym", "lam_vag")``.
 
@@ -118,7 +126,7 @@ def default_tracked(model) -> tuple[str, str]:
     Models without a jitter track the two nerve rates, as the paper's tones are.
     """
     if "jitter" in model.param_names:
-        return ("lam_int", "jitter")
+        return ("lam_int", "jitter", "T_int")
     return ("lam_sym", "lam_vag")
 
 
@@ -193,7 +201,7 @@ def track(
     *,
     tracked=None,
     priors=None,
-    grid: int = 40,
+    grid: int | None = None,
     span: float = 2.5,
     fit_beats: int = 4000,
     max_gap: float = 30.0,
@@ -212,16 +220,19 @@ def track(
         A model with constant parameters and ``pit_parts`` (HistoryRates, ConstantRates).
         None: :func:`default_model`, ``HistoryRates()`` (order 8, Gaussian thresholds).
     tracked : sequence of str, optional
-        One or two positive parameters to track (walked in log). Default
-        :func:`default_tracked`: ``("lam_int", "jitter")`` with jittered thresholds, else
-        ``("lam_sym", "lam_vag")``; the others are static.
+        One to three positive parameters to track (walked in log). Default
+        :func:`default_tracked`: ``("lam_int", "jitter", "T_int")`` with jittered thresholds,
+        else ``("lam_sym", "lam_vag")``; the others are static.
     priors : mapping, optional
         Prior overrides (as :func:`cardiotone.fit`): the static mode search uses them, and the
         grid stays inside the tracked parameters' prior supports.
-    grid : int
-        Grid points per tracked parameter (10-80).
+    grid : int, optional
+        Grid points per tracked parameter (8-80, at most 6400 in all). None: 40 with one or
+        two tracked parameters, 12 with three.
     span : float
-        Half-width of the grid in log units around the static estimate (cut to the prior).
+        Half-width of each grid axis around the static estimate, in log units times the
+        axis' width scale (:func:`axis_scales`: 1 for the rates, about jitter / T for a
+        threshold), cut to the prior's and the model's support.
     fit_beats : int
         Intervals of the subsample that phi and sigma are estimated on.
     max_gap : float
@@ -258,16 +269,23 @@ def track(
             f"{model.name} cannot be tracked: it has no pit_parts (the one-step PIT of a "
             "mixture); use HistoryRates or ConstantRates"
         )
-    if not (isinstance(grid, (int, np.integer)) and 10 <= grid <= 80):
-        raise BadInput(f"grid={grid!r} must be an integer from 10 to 80")
     if not (0.1 <= span <= 6):
         raise BadInput(f"span={span!r} must be from 0.1 to 6 (log units)")
     model.check_data(data)
     model = model.bind(data)
     pri = resolve(model, priors)
     tracked = tuple(default_tracked(model) if tracked is None else tracked)
-    if not 1 <= len(tracked) <= 2 or len(set(tracked)) != len(tracked):
-        raise BadInput(f"tracked={tracked!r}: give one or two distinct parameter names")
+    if not 1 <= len(tracked) <= 3 or len(set(tracked)) != len(tracked):
+        raise BadInput(f"tracked={tracked!r}: give one to three distinct parameter names")
+    grid = GRID[len(tracked)] if grid is None else grid
+    if not (
+        isinstance(grid, (int, np.integer)) and 8 <= grid <= 80
+        and grid ** len(tracked) <= MAX_GRID_POINTS
+    ):  # fmt: skip
+        raise BadInput(
+            f"grid={grid!r} must be an integer from 8 to 80 with at most {MAX_GRID_POINTS} "
+            f"points over the {len(tracked)} tracked parameter(s)"
+        )
     for name in tracked:
         if name not in model.param_names:
             raise BadInput(f"{name!r} is not a parameter of {model.name} ({model.param_names})")
@@ -298,8 +316,8 @@ def track(
     state = _State.load(checkpoint, fingerprint)
 
     # 1. static parameters and walk sd on a subsample (empirical Bayes, plug-in)
+    sub = _subsample(data, segments, fit_beats)
     if state.static is None:
-        sub = _subsample(data, segments, fit_beats)
         post = _mcmc.LogPosterior(model, sub, pri)
         eb_bar = _bar(progress, None, f"static parameters and walk sd of {data!r}", "pass")
         z_ends, _ = _mcmc.find_mode(post, np.random.default_rng([entropy, 0]), restarts=MODES)
@@ -309,17 +327,27 @@ def track(
         _, first = np.unique(np.round(z_ends, 6), axis=0, return_index=True)
         for z in z_ends[np.sort(first)]:
             start = pri.from_unconstrained(z[None])[0][0]
-            g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID), span)
+            scales = axis_scales(model, sub, start, cols)
+            g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID[len(cols)]), span,
+                          scales)  # fmt: skip
             eb = _empirical_bayes(model, pri, sub, start, cols, g, joint=False, tick=eb_bar.update)
             screened.append((eb, g))
         (start, _, _), g = max(screened, key=lambda x: x[0][2])
-        state.static, state.sigma, _ = _empirical_bayes(
-            model, pri, sub, start, cols, g, tick=eb_bar.update
-        )
+        state.static, _, _ = _empirical_bayes(model, pri, sub, start, cols, g, tick=eb_bar.update)
+        # the walk sd again, phi fixed, on long stretches (see _empirical_bayes)
+        long = _subsample(data, segments, SIGMA_BEATS, piece=SIGMA_PIECE)
+        scales = axis_scales(model, sub, state.static, cols)
+        g = make_grid(model, pri, state.static, cols, tracked, min(grid, EB_GRID[len(cols)]),
+                      span, scales)  # fmt: skip
+        _, state.sigma, _ = _empirical_bayes(
+            model, pri, long, state.static, cols, g, joint=False, tick=eb_bar.update,
+            skip_impossible=True,
+        )  # fmt: skip
         eb_bar.close()
         state.save(checkpoint)
-    g = make_grid(model, pri, state.static, cols, tracked, grid, span)
-    K1, K2 = walk_kernels(g.axes, state.sigma)
+    scales = axis_scales(model, sub, state.static, cols)
+    g = make_grid(model, pri, state.static, cols, tracked, grid, span, scales)
+    K = walk_kernels(g.axes, state.sigma)
     names = list(tracked) + sorted(g.derived)
 
     # 2. forward filter and backward smoother over every segment, block by block
@@ -335,7 +363,7 @@ def track(
         L, lower, mass, impossible = block_terms(model, g.rows, data, s0, a, b)
         state.impossible += int(impossible.sum())
         alpha = init if a == s0 else state.alpha[i - 1]
-        pred, filt, logml = forward(alpha, L, K1, K2)
+        pred, filt, logml = forward(alpha, L, K)
         v = np.random.default_rng([entropy, 1, a]).random(b - a)
         u = np.einsum("kg,gk->k", pred, np.nan_to_num(lower)) + v * np.einsum(
             "kg,gk->k", pred, mass
@@ -357,8 +385,8 @@ def track(
         beta = state.beta
         L = block_terms(model, g.rows, data, s0, a, b, pit=False)[0]
         alpha = init if a == s0 else state.alpha[i - 1]
-        _, filt, _ = forward(alpha, L, K1, K2)
-        gamma, state.beta = backward(beta, L, filt, K1, K2)
+        _, filt, _ = forward(alpha, L, K)
+        gamma, state.beta = backward(beta, L, filt, K)
         state.q[:, a:b] = quantiles(gamma, g, names)
         state.n_backward += 1
         bar.update(1)
@@ -410,19 +438,29 @@ def track(
 
 
 def _empirical_bayes(
-    model, pri, sub: RRSeries, start, cols, g: Grid, joint: bool = True, tick=lambda: None
-):
+    model, pri, sub: RRSeries, start, cols, g: Grid, joint: bool = True, tick=lambda: None,
+    skip_impossible: bool = False,
+):  # fmt: skip
     """phi, sigma and the objective at them: the filter's marginal likelihood on the subsample
     plus phi's log prior density (type-II maximum a posteriori), first sigma alone at ``start``
     (the terms computed once, Nelder-Mead), then phi and sigma together in the priors'
     unconstrained coordinates by COBYQA (Powell's derivative-free trust-region method with
     quadratic models, scipy >= 1.14), ``EB_EVALS`` filter passes per coordinate
-    (``joint=False``: sigma alone, phi = ``start``, the screening of the starts). Why COBYQA:
+    (``joint=False``: sigma alone, phi = ``start``: the screening of the starts, and the last
+    step of :func:`track`, on long stretches). Why COBYQA:
     on 1000 intervals of nsr001 (HistoryRates, 15 coordinates) it reached an objective of
     -2142.12 in 300 passes, where Nelder-Mead was at -2143.00 after 300 and needed 800 for
     -2142.11. The grid ``g`` (placed around ``start``) stays fixed. Any
-    interval that phi makes impossible for every grid point makes the objective -inf.
-    ``tick()`` is called after every filter pass over the subsample (a progress bar)."""
+    interval that phi makes impossible for every grid point makes the objective -inf (with
+    ``skip_impossible``, for sigma alone at a fixed phi, it is left out, as the tracking
+    passes leave it out).
+    ``tick()`` is called after every filter pass over the subsample (a progress bar).
+
+    Why sigma is set again on long stretches: the subsample's pieces of 500 intervals each
+    restart the filter from its broad initial law, so a walk slower than a piece is not seen.
+    Tracking lam_int, jitter and T_int on nsr001's first 20 000 intervals, the sigma of the
+    joint search (1.2e-4, 0.068, 1e-4 per beat: two of three at the floor of SIGMA_RANGE)
+    gave a marginal likelihood of -37 312 over the 20 000; (0.03, 0.068, 2.7e-4), -37 147."""
     c = model.n_conditioning
     pieces = _segments(sub, 1e-3, c + 10, c)[0]
     free = np.array([j for j in range(model.ndim) if j not in cols])
@@ -430,19 +468,19 @@ def _empirical_bayes(
     lo_s, hi_s = np.log(SIGMA_RANGE)
 
     def logml(rows, logs, terms=None):
-        K1, K2 = walk_kernels(g.axes, np.exp(np.clip(logs, lo_s, hi_s)))
+        K = walk_kernels(g.axes, np.exp(np.clip(logs, lo_s, hi_s)))
         tot = 0.0
         for i, (a, b) in enumerate(pieces):
-            L, _, _, impossible = (
-                terms[i] if terms else block_terms(model, rows, sub, a, a, b, pit=False)
+            L, impossible = (
+                terms[i] if terms else block_terms(model, rows, sub, a, a, b, pit=False)[::3]
             )
-            if impossible.any():
+            if impossible.any() and not skip_impossible:
                 return -np.inf
-            tot += forward(init, L, K1, K2)[2]
+            tot += forward(init, L, K)[2]
         tick()
         return tot
 
-    fixed = [block_terms(model, g.rows, sub, a, a, b, pit=False) for a, b in pieces]
+    fixed = [block_terms(model, g.rows, sub, a, a, b, pit=False)[::3] for a, b in pieces]
     first = minimize(lambda w: -logml(g.rows, w, fixed), np.full(len(cols), np.log(0.02)),
                      method="Nelder-Mead", options={"xatol": 0.05, "fatol": 0.1})  # fmt: skip
     if not joint:

@@ -308,7 +308,7 @@ def run_track(
     out,
     *,
     seed=0,
-    grid: int = 40,
+    grid: int | None = None,
     model: str = "history",
     force: bool = False,
     progress: bool = True,
