@@ -104,10 +104,12 @@ def default_model():
     model-adequacy study (order 8, Gaussian thresholds, censored).
 
     Why: it is the race configuration that passes time rescaling on the cohort windows
-    (analyses/10: KS and lag-1 ACF inside their bands on 35 of the 36 windows fitted). Order
-    2 with fixed thresholds (``cardiotone track --model history-fixed``, 4-5x cheaper per
-    grid point) left 0 of 105 segments of nsr001 inside the KS band; this model, 42 of 102
-    (seed 1; 52 in a run with seed 0).
+    (analyses/10 at the final code: KS and lag-1 ACF inside their bands on 23 of 25 windows).
+    Order 2 with fixed thresholds (``cardiotone track --model history-fixed``, 4-5x cheaper
+    per grid point) left 0 of 105 segments of nsr001 inside the KS band; this model, 42 of
+    102 tracking lam_int and jitter, 37 of 102 tracking lam_int, jitter and T_int (seed 1; on
+    the first 20 000 intervals 8 and 18 of 19; see the README's tracking section for why the
+    whole record falls short).
     """
     from .models import HistoryRates
 
@@ -115,15 +117,18 @@ def default_model():
 
 
 def default_tracked(model) -> tuple[str, ...]:
-    """The parameters tracked when ``track(tracked=None)``: ``("lam_int", "jitter")`` for a
-    model with jittered thresholds, else ``("lam_sym", "lam_vag")``.
+    """The parameters tracked when ``track(tracked=None)``: ``("lam_int", "jitter", "T_int")``
+    for a model with jittered thresholds, else ``("lam_sym", "lam_vag")``.
 
-    Why: on the cohort windows the jittered race identifies its jitter (36 of 36 windows) and
-    lam_int (18 of 36), which carries nearly all of the total rate, but not lam_sym (2) or
-    lam_vag (0) (analyses/10, tones.md); tracking unidentified rates follows the prior's
-    drift, not the data (on nsr001's first 3000 intervals the segment KS was 0.073 and 0.045
-    tracking lam_sym and lam_vag, 0.044 and 0.029 tracking lam_int and jitter, band 0.043).
-    Models without a jitter track the two nerve rates, as the paper's tones are.
+    Why these three: given its history, an interval of the jittered race is, for the winning
+    intrinsic channel, a threshold (location), an exponential wait (scale 1 / lam_int) and a
+    Gaussian jitter (spread), and on a whole record all three change. Refitting a subset per
+    1000-interval segment of nsr001, the other parameters at the 24 h MAP (analyses/16),
+    in-sample: lam_int + jitter 30 of 105 segments inside the KS band, jitter + T_int 48,
+    lam_int + T_int 66, all three 102 (a common shift of the three thresholds in place of
+    T_int: 103). The nerve rates lam_sym and lam_vag are not identified by window fits
+    (analyses/10, tones.md), so tracking them follows the prior, not the data. Models without
+    a jitter track the two nerve rates, as the paper's tones are.
     """
     if "jitter" in model.param_names:
         return ("lam_int", "jitter", "T_int")
