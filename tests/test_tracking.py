@@ -264,6 +264,13 @@ def test_default_tracking_model_and_parameters():
     assert model.config() == HistoryRates().config()
     assert (model.order, model.thresholds) == (8, "gaussian")
     assert tracking.default_tracked(model) == ("lam_int", "jitter", "T_int")
+    # with a static estimate: the rate and threshold of the channel carrying most beats
+    vagal = {"lam_sym": 0.09, "lam_int": 2.1, "lam_vag": 38.0, "T_sym": 0.56, "T_int": 0.69,
+             "T_vag": 0.74, "jitter": 0.013}  # fmt: skip
+    theta = np.array([vagal.get(n, 0.0) for n in model.param_names])
+    assert tracking.default_tracked(model, theta) == ("lam_vag", "jitter", "T_vag")
+    theta[model.param_names.index("lam_sym")] = 90.0
+    assert tracking.default_tracked(model, theta) == ("lam_sym", "jitter", "T_sym")
     assert tracking.default_tracked(HistoryRates(2, thresholds="fixed")) == ("lam_sym", "lam_vag")
     from cardiotone.workflow import TRACK_MODEL_NAMES, make_track_model
 

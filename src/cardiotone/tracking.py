@@ -58,8 +58,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import replace
 
 import numpy as np
 from scipy.optimize import minimize
@@ -77,13 +76,13 @@ from ._gridfilter import (
     walk_kernels,
 )
 from ._gridterms import block_terms
-from ._io import atomic_path
+from ._trackstate import TrackState
 from ._validate import as_rng
 from .errors import BadInput, TooFewIntervals
 from .priors import resolve
 from .records import RRSeries
 from .simulate import round_to_samples
-from .trackresult import QUANTILES, Track
+from .trackresult import Track
 
 __all__ = ["default_model", "default_tracked", "simulate_path", "track"]
 
@@ -116,9 +115,11 @@ def default_model():
     return HistoryRates()
 
 
-def default_tracked(model) -> tuple[str, ...]:
-    """The parameters tracked when ``track(tracked=None)``: ``("lam_int", "jitter", "T_int")``
-    for a model with jittered thresholds, else ``("lam_sym", "lam_vag")``.
+def default_tracked(model, theta=None) -> tuple[str, ...]:
+    """The parameters tracked when ``track(tracked=None)``: for a model with jittered
+    thresholds, the rate and threshold of the channel with the largest share P_i at
+    ``theta`` and the jitter (``("lam_int", "jitter", "T_int")`` without ``theta``), else
+    ``("lam_sym", "lam_vag")``. :func:`track` resolves it at every start of its static search.
 
     Why these three: given its history, an interval of the jittered race is, for the winning
     intrinsic channel, a threshold (location), an exponential wait (scale 1 / lam_int) and a
@@ -126,13 +127,20 @@ def default_tracked(model) -> tuple[str, ...]:
     1000-interval segment of nsr001, the other parameters at the 24 h MAP (analyses/16),
     in-sample: lam_int + jitter 30 of 105 segments inside the KS band, jitter + T_int 48,
     lam_int + T_int 66, all three 102 (a common shift of the three thresholds in place of
-    T_int: 103). The nerve rates lam_sym and lam_vag are not identified by window fits
-    (analyses/10, tones.md), so tracking them follows the prior, not the data. Models without
-    a jitter track the two nerve rates, as the paper's tones are.
+    T_int: 103). Which channel carries the beats is not identified: the static search's ends
+    on nsr001 put the vagal, the intrinsic or the sympathetic channel at about 0.74 s with
+    38-89 /s, the others nearly silent, and tracking a silent channel's rate and threshold left
+    37 of 102 segments inside (the README's tracking section). So the tracked rate and
+    threshold are those of the channel with the largest share. Models without a jitter track
+    the two nerve rates, as the paper's tones are.
     """
-    if "jitter" in model.param_names:
+    if "jitter" not in model.param_names:
+        return ("lam_sym", "lam_vag")
+    if theta is None:
         return ("lam_int", "jitter", "T_int")
-    return ("lam_sym", "lam_vag")
+    shares = model.derived(np.asarray(theta, dtype=np.float64)[None])
+    ch = max(("sym", "int", "vag"), key=lambda c: float(np.ravel(shares[f"P_{c}"])[0]))
+    return (f"lam_{ch}", "jitter", f"T_{ch}")
 
 
 def simulate_path(model, theta, *, rng=None, resolution=None) -> RRSeries:
@@ -279,7 +287,8 @@ def track(
     model.check_data(data)
     model = model.bind(data)
     pri = resolve(model, priors)
-    tracked = tuple(default_tracked(model) if tracked is None else tracked)
+    auto = tracked is None  # default_tracked at each start of the static search
+    tracked = tuple(default_tracked(model) if auto else tracked)
     if not 1 <= len(tracked) <= 3 or len(set(tracked)) != len(tracked):
         raise BadInput(f"tracked={tracked!r}: give one to three distinct parameter names")
     grid = GRID[len(tracked)] if grid is None else grid
@@ -315,10 +324,11 @@ def track(
     }
     fingerprint = hashlib.sha256(
         json.dumps(
-            [data.sha256, model.config(), tracked, settings, pri.describe()], default=str
+            [data.sha256, model.config(), "default" if auto else tracked, settings, pri.describe()],
+            default=str,  # fmt: skip
         ).encode()
     ).hexdigest()
-    state = _State.load(checkpoint, fingerprint)
+    state = TrackState.load(checkpoint, fingerprint)
 
     # 1. static parameters and walk sd on a subsample (empirical Bayes, plug-in)
     sub = _subsample(data, segments, fit_beats)
@@ -332,12 +342,16 @@ def track(
         _, first = np.unique(np.round(z_ends, 6), axis=0, return_index=True)
         for z in z_ends[np.sort(first)]:
             start = pri.from_unconstrained(z[None])[0][0]
+            names_z = default_tracked(model, start) if auto else tracked
+            cols = [model.param_names.index(n) for n in names_z]
             scales = axis_scales(model, sub, start, cols)
-            g = make_grid(model, pri, start, cols, tracked, min(grid, EB_GRID[len(cols)]), span,
+            g = make_grid(model, pri, start, cols, names_z, min(grid, EB_GRID[len(cols)]), span,
                           scales)  # fmt: skip
             eb = _empirical_bayes(model, pri, sub, start, cols, g, joint=False, tick=eb_bar.update)
-            screened.append((eb, g))
-        (start, _, _), g = max(screened, key=lambda x: x[0][2])
+            screened.append((eb, g, names_z))
+        (start, _, _), g, tracked = max(screened, key=lambda x: x[0][2])
+        cols = [model.param_names.index(n) for n in tracked]
+        state.tracked = tracked
         state.static, _, _ = _empirical_bayes(model, pri, sub, start, cols, g, tick=eb_bar.update)
         # the walk sd again, phi fixed, on long stretches (see _empirical_bayes)
         long = _subsample(data, segments, SIGMA_BEATS, piece=SIGMA_PIECE)
@@ -350,6 +364,8 @@ def track(
         )  # fmt: skip
         eb_bar.close()
         state.save(checkpoint)
+    tracked = tuple(str(n) for n in state.tracked)
+    cols = [model.param_names.index(n) for n in tracked]
     scales = axis_scales(model, sub, state.static, cols)
     g = make_grid(model, pri, state.static, cols, tracked, grid, span, scales)
     K = walk_kernels(g.axes, state.sigma)
@@ -514,75 +530,7 @@ def _empirical_bayes(
     return static, np.exp(np.clip(w[free.size :], lo_s, hi_s)), -fun
 
 
-# ----------------------------------------------------------------- resumable state
-@dataclass
-class _State:
-    fingerprint: str
-    static: np.ndarray | None = None
-    sigma: np.ndarray | None = None
-    alpha: list = field(default_factory=list)
-    n_forward: int = 0
-    n_backward: int = 0
-    beta: np.ndarray | None = None
-    u: np.ndarray | None = None
-    q: np.ndarray | None = None
-    logml: float = 0.0
-    impossible: int = 0
-
-    @property
-    def done(self) -> int:
-        return self.n_forward + self.n_backward
-
-    def init(self, n: int, p: int) -> None:
-        if self.u is None:
-            self.u = np.full(n, np.nan)
-            self.q = np.full((p, n, len(QUANTILES)), np.nan)
-
-    @classmethod
-    def load(cls, path, fingerprint: str) -> _State:
-        if path is None or not Path(path).exists():
-            return cls(fingerprint)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                stored = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise BadInput(f"tracking checkpoint {path} is unreadable ({exc}); delete it") from None
-        if str(stored.get("fingerprint")) != fingerprint:
-            raise BadInput(
-                f"tracking checkpoint {path} belongs to another run (other data, model or "
-                "settings); delete it or use another output folder"
-            )
-        st = cls(fingerprint)
-        st.static = stored.get("static")
-        st.sigma = stored.get("sigma")
-        st.alpha = list(stored["alpha"]) if "alpha" in stored else []
-        st.n_forward, st.n_backward = int(stored["n_forward"]), int(stored["n_backward"])
-        st.beta = stored.get("beta")
-        st.u, st.q = stored.get("u"), stored.get("q")
-        st.logml = float(stored["logml"])
-        st.impossible = int(stored["impossible"])
-        return st
-
-    def save(self, path) -> None:
-        if path is None:
-            return
-        arrays = {
-            "fingerprint": np.array(self.fingerprint),
-            "n_forward": np.array(self.n_forward),
-            "n_backward": np.array(self.n_backward),
-            "logml": np.array(self.logml),
-            "impossible": np.array(self.impossible),
-        }
-        for name in ("static", "sigma", "beta", "u", "q"):
-            if getattr(self, name) is not None:
-                arrays[name] = getattr(self, name)
-        if self.alpha:
-            arrays["alpha"] = np.array(self.alpha)
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-
-
-def _maybe_save(state: _State, path, last: float) -> float:
+def _maybe_save(state: TrackState, path, last: float) -> float:
     now = time.perf_counter()
     if path is not None and now - last > CHECKPOINT_EVERY:
         state.save(path)
