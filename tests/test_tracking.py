@@ -111,7 +111,7 @@ def test_grid_quantiles_of_a_known_law():
 def test_grid_stays_inside_the_model_support():
     """A tracked jitter is cut where it would reach T_sym / 6 (HistoryRates' support with
     Gaussian thresholds), the rates' axes are not cut, and two tracked parameters that
-    constrain each other are refused."""
+    constrain each other are narrowed together until the grid is inside."""
 
     model = HistoryRates(2, thresholds="gaussian", center=0.8)
     pri = priors.resolve(model)
@@ -124,9 +124,13 @@ def test_grid_stays_inside_the_model_support():
     assert jit.min() == pytest.approx(0.02 * np.exp(-2.5))
     np.testing.assert_allclose(np.exp(g.axes[0][[0, -1]]), 50.0 * np.exp([-2.5, 2.5]))
     assert np.all(model.support(g.rows))
+    # T_sym and the jitter constrain each other (jitter < T_sym / 6): both axes are narrowed
+    # together until every point is inside
     both = [names.index("T_sym"), names.index("jitter")]
-    with pytest.raises(BadInput, match="leaves the model's support"):
-        _gridfilter.make_grid(model, pri, static, both, ("T_sym", "jitter"), 15, 2.5)
+    g = _gridfilter.make_grid(model, pri, static, both, ("T_sym", "jitter"), 15, 2.5)
+    assert np.all(model.support(g.rows))
+    alone = _gridfilter.make_grid(model, pri, static, both[1:], ("jitter",), 15, 2.5)
+    assert np.ptp(g.axes[1]) < np.ptp(alone.axes[0]) and np.ptp(g.axes[0]) > 0.1
 
 
 def test_axis_scales_are_what_one_interval_resolves():

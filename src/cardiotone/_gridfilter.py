@@ -196,6 +196,8 @@ def _support_cut(model, static, c, a, b):
     return z[below[-1] + 1 if below.size else 0], z[above[0] - 1 if above.size else -1]
 
 
+#: Times the axes of :func:`make_grid` are narrowed together before a grid is refused.
+NARROWINGS = 10
 #: Step in log units of the second differences of :func:`axis_scales`.
 SCALE_STEP = 0.01
 
@@ -228,26 +230,32 @@ def axis_scales(model, data, static, cols) -> np.ndarray:
 def make_grid(model, pri, static, cols, tracked, n, span, scales=None) -> Grid:
     """The grid: per tracked parameter, ``n`` log-spaced points over +-``span`` times its
     axis scale (:func:`axis_scales`; None: 1) around its static value, cut to its prior's
-    support and to the model's support along that axis (the other parameters static). A grid
-    point the cut axes still leave outside the support (tracked parameters constraining each
-    other) is refused."""
-    axes = []
+    support and to the model's support along that axis (the other parameters static). Where
+    the cut axes still leave grid points outside the support (tracked parameters constraining
+    each other: HistoryRates' jitter < T_sym / 6 with T_sym and the jitter both tracked), all
+    axes are narrowed together towards the static values, by factors of 0.8, until every
+    point is inside (at most NARROWINGS times, then refused)."""
+    bounds = []
     scales = np.ones(len(cols)) if scales is None else scales
     for c, name, w in zip(cols, tracked, scales, strict=True):
         lo, hi = (float(v) for v in pri[name].support())
         centre = np.log(static[c])
         a = max(centre - span * w, np.log(max(lo, 1e-12)))
         b = min(centre + span * w, np.log(hi) if np.isfinite(hi) else np.inf)
-        axes.append(np.linspace(*_support_cut(model, static, c, a, b), n))
-    mesh = np.meshgrid(*axes, indexing="ij")
-    rows = np.tile(static, (mesh[0].size, 1))
-    for c, m in zip(cols, mesh, strict=True):
-        rows[:, c] = np.exp(m.ravel())
-    if not np.all(model.support(rows)):
+        bounds.append((centre, *_support_cut(model, static, c, a, b)))
+    for k in range(NARROWINGS + 1):
+        f = 0.8**k
+        axes = [np.linspace(m + f * (a - m), m + f * (b - m), n) for m, a, b in bounds]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        rows = np.tile(static, (mesh[0].size, 1))
+        for c, m in zip(cols, mesh, strict=True):
+            rows[:, c] = np.exp(m.ravel())
+        if np.all(model.support(rows)):
+            break
+    else:
         raise BadInput(
             f"the grid of {' x '.join(tracked)} leaves the model's support where they move "
-            "together; "
-            "track one of them, or a narrower span"
+            "together; track fewer of them, or a narrower span"
         )
     der = {}
     for name, val in model.derived(rows).items():
