@@ -106,9 +106,8 @@ def default_model():
     (analyses/10 at the final code: KS and lag-1 ACF inside their bands on 23 of 25 windows).
     Order 2 with fixed thresholds (``cardiotone track --model history-fixed``, 4-5x cheaper
     per grid point) left 0 of 105 segments of nsr001 inside the KS band; this model, 42 of
-    102 tracking lam_int and jitter, 37 of 102 tracking lam_int, jitter and T_int (seed 1; on
-    the first 20 000 intervals 8 and 18 of 19; see the README's tracking section for why the
-    whole record falls short).
+    102 tracking lam_int and jitter, 37 of 102 tracking lam_int, jitter and T_int, and 92 of
+    102 tracking the dominant channel's rate and threshold with the jitter (seed 1).
     """
     from .models import HistoryRates
 
