@@ -22,7 +22,8 @@ its default tracked lam_int, jitter and T_int) and the package's default setting
 sigma by empirical Bayes on a subsample), and per run the share of intervals whose true
 parameters (:data:`SCORED`: lam_vag, lam_sym (constant) and P_vag; for ``day`` lam_int, the
 jitter, T_int and P_vag) lie inside their 90% bands is recorded, with the segment-KS share of
-the one-step PIT.
+the one-step PIT and the tracked names (a parameter neither tracked nor derived, when the
+static search makes another channel the dominant one, is scored NaN).
 Runs are appended to ``runs.csv`` as they finish, so an interrupted run resumes (not with
 --quick). Writes ``runs.csv``, ``coverage.csv/.md``, ``coverage.png``, ``example.png`` and
 ``summary.json``.
@@ -146,7 +147,11 @@ def one_run(shape: str, rep: int, n: int, settings: dict) -> dict:
     truth = {n: theta[:, names.index(n)] for n in scored(shape) if n in names}
     truth["P_vag"] = lam[:, 2] / lam.sum(axis=1)
     row = {"shape": shape, "replicate": rep, "n": n, "wall_s": wall}
+    row["tracked"] = ",".join(tr.meta["tracked"])
     for name, x in truth.items():
+        if name not in tr.parameters:  # the static search chose another dominant channel
+            row[f"cover_{name}"] = row[f"width_{name}"] = np.nan
+            continue
         q = tr.quantiles[tr.parameters.index(name)]
         ok = np.isfinite(q[:, 1])
         row[f"cover_{name}"] = float(np.mean((q[ok, 0] <= x[ok]) & (x[ok] <= q[ok, 2])))
@@ -182,12 +187,14 @@ def coverage_table(runs: pd.DataFrame) -> pd.DataFrame:
     out = []
     for shape, g in runs.groupby("shape", sort=False):
         for name in scored(shape):
-            x = g[f"cover_{name}"].to_numpy()
+            x = g[f"cover_{name}"].to_numpy(dtype=float)
+            x = x[np.isfinite(x)]  # runs that tracked or derived the parameter
             _, lo, hi = bootstrap_ci(np.mean, x, rng=SEED) if x.size > 1 else (0, np.nan, np.nan)
             out.append({
                 "shape": shape, "parameter": name, "runs": int(x.size),
-                "coverage": float(x.mean()), "ci_lo": lo, "ci_hi": hi,
-                "min_run": float(x.min()), "median_log_width": float(g[f"width_{name}"].median()),
+                "coverage": float(x.mean()) if x.size else np.nan, "ci_lo": lo, "ci_hi": hi,
+                "min_run": float(x.min()) if x.size else np.nan,
+                "median_log_width": float(g[f"width_{name}"].median()),
                 "segments_inside": float(g["segments_inside"].mean()),
             })  # fmt: skip
     return pd.DataFrame(out)
