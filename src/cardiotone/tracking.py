@@ -304,7 +304,6 @@ def track(
             raise BadInput(f"{name!r} is not a parameter of {model.name} ({model.param_names})")
         if not pri[name].support()[0] >= 0:
             raise BadInput(f"{name!r} has a prior on negative values: only positive parameters")
-    cols = [model.param_names.index(n) for n in tracked]
     segments, long_gaps = _segments(data, max_gap, min_segment, model.n_conditioning)
     if not segments:
         raise TooFewIntervals(
@@ -324,7 +323,7 @@ def track(
     fingerprint = hashlib.sha256(
         json.dumps(
             [data.sha256, model.config(), "default" if auto else tracked, settings, pri.describe()],
-            default=str,  # fmt: skip
+            default=str,
         ).encode()
     ).hexdigest()
     state = TrackState.load(checkpoint, fingerprint)
@@ -348,24 +347,25 @@ def track(
                           scales)  # fmt: skip
             eb = _empirical_bayes(model, pri, sub, start, cols, g, joint=False, tick=eb_bar.update)
             screened.append((eb, g, names_z))
-        (start, _, _), g, tracked = max(screened, key=lambda x: x[0][2])
-        cols = [model.param_names.index(n) for n in tracked]
-        state.tracked = tracked
+        (start, _, _), g, state.tracked = max(screened, key=lambda x: x[0][2])
+        cols = [model.param_names.index(n) for n in state.tracked]
         state.static, _, _ = _empirical_bayes(model, pri, sub, start, cols, g, tick=eb_bar.update)
-        # the walk sd again, phi fixed, on long stretches (see _empirical_bayes)
-        long = _subsample(data, segments, SIGMA_BEATS, piece=SIGMA_PIECE)
-        scales = axis_scales(model, sub, state.static, cols)
-        g = make_grid(model, pri, state.static, cols, tracked, min(grid, EB_GRID[len(cols)]),
-                      span, scales)  # fmt: skip
-        _, state.sigma, _ = _empirical_bayes(
-            model, pri, long, state.static, cols, g, joint=False, tick=eb_bar.update,
-            skip_impossible=True,
-        )  # fmt: skip
         eb_bar.close()
         state.save(checkpoint)
     tracked = tuple(str(n) for n in state.tracked)
     cols = [model.param_names.index(n) for n in tracked]
     scales = axis_scales(model, sub, state.static, cols)
+    if state.sigma is None:  # the walk sd again, phi fixed, on long stretches (_empirical_bayes)
+        long = _subsample(data, segments, SIGMA_BEATS, piece=SIGMA_PIECE)
+        g = make_grid(model, pri, state.static, cols, tracked, min(grid, EB_GRID[len(cols)]),
+                      span, scales)  # fmt: skip
+        sigma_bar = _bar(progress, None, f"walk sd of {data!r} on long stretches", "pass")
+        _, state.sigma, _ = _empirical_bayes(
+            model, pri, long, state.static, cols, g, joint=False, tick=sigma_bar.update,
+            skip_impossible=True,
+        )  # fmt: skip
+        sigma_bar.close()
+        state.save(checkpoint)
     g = make_grid(model, pri, state.static, cols, tracked, grid, span, scales)
     K = walk_kernels(g.axes, state.sigma)
     names = list(tracked) + sorted(g.derived)
