@@ -2,21 +2,23 @@
 
 Vagal tone dominates in sleep. Per record of nsr2db, nsrdb (healthy) and chf2db (heart
 failure), the whole cleaned record is tracked with :func:`cardiotone.track` (package defaults:
-``HistoryRates()``, order 8 with jittered thresholds, lam_int, the jitter and T_int tracked on
-a 12 x 12 x 12 grid, phi and sigma by empirical Bayes; lam_sym and lam_vag are static, since
-the window fits do not identify them) and the night band is taken as the tracking report takes
-it (:func:`cardiotone.track_report.tracking_night_band`: 00:00-06:00 by the header's clock
-where it gives a start time (nsrdb), else the 4-h window of lowest mean HR). Per record and per
-quantity (the tracked lam_int, jitter and T_int, P_vag, which moves only through lam_int, and
-the mean RR as the sanity check), the night value is the median over the night band's intervals
-of the posterior median, the day value the same over the rest of the record. Reported per
-database: the share of records with night > day, an exact two-sided sign test, the median log
-ratio night / day, and per record whether each tracked parameter was identified (its band off
-the grid edge for >= 95% of the record) and the segment-KS share of the one-step PIT.
+``HistoryRates()``, order 8 with jittered thresholds; the rate and threshold of the channel
+carrying most beats at the static estimate and the jitter tracked on a 12 x 12 x 12 grid, phi
+and sigma by empirical Bayes; the other parameters static) and the night band is taken as the
+tracking report takes it (:func:`cardiotone.track_report.tracking_night_band`: 00:00-06:00 by
+the header's clock where it gives a start time (nsrdb), else the 4-h window of lowest mean HR).
+Per record and per quantity (the tracked ``rate``, ``jitter`` and ``threshold``, named by role
+since the dominant channel differs between records and is recorded per record as ``channel``;
+P_vag, which moves only through the tracked rate; and the mean RR as the sanity check), the
+night value is the median over the night band's intervals of the posterior median, the day
+value the same over the rest of the record. Reported per database: the share of records with
+night > day, an exact two-sided sign test, the median log ratio night / day, and per record
+whether each tracked parameter was identified (its band off the grid edge for >= 95% of the
+record) and the segment-KS share of the one-step PIT.
 
 Vagal dominance in sleep predicts a longer RR, a larger beat-to-beat variability (here the
 jitter: the threshold noise left after the history filter) and, were lam_vag identified, a
-larger P_vag at night. A cached track made with another model or tracked pair is redone.
+larger P_vag at night. A cached track made with another model is redone.
 
 Tracks are cached per record in ``tracks/`` (the run resumes after a kill: finished records
 are read back, the record in flight resumes from its checkpoint; each track is stored beside
@@ -51,8 +53,8 @@ from _common import (
 STEM = "12_night_day"
 SEED = 20261216
 DATABASES = ("nsrdb", "chf2db", "nsr2db")
-TRACKED = ("lam_int", "jitter", "T_int")  # tracking.default_tracked(default_model())
-QUANTITIES = (*TRACKED, "P_vag", "RR")
+ROLES = ("rate", "jitter", "threshold")  # tracking.default_tracked: (lam_X, jitter, T_X)
+QUANTITIES = (*ROLES, "P_vag", "RR")
 
 
 def _extra(p):
@@ -77,20 +79,19 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     """Track one record (or read its cached track) and compare night with day."""
     import cardiotone
     from cardiotone.track_report import tracking_night_band
-    from cardiotone.tracking import default_model, default_tracked
+    from cardiotone.tracking import default_model
 
     path = out / "tracks" / f"{db}_{rec}.nc"
     path.parent.mkdir(exist_ok=True)
     t0 = time.perf_counter()
     model = default_model()
-    assert default_tracked(model) == TRACKED
     ckpt, stamp = path.with_suffix(".ckpt.npz"), path.with_suffix(".code.json")
     if quick or not (stamp.is_file() and reusable(read_json(stamp), __file__)):
         path.unlink(missing_ok=True)  # made by code whose change could alter it: redone
         ckpt.unlink(missing_ok=True)
     tr = cardiotone.load_track(path) if path.is_file() else None
     if tr is not None and (
-        tr.meta["model"]["name"] != model.config()["name"] or tuple(tr.meta["tracked"]) != TRACKED
+        tr.meta["model"]["name"] != model.config()["name"] or len(tr.meta["tracked"]) != len(ROLES)
     ):
         tr = None  # a track of an earlier default
     if tr is None:
@@ -105,17 +106,19 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     night = tracking_night_band(tr)
     in_night = (tr.time_s > night["start_s"]) & (tr.time_s <= night["stop_s"])
     ok = np.isfinite(tr.quantiles[0, :, 1])
-    row = {"db": db, "record": rec, "rule": night["rule"], "night_h":
+    names = dict(zip(ROLES, tr.meta["tracked"], strict=True))  # role -> e.g. lam_vag
+    row = {"db": db, "record": rec, "channel": names["rate"].removeprefix("lam_"),
+           "rule": night["rule"], "night_h":
            (night["stop_s"] - night["start_s"]) / 3600, "seconds": tr.meta.get("seconds"),
            "wall_s": time.perf_counter() - t0, **stamp_columns()}  # fmt: skip
     for q in QUANTITIES:
-        x = tr.rr if q == "RR" else tr.quantiles[tr.parameters.index(q), :, 1]
+        x = tr.rr if q == "RR" else tr.quantiles[tr.parameters.index(names.get(q, q)), :, 1]
         row[f"{q}_night"] = float(np.median(x[ok & in_night]))
         row[f"{q}_day"] = float(np.median(x[ok & ~in_night]))
     edge = tr.meta["edge_mass"]
-    for name in TRACKED:
-        row[f"{name}_identified"] = bool(edge[name]["low"] + edge[name]["high"] <= 0.05)
-        row[f"sigma_{name}"] = tr.sigma[name]
+    for role, name in names.items():
+        row[f"{role}_identified"] = bool(edge[name]["low"] + edge[name]["high"] <= 0.05)
+        row[f"sigma_{role}"] = tr.sigma[name]
     ks = tr.segment_ks(1000)
     row["segments_inside"] = float(ks.inside.mean()) if len(ks) else np.nan
     return row
@@ -136,7 +139,7 @@ def night_day_table(records: pd.DataFrame) -> pd.DataFrame:
                 "sign_test_p": binomtest(k, n).pvalue if n else np.nan,
                 "median_log_ratio": float(np.median(np.log(g.loc[both, f"{q}_night"]
                                                            / g.loc[both, f"{q}_day"]))),
-                "identified_records": int(g[f"{q}_identified"].sum()) if q in TRACKED
+                "identified_records": int(g[f"{q}_identified"].sum()) if q in ROLES
                 else np.nan,
                 "segments_inside_mean": float(g["segments_inside"].mean()),
             })  # fmt: skip
@@ -145,14 +148,15 @@ def night_day_table(records: pd.DataFrame) -> pd.DataFrame:
 
 def plot(records: pd.DataFrame, out: Path) -> None:
     fig, axes = figure(1, 4, size=(12.0, 3.4))
-    for ax, q in zip(axes[0], ("jitter", "lam_int", "T_int", "P_vag"), strict=True):
+    for ax, q in zip(axes[0], ("jitter", "rate", "threshold", "P_vag"), strict=True):
         for j, (_, g) in enumerate(records.groupby("db", sort=False)):
             r = np.log(g[f"{q}_night"] / g[f"{q}_day"])
             ax.plot(np.full(r.size, j) + np.linspace(-0.15, 0.15, r.size), r, "o", ms=3)
         ax.axhline(0, color="k", lw=0.8)
         ax.set_xticks(range(records.db.nunique()), list(records.groupby("db", sort=False).groups))
         ax.set_ylabel(f"log({q} night / day)")
-    fig.suptitle("track() posterior medians, night band vs rest of the record", fontsize=9)
+    fig.suptitle("track() posterior medians, night band vs rest of the record (rate, threshold:"
+                 " the tracked channel's)", fontsize=9)  # fmt: skip
     save_figure(fig, out, "night_day")
 
 
@@ -192,7 +196,8 @@ def main(argv=None):
     write_json(args.out / "summary.json", {
         "quick": bool(args.quick), "records_done": len(records), "records_total": total,
         "complete": len(records) == total and not args.quick,
-        "tracked": list(TRACKED),
+        "tracked_roles": list(ROLES),
+        "channels": {str(k): int(v) for k, v in records["channel"].value_counts().items()},
         "share_night_higher": {q: {r.db: r.share for r in table[table.quantity == q].itertuples()}
                                for q in QUANTITIES},
         "sign_test_p": {q: {r.db: r.sign_test_p for r in table[table.quantity == q].itertuples()}
