@@ -167,9 +167,10 @@ def test_cohort_track_writes_track_folders_and_the_table(tmp_path, capsys):
     assert code == 0 and "0 tracked, 2 skipped" in stdout
 
 
-def test_identification_names_the_nerve_rates_held_static():
-    # the default tracks lam_int and the jitter: the page must say lam_sym and lam_vag stayed
-    # at their static values and that P_vag moves only through the tracked pair
+def test_identification_names_the_rates_held_static_and_the_channel_label():
+    # a jittered race tracking lam_int and the jitter: the page must say lam_sym and lam_vag
+    # stayed at their static values, that P_vag moves only through the tracked pair, and that
+    # the tracked rate's channel name is a label, not a measured tone
     from cardiotone.track_report import _identified
 
     n = 50
@@ -186,16 +187,23 @@ def test_identification_names_the_nerve_rates_held_static():
                {"lam_sym": 978.7, "lam_vag": 1.585, "T_sym": 0.757},
                {"lam_int": 7e-4, "jitter": 0.043}, meta)  # fmt: skip
     lines = _identified(tr)["lines"]
-    held = [x for x in lines if "are not tracked" in x]
+    held = [x for x in lines if x.startswith("Not tracked:")]
     assert len(held) == 1
-    assert "lam_sym and lam_vag" in held[0] and "lam_sym = 978.7 /s, lam_vag = 1.585 /s" in held[0]
-    assert "P_vag moves only through the tracked lam_int and jitter" in held[0]
+    assert "lam_sym = 978.7 /s, lam_vag = 1.585 /s, held at their static" in held[0]
+    assert "P_vag moves only through the tracked lam_int and jitter." in held[0]
+    label = [x for x in lines if x.startswith("The tracked rate lam_int is")]
+    assert len(label) == 1 and "not a measured sympathetic or vagal tone" in label[0]
     assert any(x.startswith("lam_int: for 67% of the tracked intervals") for x in lines)
-    # a track of the nerve rates themselves has no such line
+    # a track of the nerve rates themselves (no jitter): only lam_int is held, no nerve line
     meta2 = dict(meta, tracked=["lam_sym", "lam_vag"])
     meta2["edge_mass"] = {k: {"low": 0.0, "high": 0.0} for k in ("lam_sym", "lam_vag")}
     meta2["grid"] = {k: [0.1, 10.0, 40] for k in ("lam_sym", "lam_vag")}
     sigma2 = {"lam_sym": 0.01, "lam_vag": 0.01}
     tr2 = Track(tr.time_s, tr.rr, ("lam_sym", "lam_vag", "P_vag"), tr.quantiles, tr.u,
                 tr.segments, {"lam_int": 2.0}, sigma2, meta2)  # fmt: skip
-    assert not any("are not tracked" in x for x in _identified(tr2)["lines"])
+    lines2 = _identified(tr2)["lines"]
+    assert [x for x in lines2 if x.startswith("Not tracked:")] == [
+        "Not tracked: lam_int = 2 /s, held at their static estimates through the whole record. "
+        "P_vag moves only through the tracked lam_sym and lam_vag."
+    ]
+    assert not any("says nothing about" in x for x in lines2)

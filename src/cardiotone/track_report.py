@@ -175,6 +175,12 @@ def _segment_ks(track) -> dict[str, Any]:
     }
 
 
+def _and(names) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    names = list(names)
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
 def _identified(track) -> dict[str, Any]:
     from .tracking import SIGMA_RANGE
 
@@ -211,15 +217,28 @@ def _identified(track) -> dict[str, Any]:
                 f"{name}: the walk sd sits at the upper end of its search range "
                 f"({SIGMA_RANGE[1]:g} per beat): the trajectory follows beat-to-beat noise."
             )
-    nerves = [n for n in ("lam_sym", "lam_vag") if n in track.static]
-    if nerves:
-        held = ", ".join(f"{n} = {track.static[n]:.4g} /s" for n in nerves)
+    held = [n for n in ("lam_sym", "lam_int", "lam_vag") if n in track.static]
+    if held:
+        values = ", ".join(f"{n} = {track.static[n]:.4g} /s" for n in held)
         lines.append(
-            f"{' and '.join(nerves)} are not tracked: they are held at their static estimates "
-            f"({held}) through the whole record, because window fits of this model do not "
-            "identify them (analyses/10). The page says nothing about how the sympathetic or "
-            "vagal tone moves; P_vag moves only through the tracked "
-            f"{' and '.join(meta['tracked'])}."
+            f"Not tracked: {values}, held at their static estimates through the whole record. "
+            f"P_vag moves only through the tracked {_and(meta['tracked'])}."
+        )
+    rate = [n for n in meta["tracked"] if n.startswith("lam_")]
+    if rate and "jitter" in meta["tracked"]:
+        lines.append(
+            f"The tracked rate {rate[0]} is the exponential wait of its channel's interval, "
+            "beside the threshold and the jitter. Which channel carries the beats is not "
+            "identified by this model: the static search's ends on nsr001 put the vagal, the "
+            "intrinsic or the sympathetic channel there with the others nearly silent "
+            "(tracking.default_tracked), so the channel's name is a label of the race, not a "
+            "measured sympathetic or vagal tone. The page says nothing about how the "
+            "sympathetic or vagal tone moves."
+        )
+    elif any(n in track.static for n in ("lam_sym", "lam_vag")):
+        lines.append(
+            "The nerve rates held static are not identified by window fits of this model "
+            "(analyses/10): the page says nothing about how the sympathetic or vagal tone moves."
         )
     gaps = meta.get("long_gaps", [])
     lines.append(
