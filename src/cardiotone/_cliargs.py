@@ -148,8 +148,9 @@ TRACK_MODEL = option(
     choices=TRACK_MODEL_NAMES,
     default="history",
     help="tracking model: history (HistoryRates(), order 8 with jittered thresholds, tracking "
-    "lam_int, the jitter and T_int; default) or history-fixed (order 2, fixed thresholds, tracking "
-    "lam_sym and lam_vag; faster, fails time rescaling on real records)",
+    "the rate and threshold of the channel carrying most beats and the jitter; default) or "
+    "history-fixed (order 2, fixed thresholds, tracking lam_sym and lam_vag; faster, fails time "
+    "rescaling on real records)",
 )
 LIKELIHOOD = option(
     "--likelihood",
