@@ -23,12 +23,16 @@ larger P_vag at night. A cached track made with another model is redone.
 Tracks are cached per record in ``tracks/`` (the run resumes after a kill: finished records
 are read back, the record in flight resumes from its checkpoint; each track is stored beside
 the code state that made it, and one made by code whose change could alter it is redone).
+``--jobs N`` tracks N records at once, one process and one thread each: track()'s static
+search and the filter's recursions are serial, so records side by side use the cores better
+than one record split over threads.
 Writes ``records.csv``, ``night_day.csv/.md``, ``night_day.png`` and ``summary.json``; a run
 that did not reach every record says how many it covers.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -62,6 +66,8 @@ def _extra(p):
     p.add_argument("--max-records", type=int, default=None, help=hint)
     p.add_argument("--budget-s", type=float, default=None,
                    help="start no new record after this many seconds")  # fmt: skip
+    p.add_argument("--jobs", type=int, default=1,
+                   help="records tracked at once, one process and one thread each")  # fmt: skip
 
 
 def record_order() -> list[tuple[str, str]]:
@@ -124,6 +130,18 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     return row
 
 
+def record_job(job) -> dict | None:
+    """One record in a worker process (``--jobs``): single-threaded, as the cohort executors
+    run it (:func:`cardiotone._gridterms.threads`); None when the budget's deadline passed
+    before it started."""
+    db, rec, out, quick, deadline, single = job
+    if deadline is not None and time.time() > deadline:
+        return None
+    if single:
+        os.environ["NUMBA_NUM_THREADS"] = "1"
+    return one_record(db, rec, Path(out), quick)
+
+
 def night_day_table(records: pd.DataFrame) -> pd.DataFrame:
     from scipy.stats import binomtest
 
@@ -176,17 +194,29 @@ def main(argv=None):
     # a record tracked by code whose change could alter it is redone
     rows = [r for r in done.to_dict(orient="records") if reusable_row(r, __file__)]
     have = {(r["db"], r["record"]) for r in rows}
-    t_start = time.perf_counter()
-    for db, rec in order:
-        if (db, rec) in have:
+    deadline = None if args.budget_s is None else time.time() + args.budget_s
+    single = args.jobs > 1  # a record per core, not threads per record: the static search
+    # and the filter's recursions are serial, so two records at once beat one on two threads
+    todo = [(db, rec, str(args.out), args.quick, deadline, single)
+            for db, rec in order if (db, rec) not in have]  # fmt: skip
+    if args.jobs > 1 and len(todo) > 1:
+        import multiprocessing as mp
+
+        pool = mp.get_context("fork").Pool(args.jobs)
+        results = pool.imap_unordered(record_job, todo)
+    else:
+        pool, results = None, map(record_job, todo)
+    for row in results:
+        if row is None:
             continue
-        if args.budget_s is not None and time.perf_counter() - t_start > args.budget_s:
-            break
-        row = one_record(db, rec, args.out, args.quick)
         rows.append(row)
         pd.DataFrame(rows).to_csv(path, index=False)
-        print(f"{db}/{rec}: jitter night/day {row['jitter_night']:.3g}/{row['jitter_day']:.3g}"
-              f", {row['wall_s']:.0f} s", file=sys.stderr, flush=True)  # fmt: skip
+        night_day = f"{row['jitter_night']:.3g}/{row['jitter_day']:.3g}"
+        print(f"{row['db']}/{row['record']}: jitter night/day {night_day}, {row['wall_s']:.0f} s",
+              file=sys.stderr, flush=True)  # fmt: skip
+    if pool is not None:
+        pool.close()
+        pool.join()
     records = pd.DataFrame(rows)
     table = night_day_table(records)
     caption = "Night band vs rest of the record, per database (posterior medians of track())"
