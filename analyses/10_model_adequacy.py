@@ -24,10 +24,15 @@ local windows, delta 5 ms, right censoring, alpha 0.02) on the same window; its 
 here with the standard statistic from its ``taus`` (u = 1 - exp(-tau)), not its reported
 ``ks_distance`` (which divides by sqrt(2)); refusals are recorded with their message.
 
-Without any race fit, on every planned window: the shape of the least-squares AR(2) residual
-(Gaussian against exponentially modified Gaussian, :func:`residual_shape`), the evidence for
-the jittered-threshold race (``HistoryRates(thresholds="gaussian")``); and the history order
-the window needs (least-squares AR(p) residual autocorrelation and AIC, :func:`order_screen`).
+Without any race fit, on every planned window: the shape of the least-squares AR(2)
+residual (Gaussian against exponentially modified Gaussian,
+``_window_screens.residual_shape``), the evidence for the jittered-threshold race
+(``HistoryRates(thresholds="gaussian")``); and the history order the window needs
+(least-squares AR(p) residual autocorrelation and AIC, ``_window_screens.order_screen``).
+
+Which channel carries the beats: for every window where the default fit's two ensembles
+disagree, ``ensembles.md`` gives the worst parameter's median in each ensemble and the
+log-density gap between them (:func:`ensemble_disagreement`).
 
 Per-record results are cached as ``records/<record>.json`` (each model written as it
 completes), so an interrupted run resumes; records alternate healthy and CHF so that a partial
@@ -38,6 +43,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import sys
 import time
 import warnings
@@ -64,6 +70,7 @@ from _common import (
     write_json,
     write_table,
 )
+from _window_screens import write_screens
 
 STEM = "10_model_adequacy"
 SEED = 20261216
@@ -250,86 +257,6 @@ def record_job(job) -> dict:
     return res
 
 
-# ------------------------------------------------------------------------------ residual shape
-def residual_shape(name: str) -> dict:
-    """What shape the race must produce, read off the window without the race: the residual
-    e_k of the least-squares AR(2) fit of RR_k on RR_{k-1}, RR_{k-2} (with intercept),
-    fitted by maximum likelihood as Gaussian and as exponentially modified Gaussian (scipy's
-    ``norm`` and ``exponnorm``: N(0, sigma^2) plus an Exp wait of mean 1 / Lam, the law of
-    one race channel with a jittered threshold). The KS distance of each is that of the
-    randomised PIT over RR_k's 1/128 s bin, against the band 1.36 / sqrt(M); the AR
-    coefficients are estimated, so these are screens, not tests."""
-    from scipy import stats
-
-    import cardiotone
-    from cardiotone.checks.goodness import ks_test
-
-    win, _ = daytime_window(cardiotone.load_record(name, download=False))
-    rr, half = win.rr, 0.5 * win.resolution
-    y = rr[2:]
-    design = np.column_stack([np.ones(y.size), rr[1:-1], rr[:-2]])
-    e = y - design @ np.linalg.lstsq(design, y, rcond=None)[0]
-    v = np.random.default_rng(SEED + sum(map(ord, name))).random(e.size)
-
-    def pit(dist):
-        lo, hi = dist.cdf(e - half), dist.cdf(e + half)
-        return lo + v * (hi - lo)
-
-    gauss = stats.norm(*stats.norm.fit(e))
-    K, loc, scale = stats.exponnorm.fit(e)
-    exg = stats.exponnorm(K, loc, scale)
-    return {
-        "record": name,
-        "group": "healthy" if name.startswith("nsr") else "CHF",
-        "n": int(e.size),
-        "sd_ms": 1e3 * float(e.std()),
-        "skewness": float(stats.skew(e)),
-        "jitter_ms": 1e3 * float(scale),
-        "mean_wait_ms": 1e3 * float(K * scale),
-        "dloglik_exg_vs_gauss": float(np.sum(exg.logpdf(e)) - np.sum(gauss.logpdf(e))),
-        "ks_gauss": float(ks_test(pit(gauss)).distance),
-        "ks_exgauss": float(ks_test(pit(exg)).distance),
-        "ks_band": float(ks_test(pit(exg)).band),
-    }
-
-
-SCREEN_ORDERS = (1, 2, 4, 8, 16)
-
-
-def order_screen(name: str) -> dict:
-    """Which history order the window needs, read off it without the race: least-squares
-    AR(p) fits of RR_k on RR_{k-1..k-p} (with intercept) for p in ``SCREEN_ORDERS``, on the
-    same intervals (those with 16 contiguous predecessors), with their AIC (Gaussian
-    residuals) and the lag-1 autocorrelation of the residuals against +-1.96/sqrt(M).
-
-    Beside it the lag-1 autocorrelation of the successive differences RR_k - RR_{k-1} (-0.5
-    for white RR; below that, neighbouring intervals anti-correlate) and the share of their
-    variance that rounding the beat times to 1/128 s alone would give (6 d^2 / 12: each
-    difference holds three rounding errors), to tell quantisation from physiology.
-    """
-    import cardiotone
-    from cardiotone.models.conditioning import prepare_history
-
-    win, _ = daytime_window(cardiotone.load_record(name, download=False))
-    top = max(SCREEN_ORDERS)
-    prep = prepare_history(win, top, "density", "order screen")
-    y, m = prep.r, prep.r.size
-    out = {"record": name, "group": "healthy" if name.startswith("nsr") else "CHF", "n": m}
-    aic = {}
-    for p in SCREEN_ORDERS:
-        design = np.column_stack([np.ones(m), prep.X[:, :p]])
-        e = y - design @ np.linalg.lstsq(design, y, rcond=None)[0]
-        aic[p] = m * np.log(np.mean(e**2)) + 2 * (p + 1)
-        out[f"acf1_ar{p}"] = float(np.corrcoef(e[:-1], e[1:])[0, 1])
-    out["acf_band"] = 1.96 / np.sqrt(m)
-    out["aic_order"] = int(min(aic, key=aic.get))
-    d = np.diff(win.rr)[win.contiguous[1:]]
-    out["rmssd_ms"] = 1e3 * float(np.sqrt(np.mean(d**2)))
-    out["diff_acf1"] = float(np.corrcoef(d[:-1], d[1:])[0, 1])
-    out["rounding_share"] = float(6 * win.resolution**2 / 12 / np.var(d))
-    return out
-
-
 # ------------------------------------------------------------------------------ summary
 def model_table(records: list[dict], models) -> pd.DataFrame:
     rows = []
@@ -439,6 +366,37 @@ def loo_winners(records: list[dict], models) -> tuple[pd.DataFrame, dict]:
             hist_vs_igar.append(tot[h] > tot[g])
     summary = {"winners": wins, "history_ahead_of_igar": hist_vs_igar}
     return pd.DataFrame(rows), summary
+
+
+DISAGREE = re.compile(
+    r"ensembles disagree: R-hat between the \d+ ensembles ([\d.]+|nan|inf) for (\S+) "
+    r"\(ensemble medians ([^)]*)\); median log density of ensemble \S+ is ([\d.]+) below"
+)  # the message of cardiotone._mcmc._disagreement
+
+
+def ensemble_disagreement(records: list[dict], model: str) -> pd.DataFrame:
+    """Windows whose ``model`` fit failed the 'ensembles disagree' criterion, read from the
+    fit's convergence messages: the worst parameter, the ensembles' medians of it, their
+    ratio (larger over smaller, for a positive parameter) and the log-density gap."""
+    rows = []
+    for r in records:
+        for msg in r.get(model, {}).get("failed", []):
+            hit = DISAGREE.match(msg)
+            if msg.startswith("ensembles disagree") and hit is None:
+                raise ValueError(f"{r['record']}: unparsed convergence message {msg!r}")
+            if hit is None:
+                continue
+            rhat, name, medians, gap = hit.groups()
+            med = np.array([float(x) for x in medians.split(",")])
+            positive = bool(np.all(med > 0))
+            rows.append({
+                "record": r["record"], "group": r["group"], "parameter": name,
+                "rhat_between": float(rhat), "ensemble_medians": medians,
+                "ratio": float(med.max() / med.min()) if positive else np.nan,
+                "log_density_gap": float(gap),
+            })  # fmt: skip
+    return pd.DataFrame(rows, columns=["record", "group", "parameter", "rhat_between",
+                                       "ensemble_medians", "ratio", "log_density_gap"])  # fmt: skip
 
 
 def group_tones(records: list[dict], model: str) -> list[dict]:
@@ -563,52 +521,34 @@ def main(argv=None):
         "CHF) with a 95% bootstrap interval (2000 resamples), and the share of windows where "
         "the tone is identified (posterior contraction >= 0.99, no prior edge).",
     )
-    shape = pd.DataFrame([residual_shape(n) for n in names])
+    screens = write_screens(names, args.out, SEED)
+    disagree = ensemble_disagreement(records, "history8_gauss")
     write_table(
-        shape,
+        disagree,
         args.out,
-        "residual_shape",
-        "Per window (all planned, no race fit): the least-squares AR(2) residual's sd and "
-        "skewness, its maximum-likelihood exponentially modified Gaussian (jitter sd, mean "
-        "wait) and the log-likelihood it gains over a Gaussian, and the KS distances of both "
-        "(randomised PIT over the 1/128 s bins) against the 95% band.",
+        "ensembles",
+        "Per window where the default history8_gauss fit's ensembles disagree (the sampler's "
+        "'ensembles disagree' criterion): the parameter with the largest between-ensemble "
+        "R-hat, each ensemble's median of it, the ratio of the larger median to the smaller, "
+        "and how far the lower ensemble's median log density is below the higher's. A ratio "
+        "far from 1 on a rate or a threshold means the ensembles put another channel in charge "
+        "of the beats at nearly the same density: which channel that is, is not identified.",
     )
-    screen = pd.DataFrame([order_screen(n) for n in names])
-    write_table(
-        screen,
-        args.out,
-        "order_screen",
-        "Per window (all planned, no race fit): lag-1 autocorrelation of the least-squares "
-        f"AR(p) residuals for p in {SCREEN_ORDERS} (same intervals: those with 16 contiguous "
-        "predecessors) against the band +-1.96/sqrt(M), the order of least AIC, RMSSD, the lag-1 "
-        "autocorrelation of the successive differences, and the share of their variance that "
-        "rounding the beat times to 1/128 s would give.",
-    )
-    inside = {p: screen[f"acf1_ar{p}"].abs() <= screen.acf_band for p in SCREEN_ORDERS}
-    screen_summary = {
-        "windows": len(screen),
-        "acf1_inside_by_order": {p: float(inside[p].mean()) for p in SCREEN_ORDERS},
-        "aic_order_counts": {int(k): int(v) for k, v in screen.aic_order.value_counts().items()},
-        "diff_acf1_below_minus_half": float(np.mean(screen.diff_acf1 < -0.5)),
-        "rounding_share_median": float(screen.rounding_share.median()),
-        "rounding_share_max": float(screen.rounding_share.max()),
-    }
-    shape_summary = {
-        "windows": len(shape),
-        "ks_gauss_inside": float(np.mean(shape.ks_gauss <= shape.ks_band)),
-        "ks_exgauss_inside": float(np.mean(shape.ks_exgauss <= shape.ks_band)),
-        "exgauss_gain_over_2_nats": float(np.mean(shape.dloglik_exg_vs_gauss > 2.0)),
-        "mean_wait_ms_median": float(shape.mean_wait_ms.median()),
-        "mean_wait_ms_range": [float(shape.mean_wait_ms.min()), float(shape.mean_wait_ms.max())],
-        "jitter_ms_median": float(shape.jitter_ms.median()),
-    }
     write_json(
         args.out / "summary.json",
         {
             "records": len(records),
             "records_planned": len(names),
-            "residual_shape": shape_summary,
-            "order_screen": screen_summary,
+            **screens,
+            "ensembles_disagree": {
+                "model": "history8_gauss",
+                "fits": sum(
+                    "history8_gauss" in r and "failed" in r["history8_gauss"] for r in records
+                ),
+                "disagree": len(disagree),
+                "ratio_over_10": int((disagree.ratio > 10).sum()) if len(disagree) else 0,
+                "ratio_over_1_5": int((disagree.ratio > 1.5).sum()) if len(disagree) else 0,
+            },
             "models": table.to_dict(orient="records"),
             "loo_winners": loo["winners"],
             "history_order_by_loo": dict(
