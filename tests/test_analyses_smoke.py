@@ -84,3 +84,30 @@ def test_report_from_outputs(out_root):
         if line.startswith("![") and "](" in line:
             target = line.split("](", 1)[1].rstrip(")")
             assert (results.parent / target).is_file(), target
+
+
+def test_adequacy_reads_the_samplers_disagreement_message():
+    # analysis 10's ensembles table parses cardiotone._mcmc's message: a change of its wording
+    # must fail here, not silently empty the table
+    import numpy as np
+
+    from cardiotone import _mcmc
+
+    adequacy = _load(ANALYSES / "10_model_adequacy.py")
+    names = ["lam_sym", "lam_int", "T_int"]
+    med = np.array([[2.0, 475.2, 0.7], [2.0, 0.6178, 0.7]])
+    msg = _mcmc._disagreement(np.array([1.0, 1.83, 1.0]), med, np.array([-10.0, -23.2]), names,
+                              3, ["0", "1"])  # fmt: skip
+    assert msg.startswith("ensembles disagree")
+    records = [
+        {"record": "chf203", "group": "CHF", "history8_gauss": {"failed": [msg, "R-hat: 1.8"]}},
+        {"record": "nsr001", "group": "healthy", "history8_gauss": {"failed": []}},
+    ]
+    table = adequacy.ensemble_disagreement(records, "history8_gauss")
+    assert table.to_dict(orient="records") == [{
+        "record": "chf203", "group": "CHF", "parameter": "lam_int", "rhat_between": 1.83,
+        "ensemble_medians": "475.2, 0.6178", "ratio": 475.2 / 0.6178, "log_density_gap": 13.2,
+    }]  # fmt: skip
+    records[0]["history8_gauss"]["failed"] = ["ensembles disagree: in other words"]
+    with pytest.raises(ValueError, match="unparsed convergence message"):
+        adequacy.ensemble_disagreement(records, "history8_gauss")
