@@ -546,8 +546,8 @@ def main(argv=None):
                     "history8_gauss" in r and "failed" in r["history8_gauss"] for r in records
                 ),
                 "disagree": len(disagree),
-                "ratio_over_10": int((disagree.ratio > 10).sum()) if len(disagree) else 0,
-                "ratio_over_1_5": int((disagree.ratio > 1.5).sum()) if len(disagree) else 0,
+                "ratio_over_10": int((disagree.ratio > 10).sum()),
+                "ratio_over_1_5": int((disagree.ratio > 1.5).sum()),
             },
             "models": table.to_dict(orient="records"),
             "loo_winners": loo["winners"],

@@ -84,7 +84,7 @@ def record_order() -> list[tuple[str, str]]:
 def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     """Track one record (or read its cached track) and compare night with day."""
     import cardiotone
-    from cardiotone.track_report import tracking_night_band
+    from cardiotone.track_report import EDGE_THRESHOLD, tracking_night_band
     from cardiotone.tracking import default_model
 
     path = out / "tracks" / f"{db}_{rec}.nc"
@@ -123,7 +123,7 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
         row[f"{q}_day"] = float(np.median(x[ok & ~in_night]))
     edge = tr.meta["edge_mass"]
     for role, name in names.items():
-        row[f"{role}_identified"] = bool(edge[name]["low"] + edge[name]["high"] <= 0.05)
+        row[f"{role}_identified"] = bool(edge[name]["low"] + edge[name]["high"] <= EDGE_THRESHOLD)
         row[f"sigma_{role}"] = tr.sigma[name]
     ks = tr.segment_ks(1000)
     row["segments_inside"] = float(ks.inside.mean()) if len(ks) else np.nan
