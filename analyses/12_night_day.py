@@ -22,7 +22,8 @@ larger P_vag at night. A cached track made with another model is redone.
 
 Tracks are cached per record in ``tracks/`` (the run resumes after a kill: finished records
 are read back, the record in flight resumes from its checkpoint; each track is stored beside
-the code state that made it, and one made by code whose change could alter it is redone).
+the code state that made it, and one made by code whose change could alter it is redone;
+a ``--quick`` run's tracks and rows are never reused by a full run, nor replace its tracks).
 ``--jobs N`` tracks N records at once, one process and one thread each: track()'s static
 search and the filter's recursions are serial, so records side by side use the cores better
 than one record split over threads.
@@ -87,7 +88,8 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     from cardiotone.track_report import EDGE_THRESHOLD, tracking_night_band
     from cardiotone.tracking import default_model
 
-    path = out / "tracks" / f"{db}_{rec}.nc"
+    # a quick run's tracks have names of their own: it never replaces, nor is taken for, a full one
+    path = out / "tracks" / f"{'quick_' if quick else ''}{db}_{rec}.nc"
     path.parent.mkdir(exist_ok=True)
     t0 = time.perf_counter()
     model = default_model()
@@ -116,7 +118,7 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     row = {"db": db, "record": rec, "channel": names["rate"].removeprefix("lam_"),
            "rule": night["rule"], "night_h":
            (night["stop_s"] - night["start_s"]) / 3600, "seconds": tr.meta.get("seconds"),
-           "wall_s": time.perf_counter() - t0, **stamp_columns()}  # fmt: skip
+           "wall_s": time.perf_counter() - t0, "quick": quick, **stamp_columns()}  # fmt: skip
     for q in QUANTITIES:
         x = tr.rr if q == "RR" else tr.quantiles[tr.parameters.index(names.get(q, q)), :, 1]
         row[f"{q}_night"] = float(np.median(x[ok & in_night]))
@@ -128,6 +130,21 @@ def one_record(db: str, rec: str, out: Path, quick: bool) -> dict:
     ks = tr.segment_ks(1000)
     row["segments_inside"] = float(ks.inside.mean()) if len(ks) else np.nan
     return row
+
+
+def reusable_rows(path: Path) -> list[dict]:
+    """The rows of an earlier full run's ``records.csv`` that this run may keep: not a quick
+    run's, not of an earlier default's tracks, and made by code whose change could not alter
+    them."""
+    if not path.is_file():
+        return []
+    # record names as text: nsrdb's are digits, which pandas would read back as integers
+    done = pd.read_csv(path, dtype={"record": str})
+    if not {f"{q}_night" for q in QUANTITIES} <= set(done.columns):
+        return []  # rows of an earlier default's tracks
+    if "quick" in done:
+        done = done[~done["quick"].astype("boolean").fillna(False).to_numpy(bool)]
+    return [r for r in done.to_dict(orient="records") if reusable_row(r, __file__)]
 
 
 def record_job(job) -> dict | None:
@@ -186,13 +203,7 @@ def main(argv=None):
     if limit is not None:
         order = order[:limit]
     path = args.out / "records.csv"
-    # record names as text: nsrdb's are digits, which pandas would read back as integers
-    keep = path.is_file() and not args.quick
-    done = pd.read_csv(path, dtype={"record": str}) if keep else pd.DataFrame()
-    if keep and not {f"{q}_night" for q in QUANTITIES} <= set(done.columns):
-        done = pd.DataFrame()  # rows of an earlier default's tracks
-    # a record tracked by code whose change could alter it is redone
-    rows = [r for r in done.to_dict(orient="records") if reusable_row(r, __file__)]
+    rows = [] if args.quick else reusable_rows(path)
     have = {(r["db"], r["record"]) for r in rows}
     deadline = None if args.budget_s is None else time.time() + args.budget_s
     single = args.jobs > 1  # a record per core, not threads per record: the static search

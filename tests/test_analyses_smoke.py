@@ -111,3 +111,23 @@ def test_adequacy_reads_the_samplers_disagreement_message():
     records[0]["history8_gauss"]["failed"] = ["ensembles disagree: in other words"]
     with pytest.raises(ValueError, match="unparsed convergence message"):
         adequacy.ensemble_disagreement(records, "history8_gauss")
+
+
+def test_night_day_never_reuses_a_quick_runs_rows(tmp_path, monkeypatch):
+    # a quick run writes into the same folder as a full one: its rows (and tracks, under names
+    # of their own) must not stand in for a full run's records
+    import pandas as pd
+
+    night_day = _load(ANALYSES / "12_night_day.py")
+    monkeypatch.setattr(night_day, "reusable_row", lambda row, script: True)  # code: not here
+    values = {f"{q}_{part}": 1.0 for q in night_day.QUANTITIES for part in ("night", "day")}
+    rows = [
+        {"db": "nsrdb", "record": "16265", "quick": True, **values},
+        {"db": "chf2db", "record": "chf201", "quick": False, **values},
+        {"db": "nsr2db", "record": "nsr001", **values},  # a row from before the flag
+    ]
+    path = tmp_path / "records.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    kept = night_day.reusable_rows(path)
+    assert [(r["db"], r["record"]) for r in kept] == [("chf2db", "chf201"), ("nsr2db", "nsr001")]
+    assert night_day.reusable_rows(tmp_path / "absent.csv") == []
