@@ -432,13 +432,17 @@ def claim_calibration(root: Path):
 
 
 def claim_adequacy(root: Path):
-    """Rule: a model describes the beats of the cohort windows when its median KS distance and
-    its |lag-1 ACF of Phi^-1(u)| are both inside their 95% bands on >= 90% of all 83 windows
-    (the issue's goal); decided only when every window was fitted."""
+    """Rule (the adequacy issue's goal): the race with history describes the beats of the cohort
+    windows when, for its best configuration, the median KS distance and |lag-1 ACF of
+    Phi^-1(u)| are both inside their 95% bands on >= 90% of all 83 windows with no tone at a
+    prior edge, and the race PSIS-LOO chooses is ahead of IG-AR(9) on at least half of them;
+    decided only when every window was fitted. Whether its tones are identified is
+    :func:`claim_identified`'s."""
     s = _summary(root, "10_model_adequacy")
     title = (
         "a race model with history describes real beats (time rescaling: KS and lag-1 ACF "
-        "inside their bands on >= 90% of the 83 cohort windows), with tones the data identify"
+        "inside their bands on >= 90% of the 83 cohort windows, no tone at a prior edge, and "
+        "ahead of IG-AR(9) by PSIS-LOO on at least half)"
     )
     if s is None:
         return title, UNDECIDED, "10_model_adequacy has not been run."
@@ -460,14 +464,52 @@ def claim_adequacy(root: Path):
     if best is None or not complete:
         verdict = UNDECIDED
     else:
+        ahead = s["history_ahead_of_igar"]
         ok = best["both_inside"] >= 0.9 and best["tone_at_prior_edge"] == 0
-        verdict = HOLDS if ok else FAILS
+        verdict = HOLDS if ok and ahead["ahead"] >= ahead["n"] / 2 else FAILS
     text = (
         f"{s['records']} of {s['records_planned']} windows fitted"
         + ("" if complete else " (the rule needs all 83)")
         + ". "
         + "; ".join(parts)
-        + f". LOO winners: {s['loo_winners']}."
+        + f". LOO winners: {s['loo_winners']}. The race LOO chooses is ahead of IG-AR(9) on "
+        + "{ahead} of {n} windows.".format(**s["history_ahead_of_igar"])
+    )
+    return title, verdict, text
+
+
+#: The tones named after the race's channels, and the share of windows on which each must be
+#: identified for the claim to hold (the share the adequacy goal asks of time rescaling).
+CHANNEL_TONES, IDENTIFIED_SHARE = ("lam_sym", "lam_vag", "P_vag"), 0.9
+
+
+def claim_identified(root: Path):
+    """Rule: the race's channel tones are identified by the RR intervals of the cohort windows
+    when each of lam_sym, lam_vag and P_vag is identified (posterior contraction >= 0.99, no
+    prior edge: ``checks.identification``) by the default ``HistoryRates()`` on >= 90% of all
+    83 windows; decided only when every window was fitted. The other quantities the study
+    tabulates (mean wait, jitter) are shown beside them."""
+    s = _summary(root, "10_model_adequacy")
+    title = (
+        "the RR intervals identify the race's channel tones (lam_sym, lam_vag, P_vag of the "
+        f"default HistoryRates() identified on >= {IDENTIFIED_SHARE:.0%} of the 83 cohort windows)"
+    )
+    if s is None:
+        return title, UNDECIDED, "10_model_adequacy has not been run."
+    shares = {t["quantity"]: t["share_identified"] for t in s.get("tones", [])
+              if t["model"] == "history8_gauss"}  # fmt: skip
+    complete = s["records"] == 83 and not s.get("quick")
+    if not complete or not set(CHANNEL_TONES) <= set(shares):
+        verdict = UNDECIDED
+    else:
+        ok = all(shares[q] >= IDENTIFIED_SHARE for q in CHANNEL_TONES)
+        verdict = HOLDS if ok else FAILS
+    text = (
+        f"{s['records']} of {s['records_planned']} windows fitted"
+        + ("" if complete else " (the rule needs all 83)")
+        + ". Identified on: "
+        + ", ".join(f"{q} {v:.0%}" for q, v in shares.items())
+        + " of the windows."
     )
     return title, verdict, text
 
@@ -482,6 +524,7 @@ CLAIMS = (
     claim_cohort,
     claim_calibration,
     claim_adequacy,
+    claim_identified,
 )
 
 

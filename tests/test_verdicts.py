@@ -119,3 +119,43 @@ def test_claim_feedback_applies_the_rule_to_the_recorded_table(run_all):
     assert "both nerves cut gives ~0.5 (paper 0.4996): holds (holds in 4 of 4" in text
     assert "R/S plain" not in text
     assert verdict == run_all.FAILS  # 'H rises toward 1 at SYM = 1' holds in 0 of 4
+
+
+def _adequacy_summary(root: Path, *, records=83, both=0.93, edge=0.0, ahead=59, shares=None):
+    shares = shares or {"lam_sym": 0.07, "lam_vag": 0.12, "P_vag": 0.17, "jitter": 0.96}
+    folder = root / "10_model_adequacy"
+    folder.mkdir(parents=True, exist_ok=True)
+    summary = {
+        "records": records, "records_planned": 83, "loo_winners": {},
+        "history_ahead_of_igar": {"ahead": ahead, "n": records},
+        "models": [{"model": "history8_gauss", "windows": records, "both_inside": both,
+                    "tone_at_prior_edge": edge}],
+        "tones": [{"model": "history8_gauss", "quantity": q, "share_identified": v}
+                  for q, v in shares.items()],
+    }  # fmt: skip
+    (folder / "summary.json").write_text(json.dumps(summary))
+
+
+def test_claim_adequacy_rule(run_all, tmp_path):
+    """The adequacy goal: both bands on >= 90%, no prior edge, LOO ahead of IG-AR on half."""
+    _adequacy_summary(tmp_path)
+    assert run_all.claim_adequacy(tmp_path)[1] == run_all.HOLDS
+    _adequacy_summary(tmp_path, ahead=41)  # behind IG-AR on more than half
+    assert run_all.claim_adequacy(tmp_path)[1] == run_all.FAILS
+    _adequacy_summary(tmp_path, both=0.89)
+    assert run_all.claim_adequacy(tmp_path)[1] == run_all.FAILS
+    _adequacy_summary(tmp_path, edge=0.01)
+    assert run_all.claim_adequacy(tmp_path)[1] == run_all.FAILS
+    _adequacy_summary(tmp_path, records=55)
+    assert run_all.claim_adequacy(tmp_path)[1] == run_all.UNDECIDED
+
+
+def test_claim_identified_rule(run_all, tmp_path):
+    """Passing time rescaling is not identifying the channel tones: a separate verdict."""
+    _adequacy_summary(tmp_path)
+    _, verdict, text = run_all.claim_identified(tmp_path)
+    assert verdict == run_all.FAILS and "lam_vag 12%" in text and "jitter 96%" in text
+    _adequacy_summary(tmp_path, shares={"lam_sym": 0.9, "lam_vag": 0.95, "P_vag": 1.0})
+    assert run_all.claim_identified(tmp_path)[1] == run_all.HOLDS
+    _adequacy_summary(tmp_path, records=55, shares={"lam_sym": 1, "lam_vag": 1, "P_vag": 1})
+    assert run_all.claim_identified(tmp_path)[1] == run_all.UNDECIDED
