@@ -433,10 +433,10 @@ def claim_calibration(root: Path):
 
 def claim_adequacy(root: Path):
     """Rule (the adequacy issue's goal): the race with history describes the beats of the cohort
-    windows when, for its best configuration, the median KS distance and |lag-1 ACF of
-    Phi^-1(u)| are both inside their 95% bands on >= 90% of all 83 windows with no tone at a
-    prior edge, and the race PSIS-LOO chooses is ahead of IG-AR(9) on at least half of them;
-    decided only when every window was fitted. Whether its tones are identified is
+    windows when, for its best configuration fitted to all of them, the median KS distance and
+    |lag-1 ACF of Phi^-1(u)| are both inside their 95% bands on >= 90% of the 83 windows with no
+    tone at a prior edge, and the race PSIS-LOO chooses is ahead of IG-AR(9) on at least half
+    of them; decided only when every window was fitted. Whether its tones are identified is
     :func:`claim_identified`'s."""
     s = _summary(root, "10_model_adequacy")
     title = (
@@ -458,7 +458,8 @@ def claim_adequacy(root: Path):
         if r.get("tone_at_prior_edge") is not None:
             text += f" (a tone at a prior edge on {r['tone_at_prior_edge']:.0%})"
         parts.append(text)
-    hist = [r for m, r in rows.items() if m.startswith("history")]
+    # a configuration fitted to a subset of the windows cannot meet a rule over all 83
+    hist = [r for m, r in rows.items() if m.startswith("history") and r["windows"] == 83]
     best = max(hist, key=lambda r: r["both_inside"], default=None)
     complete = s["records"] == 83 and not s.get("quick")
     if best is None or not complete:

@@ -148,6 +148,12 @@ def test_claim_adequacy_rule(run_all, tmp_path):
     assert run_all.claim_adequacy(tmp_path)[1] == run_all.FAILS
     _adequacy_summary(tmp_path, records=55)
     assert run_all.claim_adequacy(tmp_path)[1] == run_all.UNDECIDED
+    _adequacy_summary(tmp_path, both=0.5)  # a variant passing on the few windows it was fitted to
+    summary = json.loads((tmp_path / "10_model_adequacy" / "summary.json").read_text())
+    summary["models"].append({"model": "history8_gauss_rf", "windows": 8, "both_inside": 1.0,
+                              "tone_at_prior_edge": 0.0})  # fmt: skip
+    (tmp_path / "10_model_adequacy" / "summary.json").write_text(json.dumps(summary))
+    assert run_all.claim_adequacy(tmp_path)[1] == run_all.FAILS
 
 
 def test_claim_identified_rule(run_all, tmp_path):
