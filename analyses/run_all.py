@@ -431,6 +431,17 @@ def claim_calibration(root: Path):
     return title, overall, text
 
 
+COHORT_WINDOWS = 83  # the cohort windows of 05 and 10 (54 nsr2db, 29 chf2db)
+
+
+def _adequacy_coverage(s: dict) -> tuple[bool, str]:
+    """Whether analysis 10's summary ``s`` covers every cohort window (outside a quick run),
+    and the sentence saying how many it covers."""
+    complete = s["records"] == COHORT_WINDOWS and not s.get("quick")
+    text = f"{s['records']} of {s['records_planned']} windows fitted"
+    return complete, text + ("" if complete else f" (the rule needs all {COHORT_WINDOWS})")
+
+
 def claim_adequacy(root: Path):
     """Rule (the adequacy issue's goal): the race with history describes the beats of the cohort
     windows when, for its best configuration fitted to all of them, the median KS distance and
@@ -459,22 +470,19 @@ def claim_adequacy(root: Path):
             text += f" (a tone at a prior edge on {r['tone_at_prior_edge']:.0%})"
         parts.append(text)
     # a configuration fitted to a subset of the windows cannot meet a rule over all 83
-    hist = [r for m, r in rows.items() if m.startswith("history") and r["windows"] == 83]
+    hist = [r for m, r in rows.items()
+            if m.startswith("history") and r["windows"] == COHORT_WINDOWS]  # fmt: skip
     best = max(hist, key=lambda r: r["both_inside"], default=None)
-    complete = s["records"] == 83 and not s.get("quick")
+    complete, covered = _adequacy_coverage(s)
+    ahead = s["history_ahead_of_igar"]
     if best is None or not complete:
         verdict = UNDECIDED
     else:
-        ahead = s["history_ahead_of_igar"]
         ok = best["both_inside"] >= 0.9 and best["tone_at_prior_edge"] == 0
         verdict = HOLDS if ok and ahead["ahead"] >= ahead["n"] / 2 else FAILS
     text = (
-        f"{s['records']} of {s['records_planned']} windows fitted"
-        + ("" if complete else " (the rule needs all 83)")
-        + ". "
-        + "; ".join(parts)
-        + f". LOO winners: {s['loo_winners']}. The race LOO chooses is ahead of IG-AR(9) on "
-        + "{ahead} of {n} windows.".format(**s["history_ahead_of_igar"])
+        f"{covered}. " + "; ".join(parts) + f". LOO winners: {s['loo_winners']}. The race LOO "
+        f"chooses is ahead of IG-AR(9) on {ahead['ahead']} of {ahead['n']} windows."
     )
     return title, verdict, text
 
@@ -499,19 +507,14 @@ def claim_identified(root: Path):
         return title, UNDECIDED, "10_model_adequacy has not been run."
     shares = {t["quantity"]: t["share_identified"] for t in s.get("tones", [])
               if t["model"] == "history8_gauss"}  # fmt: skip
-    complete = s["records"] == 83 and not s.get("quick")
+    complete, covered = _adequacy_coverage(s)
     if not complete or not set(CHANNEL_TONES) <= set(shares):
         verdict = UNDECIDED
     else:
         ok = all(shares[q] >= IDENTIFIED_SHARE for q in CHANNEL_TONES)
         verdict = HOLDS if ok else FAILS
-    text = (
-        f"{s['records']} of {s['records_planned']} windows fitted"
-        + ("" if complete else " (the rule needs all 83)")
-        + ". Identified on: "
-        + ", ".join(f"{q} {v:.0%}" for q, v in shares.items())
-        + " of the windows."
-    )
+    listed = ", ".join(f"{q} {v:.0%}" for q, v in shares.items())
+    text = f"{covered}. Identified on: {listed} of the windows."
     return title, verdict, text
 
 
